@@ -56,7 +56,7 @@ fn hidden_backward_flops(sizes: &[usize], rows: f64) -> f64 {
 /// back-propagation, and `2·B·A_i·H₁` for the gradient of its own action columns), then the
 /// actor's weight gradients and hidden back-propagation. Element-wise work is not counted.
 pub fn update_round_flops(settings: &Settings, obs_dims: &[usize], action_dims: &[usize]) -> f64 {
-    let b = settings.batch_size as f64;
+    let b = settings.batch as f64;
     let n = obs_dims.len();
     let net = |i: usize, o: usize| {
         let mut s = vec![i];

@@ -122,7 +122,7 @@ impl<T: Real> Learner<T> {
             obs_dims.iter().sum::<usize>(),
             action_dims.iter().sum::<usize>(),
         );
-        let b = settings.batch_size;
+        let b = settings.batch;
         let adam = AdamConfig {
             lr: settings.lr,
             beta1: settings.adam_beta1,
@@ -350,7 +350,7 @@ impl<T: Real> Learner<T> {
     /// Draws agent `i`'s indices, gathers its minibatch, computes every needed target action
     /// (fresh soft samples of the target actors on o', then smoothing) and the targets y, y_j.
     pub(crate) fn prepare(&mut self, i: usize, replay: &Replay) {
-        let b = self.settings.batch_size;
+        let b = self.settings.batch;
         let (d, _) = self.layout(i, i);
         replay.sample_indices(&mut self.rng, &mut self.batch.idx);
         let gamma = self.settings.gamma;
@@ -425,7 +425,7 @@ impl<T: Real> Learner<T> {
     /// Agent `i`'s critic objective and gradient on the prepared minibatch.
     pub(crate) fn critic_loss_grad(&mut self, i: usize) -> f64 {
         let (d, _) = self.layout(i, i);
-        let b = self.settings.batch_size;
+        let b = self.settings.batch;
         self.agents[i].critics.loss_and_grad(&self.batch.x, d, b)
     }
 
@@ -436,7 +436,7 @@ impl<T: Real> Learner<T> {
         let (d, Some((oc, ac))) = self.layout(i, i) else {
             unreachable!()
         };
-        let b = self.settings.batch_size;
+        let b = self.settings.batch;
         let ad = self.act_dims[i];
         let reg = self.settings.logits_reg;
         let ag = &mut self.agents[i];

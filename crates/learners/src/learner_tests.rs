@@ -10,10 +10,10 @@ const ACT: [usize; 3] = [2, 3, 2];
 
 fn small_settings(agents: Vec<AgentSettings>, batch: usize) -> Settings {
     Settings {
-        batch_size: batch,
+        batch,
         hidden: vec![5, 4],
         episode_len: 1,
-        buffer_capacity: 64,
+        buffer: 64,
         seed: 11,
         agents,
         ..Settings::default()
@@ -246,7 +246,7 @@ struct Hand {
 
 fn hand_critic(snap: &Learner<f64>, i: usize, replay: &Replay, rng: &mut Rng) -> Hand {
     let s = &snap.settings;
-    let b = s.batch_size;
+    let b = s.batch;
     let cfg = snap.agents[i].cfg;
     let n = OBS.len();
     let idx: Vec<usize> = (0..b).map(|_| rng.below(replay.len())).collect();
@@ -271,7 +271,7 @@ fn hand_critic(snap: &Learner<f64>, i: usize, replay: &Replay, rng: &mut Rng) ->
             for (row, ta) in target_act.iter_mut().enumerate() {
                 for (c, v) in ta[k].iter_mut().enumerate() {
                     let e = (sm.sigma as f32 * z[row * ACT[k] + c])
-                        .clamp(-sm.clip as f32, sm.clip as f32);
+                        .clamp(-sm.noise_clip as f32, sm.noise_clip as f32);
                     *v += e as f64;
                 }
             }
@@ -344,13 +344,13 @@ fn a_hand_computed_update_round_matches() {
         phi: 0.3,
         smoothing: Some(Smoothing {
             sigma: 0.2,
-            clip: 0.1,
-            clamp_unit: false,
+            noise_clip: 0.1,
+            clamp_noisy_actions: false,
         }),
         ..AgentSettings::maddpg_pc(2)
     };
     let mut settings = small_settings(vec![pc, AgentSettings::maddpg(), AgentSettings::ddpg()], 4);
-    settings.buffer_capacity = 7;
+    settings.buffer = 7;
     let replay = random_replay(7, 3, &OBS, &ACT);
     let mut learner: Learner<f64> = Learner::new(&settings, &OBS, &ACT).unwrap();
     // Make some gradients large enough for the 0.5 clip to act.

@@ -63,7 +63,15 @@ pub fn smooth<T: Real>(
 ) {
     let z = &mut work.z[..rows * dim];
     normals(rng, z, &mut work.u);
-    add_clipped(a, dim, ld, z, s.sigma as f32, s.clip as f32, s.clamp_unit);
+    add_clipped(
+        a,
+        dim,
+        ld,
+        z,
+        s.sigma as f32,
+        s.noise_clip as f32,
+        s.clamp_noisy_actions,
+    );
 }
 
 multiversion! {
@@ -87,8 +95,8 @@ mod tests {
         let mut rng = Rng::new(9);
         let s = Smoothing {
             sigma: 0.2,
-            clip: 0.3,
-            clamp_unit: false,
+            noise_clip: 0.3,
+            clamp_noisy_actions: false,
         };
         let mut a = vec![0.5f64; 3 * 10_000];
         let mut work = NoiseWork::new(20_000);
@@ -112,7 +120,7 @@ mod tests {
         assert!(m.abs() < 0.01 && (var - 1.0).abs() < 0.02, "{m} {var}");
         let mut b = vec![0.9f32; 1000];
         let unit = Smoothing {
-            clamp_unit: true,
+            clamp_noisy_actions: true,
             ..s
         };
         smooth(&mut b, 1000, 1, 1, &unit, &mut rng, &mut work);

@@ -14,6 +14,30 @@ pub enum TargetInit {
     Copy,
 }
 
+impl fmt::Display for TargetInit {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            TargetInit::Independent => "independent",
+            TargetInit::Copy => "copy",
+        })
+    }
+}
+
+impl FromStr for TargetInit {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Self, Error> {
+        match s {
+            "independent" => Ok(TargetInit::Independent),
+            "copy" => Ok(TargetInit::Copy),
+            other => Err(invalid(
+                "target_init",
+                format!("{other:?} is not valid; valid: independent, copy"),
+            )),
+        }
+    }
+}
+
 /// What an agent's critics see.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CriticInput {
@@ -41,9 +65,9 @@ pub struct Smoothing {
     /// Standard deviation σ (ς in the paper), ≥ 0.
     pub sigma: f64,
     /// Clip bound λ, ≥ 0.
-    pub clip: f64,
+    pub noise_clip: f64,
     /// Clamp the noisy action to [0, 1] afterwards.
-    pub clamp_unit: bool,
+    pub clamp_noisy_actions: bool,
 }
 
 impl Default for Smoothing {
@@ -51,8 +75,8 @@ impl Default for Smoothing {
     fn default() -> Self {
         Smoothing {
             sigma: 0.2,
-            clip: 0.5,
-            clamp_unit: false,
+            noise_clip: 0.5,
+            clamp_noisy_actions: false,
         }
     }
 }
@@ -145,10 +169,10 @@ impl AgentSettings {
                     ),
                 ));
             }
-            if s.clip.is_nan() || s.clip < 0.0 {
+            if s.noise_clip.is_nan() || s.noise_clip < 0.0 {
                 return Err(invalid(
-                    &format!("{field}.smoothing.clip"),
-                    format!("noise clip bound must be ≥ 0, got {}", s.clip),
+                    &format!("{field}.smoothing.noise_clip"),
+                    format!("noise clip bound must be ≥ 0, got {}", s.noise_clip),
                 ));
             }
         }
@@ -258,17 +282,17 @@ pub struct Settings {
     /// Discount γ (0.95).
     pub gamma: f64,
     /// Minibatch size (1024).
-    pub batch_size: usize,
+    pub batch: usize,
     /// Hidden layer widths of actors and critics (64, 64).
     pub hidden: Vec<usize>,
     /// Environment steps between update rounds (100).
     pub update_every: usize,
     /// Soft target update rate τ (0.01).
     pub tau: f64,
-    /// Steps per episode (25); learning starts at `batch_size · episode_len` transitions.
+    /// Steps per episode (25); learning starts at `batch · episode_len` transitions.
     pub episode_len: usize,
     /// Replay capacity in joint transitions (10⁶).
-    pub buffer_capacity: usize,
+    pub buffer: usize,
     /// Per-tensor gradient L2-norm clip (0.5).
     pub grad_clip: f64,
     /// Weight of the actor's `mean(logits²)` regulariser (1e-3).
@@ -289,12 +313,12 @@ impl Default for Settings {
             adam_beta2: 0.999,
             adam_eps: 1e-8,
             gamma: 0.95,
-            batch_size: 1024,
+            batch: 1024,
             hidden: vec![64, 64],
             update_every: 100,
             tau: 0.01,
             episode_len: 25,
-            buffer_capacity: 1_000_000,
+            buffer: 1_000_000,
             grad_clip: 0.5,
             logits_reg: 1e-3,
             target_init: TargetInit::Independent,
@@ -332,9 +356,9 @@ impl Settings {
         }
     }
 
-    /// Number of stored transitions before the first update round (`batch_size · episode_len`).
+    /// Number of stored transitions before the first update round (`batch · episode_len`).
     pub fn warmup(&self) -> usize {
-        self.batch_size * self.episode_len
+        self.batch * self.episode_len
     }
 
     /// Agent `i`'s settings (the single entry when one is given for all).
@@ -382,8 +406,8 @@ impl Settings {
                 format!("must be finite and ≥ 0, got {}", self.logits_reg),
             ));
         }
-        if self.batch_size == 0 {
-            return Err(invalid("batch_size", "must be at least 1"));
+        if self.batch == 0 {
+            return Err(invalid("batch", "must be at least 1"));
         }
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return Err(invalid(
@@ -397,19 +421,19 @@ impl Settings {
         if self.episode_len == 0 {
             return Err(invalid("episode_len", "must be at least 1"));
         }
-        if self.buffer_capacity == 0 {
-            return Err(invalid("buffer_capacity", "must be at least 1"));
+        if self.buffer == 0 {
+            return Err(invalid("buffer", "must be at least 1"));
         }
-        if self.batch_size.saturating_mul(self.episode_len) > self.buffer_capacity {
+        if self.batch.saturating_mul(self.episode_len) > self.buffer {
             return Err(invalid(
-                "batch_size",
+                "batch",
                 format!(
-                    "batch_size · episode_len = {} · {} exceeds buffer_capacity {}: learning would never start; \
-                     need batch_size ≤ {}",
-                    self.batch_size,
+                    "batch · episode_len = {} · {} exceeds buffer {}: learning would never start; \
+                     need batch ≤ {}",
+                    self.batch,
                     self.episode_len,
-                    self.buffer_capacity,
-                    self.buffer_capacity / self.episode_len
+                    self.buffer,
+                    self.buffer / self.episode_len
                 ),
             ));
         }
@@ -447,11 +471,11 @@ mod tests {
     fn defaults_are_the_papers_and_valid() {
         let s = Settings::default();
         assert_eq!(
-            (s.lr, s.gamma, s.batch_size, s.tau, s.episode_len),
+            (s.lr, s.gamma, s.batch, s.tau, s.episode_len),
             (0.01, 0.95, 1024, 0.01, 25)
         );
         assert_eq!(
-            (s.hidden.clone(), s.update_every, s.buffer_capacity),
+            (s.hidden.clone(), s.update_every, s.buffer),
             (vec![64, 64], 100, 1_000_000)
         );
         assert_eq!(s.warmup(), 25_600);
@@ -462,8 +486,8 @@ mod tests {
             pc.smoothing,
             Some(Smoothing {
                 sigma: 0.2,
-                clip: 0.5,
-                clamp_unit: false
+                noise_clip: 0.5,
+                clamp_noisy_actions: false
             })
         );
     }
@@ -509,12 +533,12 @@ mod tests {
             (
                 with_agent(AgentSettings {
                     smoothing: Some(Smoothing {
-                        clip: -1.0,
+                        noise_clip: -1.0,
                         ..Smoothing::default()
                     }),
                     ..AgentSettings::maddpg_pc(2)
                 }),
-                "agents[0].smoothing.clip",
+                "agents[0].smoothing.noise_clip",
             ),
             (
                 with_agent(AgentSettings {
@@ -525,17 +549,17 @@ mod tests {
             ),
             (
                 Settings {
-                    batch_size: 50_000,
+                    batch: 50_000,
                     ..Settings::default()
                 },
-                "batch_size",
+                "batch",
             ),
             (
                 Settings {
-                    batch_size: 0,
+                    batch: 0,
                     ..Settings::default()
                 },
-                "batch_size",
+                "batch",
             ),
             (
                 Settings {

@@ -20,7 +20,7 @@ pub struct EpisodeReport {
 /// Runs episodes of `settings.episode_len` steps: soft Gumbel-softmax actions from the
 /// learner, every transition stored with done = 0 (time limits are not terminal), and an
 /// update round every `update_every` global steps once the buffer holds
-/// `batch_size · episode_len` transitions.
+/// `batch · episode_len` transitions.
 pub struct Trainer<E> {
     env: E,
     learner: Learner<f32>,
@@ -37,12 +37,12 @@ pub struct Trainer<E> {
 }
 
 impl<E: MultiAgentEnv> Trainer<E> {
-    /// A trainer with a fresh learner and an empty buffer of `settings.buffer_capacity`;
+    /// A trainer with a fresh learner and an empty buffer of `settings.buffer`;
     /// the first reset seeds the environment with `env_seed`, later resets continue its stream.
     pub fn new(env: E, settings: &Settings, env_seed: Option<u64>) -> Result<Self, Error> {
         let (od, ad) = (obs_dims(&env), action_dims(&env));
         let learner = Learner::new(settings, &od, &ad)?;
-        let replay = Replay::new(settings.buffer_capacity, &od, &ad)?;
+        let replay = Replay::new(settings.buffer, &od, &ad)?;
         let n = od.len();
         let (ow, aw) = (od.iter().sum(), ad.iter().sum());
         Ok(Trainer {
@@ -61,46 +61,53 @@ impl<E: MultiAgentEnv> Trainer<E> {
         })
     }
 
+    /// Plays one episode of `episode_len` steps, storing every transition and running the
+    /// update rounds that fall due, and returns its returns.
+    pub fn run_episode(&mut self) -> Result<EpisodeReport, Error> {
+        let s = self.learner.settings();
+        let (len, every, warmup) = (s.episode_len, s.update_every as u64, s.warmup());
+        self.env
+            .reset(self.env_seed.take(), &mut self.obs)
+            .map_err(|e| Error::Env(e.0))?;
+        self.returns.fill(0.0);
+        for _ in 0..len {
+            self.learner.act(&self.obs, &mut self.actions);
+            self.env
+                .step(&self.actions, &mut self.next_obs, &mut self.rewards)
+                .map_err(|e| Error::Env(e.0))?;
+            self.replay.push(
+                &self.obs,
+                &self.actions,
+                &self.rewards,
+                &self.next_obs,
+                &self.dones,
+            );
+            for (r, &x) in self.returns.iter_mut().zip(&self.rewards) {
+                *r += x;
+            }
+            std::mem::swap(&mut self.obs, &mut self.next_obs);
+            self.global_step += 1;
+            if self.global_step.is_multiple_of(every) && self.replay.len() >= warmup {
+                self.learner.update_round(&self.replay)?;
+            }
+        }
+        let report = EpisodeReport {
+            episode: self.episodes,
+            total_return: self.returns.iter().sum(),
+            agent_returns: self.returns.clone(),
+        };
+        self.episodes += 1;
+        Ok(report)
+    }
+
     /// Runs `episodes` more episodes, calling `on_episode` after each.
     pub fn run(
         &mut self,
         episodes: usize,
         mut on_episode: impl FnMut(&EpisodeReport),
     ) -> Result<(), Error> {
-        let s = self.learner.settings();
-        let (len, every, warmup) = (s.episode_len, s.update_every as u64, s.warmup());
         for _ in 0..episodes {
-            self.env
-                .reset(self.env_seed.take(), &mut self.obs)
-                .map_err(|e| Error::Env(e.0))?;
-            self.returns.fill(0.0);
-            for _ in 0..len {
-                self.learner.act(&self.obs, &mut self.actions);
-                self.env
-                    .step(&self.actions, &mut self.next_obs, &mut self.rewards)
-                    .map_err(|e| Error::Env(e.0))?;
-                self.replay.push(
-                    &self.obs,
-                    &self.actions,
-                    &self.rewards,
-                    &self.next_obs,
-                    &self.dones,
-                );
-                for (r, &x) in self.returns.iter_mut().zip(&self.rewards) {
-                    *r += x;
-                }
-                std::mem::swap(&mut self.obs, &mut self.next_obs);
-                self.global_step += 1;
-                if self.global_step.is_multiple_of(every) && self.replay.len() >= warmup {
-                    self.learner.update_round(&self.replay)?;
-                }
-            }
-            on_episode(&EpisodeReport {
-                episode: self.episodes,
-                total_return: self.returns.iter().sum(),
-                agent_returns: self.returns.clone(),
-            });
-            self.episodes += 1;
+            on_episode(&self.run_episode()?);
         }
         Ok(())
     }

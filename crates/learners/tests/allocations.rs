@@ -43,8 +43,8 @@ fn acting_allocates_nothing_and_rounds_allocate_a_constant_amount_inside_gemm() 
     ];
     for agent in agents {
         let settings = Settings {
-            batch_size: 256,
-            buffer_capacity: 1000,
+            batch: 256,
+            buffer: 1000,
             episode_len: 1,
             agents: vec![agent],
             ..Settings::default()

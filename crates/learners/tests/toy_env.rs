@@ -73,11 +73,11 @@ impl MultiAgentEnv for Line {
 
 fn toy_settings(agents: AgentSettings, seed: u64) -> Settings {
     Settings {
-        batch_size: 128,
+        batch: 128,
         hidden: vec![32, 32],
         update_every: 4,
         episode_len: 25,
-        buffer_capacity: 50_000,
+        buffer: 50_000,
         seed,
         agents: vec![agents],
         ..Settings::default()
@@ -91,7 +91,7 @@ fn mean(v: &[f64]) -> f64 {
 #[test]
 fn loop_cadence_and_reports() {
     let s = Settings {
-        batch_size: 8,
+        batch: 8,
         episode_len: 25,
         update_every: 100,
         ..toy_settings(AgentSettings::maddpg(), 1)

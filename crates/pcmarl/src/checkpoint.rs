@@ -1,6 +1,7 @@
 //! Checkpoints: every network, target and optimiser tensor, the replay buffer, every random
 //! state and counter, and metadata, in one safetensors file (a format that cannot run code on
-//! load), written atomically (temporary file, fsync, rename).
+//! load), written atomically (temporary file, fsync, rename), with a BLAKE3 digest of every
+//! tensor and of the metadata that each load verifies.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -11,9 +12,12 @@ use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
 
 use crate::config::TrainConfig;
+use crate::run::files;
 
 /// Format tag stored in every checkpoint.
-pub const FORMAT: &str = "pcmarl-checkpoint/1";
+pub const FORMAT: &str = "pcmarl-checkpoint/2";
+/// Metadata key of the digest.
+const DIGEST_KEY: &str = "pcmarl.blake3";
 /// The file name of a run's checkpoint.
 pub const FILE: &str = "checkpoint.safetensors";
 
@@ -192,21 +196,56 @@ pub fn save(
         "replay.dones".to_string(),
         TensorView::new(Dtype::U8, vec![rows, n], &a.dones[..rows * n])?,
     ));
+    let meta_json = serde_json::to_string(meta)?;
     let mut info = HashMap::new();
-    info.insert("pcmarl".to_string(), serde_json::to_string(meta)?);
+    info.insert(
+        DIGEST_KEY.to_string(),
+        digest(
+            &meta_json,
+            views
+                .iter()
+                .map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())),
+        ),
+    );
+    info.insert("pcmarl".to_string(), meta_json);
     let path = dir.join(FILE);
-    let tmp = dir.join(format!("{FILE}.tmp"));
-    safetensors::serialize_to_file(views, Some(info), &tmp)
-        .map_err(|e| anyhow::anyhow!("cannot write checkpoint {}: {e}", tmp.display()))?;
-    std::fs::File::open(&tmp)
-        .and_then(|f| f.sync_all())
-        .with_context(|| format!("cannot write checkpoint {}", tmp.display()))?;
-    std::fs::rename(&tmp, &path)
-        .with_context(|| format!("cannot write checkpoint {}", path.display()))?;
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
+    let tmp = files::temporary(&path);
+    let written = safetensors::serialize_to_file(views, Some(info), &tmp)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .and_then(|_| Ok(std::fs::File::open(&tmp)?.sync_all()?));
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        bail!(
+            "cannot write checkpoint {}: {e:#}; the previous checkpoint (if any) is kept",
+            tmp.display()
+        );
     }
+    files::rename_durably(&tmp, &path)?;
     Ok(path)
+}
+
+/// The digest of a checkpoint: its metadata text and every tensor (name, type, shape, bytes),
+/// in name order, as hexadecimal BLAKE3.
+fn digest<'a>(
+    meta_json: &str,
+    tensors: impl Iterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>,
+) -> String {
+    let mut tensors: Vec<_> = tensors.collect();
+    tensors.sort_by(|a, b| a.0.cmp(b.0));
+    let mut h = blake3::Hasher::new();
+    h.update(&(meta_json.len() as u64).to_le_bytes());
+    h.update(meta_json.as_bytes());
+    for (name, dtype, shape, data) in tensors {
+        h.update(&(name.len() as u64).to_le_bytes());
+        h.update(name.as_bytes());
+        h.update(format!("{dtype:?}").as_bytes());
+        for d in shape {
+            h.update(&(*d as u64).to_le_bytes());
+        }
+        h.update(&(data.len() as u64).to_le_bytes());
+        h.update(data);
+    }
+    h.finalize().to_hex().to_string()
 }
 
 /// Reads a checkpoint file; a file that is not a pcmarl checkpoint is refused with the reason.
@@ -221,6 +260,24 @@ pub fn load(path: &Path) -> anyhow::Result<Checkpoint> {
         .as_ref()
         .and_then(|m| m.get("pcmarl"))
         .ok_or_else(|| bad("no pcmarl metadata".into()))?;
+    let stored = header
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get(DIGEST_KEY))
+        .ok_or_else(|| bad("no digest: written by an older pcmarl, or not by pcmarl".into()))?;
+    let st = SafeTensors::deserialize(&bytes).map_err(|e| bad(format!("corrupt file ({e})")))?;
+    let views = st.tensors();
+    let computed = digest(
+        json,
+        views
+            .iter()
+            .map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())),
+    );
+    if &computed != stored {
+        bail!(bad(
+            "its contents do not match its digest (the file is corrupt or was changed); resume from a copy, or delete the run directory to train again".into()
+        ));
+    }
     let meta: Meta =
         serde_json::from_str(json).map_err(|e| bad(format!("unreadable metadata ({e})")))?;
     if meta.format != FORMAT {
@@ -229,11 +286,10 @@ pub fn load(path: &Path) -> anyhow::Result<Checkpoint> {
             meta.format
         )));
     }
-    let st = SafeTensors::deserialize(&bytes).map_err(|e| bad(format!("corrupt file ({e})")))?;
     let mut tensors = HashMap::new();
     let mut replay_f32 = HashMap::new();
     let mut replay_dones = Vec::new();
-    for (name, view) in st.tensors() {
+    for (name, view) in views {
         match view.dtype() {
             Dtype::F32 => {
                 let v: Vec<f32> = view

@@ -1,15 +1,122 @@
-//! Training configuration: one flat TOML table whose defaults are the paper's main setting
-//! (MADDPG-3PC on cooperative navigation, openai flavour), overridable key by key.
+//! Training configuration: one typed, flat table whose defaults are the paper's main setting
+//! (MADDPG-3PC on cooperative navigation, openai flavour). Every key has one name everywhere —
+//! in TOML files, as a `--flag`, in `config.toml` of a run, and in error messages — and one
+//! validator, [`TrainConfig::validate`], run before anything is written.
 
 use std::collections::BTreeMap;
+use std::fmt;
 use std::path::Path;
+use std::str::FromStr;
 
-use anyhow::{bail, Context};
 use learners::{AgentSettings, Algorithm, Settings, Smoothing, TargetInit};
 use mpe::{EnvConfig, Flavour, ScenarioKind};
 use serde::{Deserialize, Serialize};
 
-/// Everything a training run needs. Unknown keys are errors; every value is range-checked.
+use crate::memory;
+
+/// A value that the configuration refuses, with the key it belongs to.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("`{key}`: {message}")]
+pub struct ConfigError {
+    /// The key as a TOML file writes it (`batch`, `scenario_args.N`, …).
+    pub key: String,
+    /// What is wrong and what is valid.
+    pub message: String,
+}
+
+impl ConfigError {
+    fn new(key: &str, message: impl Into<String>) -> Self {
+        ConfigError {
+            key: key.to_string(),
+            message: message.into(),
+        }
+    }
+}
+
+/// The algorithm named by the `algorithm`, `adversaries` and `good` keys: `maddpg-pc` (U and
+/// smoothing from the `critics` and `smoothing` keys) or a fixed name such as `maddpg`, `ddpg`,
+/// `matd3`, `maddpg-3pc`, `maddpg-3pc-wo-ps`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AlgorithmChoice {
+    /// MADDPG-PC configured by `critics` and `smoothing`.
+    MaddpgPc,
+    /// An algorithm fully given by its name.
+    Named(Algorithm),
+}
+
+impl FromStr for AlgorithmChoice {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s.eq_ignore_ascii_case("maddpg-pc") {
+            return Ok(AlgorithmChoice::MaddpgPc);
+        }
+        s.parse::<Algorithm>().map(AlgorithmChoice::Named).map_err(|_| {
+            format!("{s:?} is not an algorithm; valid: maddpg, ddpg, matd3, maddpg-pc, maddpg-Upc, maddpg-Upc-wo-ps (U ≥ 1)")
+        })
+    }
+}
+
+impl fmt::Display for AlgorithmChoice {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            AlgorithmChoice::MaddpgPc => f.write_str("maddpg-pc"),
+            AlgorithmChoice::Named(a) => write!(f, "{a}"),
+        }
+    }
+}
+
+/// (De)serialises a value through its `Display` / `FromStr` text.
+mod as_text {
+    use std::fmt::Display;
+    use std::str::FromStr;
+
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<T: Display, S: Serializer>(v: &T, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(v)
+    }
+
+    pub fn deserialize<'de, T, D>(d: D) -> Result<T, D::Error>
+    where
+        T: FromStr,
+        T::Err: Display,
+        D: Deserializer<'de>,
+    {
+        let text = String::deserialize(d)?;
+        text.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+/// The same as [`as_text`] for optional values.
+mod opt_text {
+    use std::fmt::Display;
+    use std::str::FromStr;
+
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<T: Display, S: Serializer>(v: &Option<T>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(v) => s.collect_str(v),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, T, D>(d: D) -> Result<Option<T>, D::Error>
+    where
+        T: FromStr,
+        T::Err: Display,
+        D: Deserializer<'de>,
+    {
+        match Option::<String>::deserialize(d)? {
+            Some(text) => text.parse().map(Some).map_err(serde::de::Error::custom),
+            None => Ok(None),
+        }
+    }
+}
+
+/// Everything a training run needs. Unknown keys are errors; every value is range-checked by
+/// [`TrainConfig::validate`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
@@ -17,22 +124,26 @@ pub struct TrainConfig {
     pub experiment: String,
     /// Name of the algorithm variant in reports (e.g. `MADDPG-3PC`); derived when empty.
     pub label: String,
-    /// Scenario name.
-    pub scenario: String,
+    /// Scenario.
+    #[serde(with = "as_text")]
+    pub scenario: ScenarioKind,
     /// `openai` (the papers' original code) or `mpe2`.
-    pub flavour: String,
+    #[serde(with = "as_text")]
+    pub flavour: Flavour,
     /// Size of the scenario's main team: simple_spread `N`, simple_tag and simple_world_comm
     /// `num_adversaries`, simple_adversary `N` (good agents). Overrides `scenario_args`.
     pub agents: Option<usize>,
     /// Scenario constructor arguments (`N`, `num_good`, `num_adversaries`, `num_obstacles`, …).
     pub scenario_args: BTreeMap<String, toml::Value>,
-    /// Algorithm of every agent: `maddpg`, `ddpg`, `matd3`, `maddpg-pc` (with `critics`,
-    /// `smoothing`), or a full name such as `maddpg-3pc` / `maddpg-3pc-wo-ps`.
-    pub algorithm: String,
+    /// Algorithm of every agent.
+    #[serde(with = "as_text")]
+    pub algorithm: AlgorithmChoice,
     /// Algorithm of the adversary team, if it differs (e.g. `ddpg` for simple_adversary).
-    pub adversaries: Option<String>,
+    #[serde(with = "opt_text", skip_serializing_if = "Option::is_none")]
+    pub adversaries: Option<AlgorithmChoice>,
     /// Algorithm of the good team, if it differs (e.g. `ddpg` for simple_tag's prey).
-    pub good: Option<String>,
+    #[serde(with = "opt_text", skip_serializing_if = "Option::is_none")]
+    pub good: Option<AlgorithmChoice>,
     /// U, the number of parallel critics of `maddpg-pc` agents.
     pub critics: usize,
     /// φ, the weight of the shared loss `L_PC`.
@@ -46,7 +157,8 @@ pub struct TrainConfig {
     /// Clamp noisy target actions to [0, 1].
     pub clamp_noisy_actions: bool,
     /// `independent` (as the original) or `copy`.
-    pub target_init: String,
+    #[serde(with = "as_text")]
+    pub target_init: TargetInit,
     /// Adam learning rate of actors and critics.
     pub lr: f64,
     /// Discount γ.
@@ -74,30 +186,32 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         let s = Settings::default();
+        let pc = AgentSettings::maddpg_pc(3);
+        let smoothing = pc.smoothing.unwrap_or_default();
         TrainConfig {
             experiment: String::new(),
             label: String::new(),
-            scenario: "simple_spread".into(),
-            flavour: "openai".into(),
+            scenario: ScenarioKind::SimpleSpread,
+            flavour: Flavour::OpenAi,
             agents: None,
             scenario_args: BTreeMap::new(),
-            algorithm: "maddpg-pc".into(),
+            algorithm: AlgorithmChoice::MaddpgPc,
             adversaries: None,
             good: None,
-            critics: 3,
-            phi: 0.5,
+            critics: pc.critics,
+            phi: pc.phi,
             smoothing: true,
-            sigma: 0.2,
-            noise_clip: 0.5,
-            clamp_noisy_actions: false,
-            target_init: "independent".into(),
+            sigma: smoothing.sigma,
+            noise_clip: smoothing.noise_clip,
+            clamp_noisy_actions: smoothing.clamp_noisy_actions,
+            target_init: s.target_init,
             lr: s.lr,
             gamma: s.gamma,
             tau: s.tau,
-            batch: s.batch_size,
+            batch: s.batch,
             hidden: s.hidden,
             update_every: s.update_every,
-            buffer: s.buffer_capacity,
+            buffer: s.buffer,
             episodes: 60_000,
             episode_len: s.episode_len,
             seed: 1,
@@ -115,22 +229,31 @@ fn agents_key(kind: ScenarioKind) -> Option<&'static str> {
     }
 }
 
-fn range_err<T: std::fmt::Display>(key: &str, v: T, valid: &str) -> anyhow::Error {
-    anyhow::anyhow!("`{key}` = {v} is out of range; valid: {valid}")
+/// The config key of a learner settings field (`agents[2].smoothing.sigma` → `sigma`).
+fn key_of_learner_field(field: &str) -> &str {
+    let field = match field.split_once("].") {
+        Some((prefix, rest)) if prefix.starts_with("agents[") => rest,
+        _ => field,
+    };
+    let field = field.strip_prefix("smoothing.").unwrap_or(field);
+    match field {
+        "policy_delay" | "critic_input" | "combine" => "algorithm",
+        other => other,
+    }
 }
 
 impl TrainConfig {
-    /// Reads a TOML file; unknown keys and malformed values are errors naming the key.
+    /// Reads a TOML file; unknown keys and malformed values are errors naming the key and line.
     pub fn load(path: &Path) -> anyhow::Result<Self> {
         let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read config {}", path.display()))?;
-        Self::parse(&text).with_context(|| format!("in config {}", path.display()))
+            .map_err(|e| anyhow::anyhow!("cannot read config {}: {e}", path.display()))?;
+        Self::parse(&text).map_err(|e| anyhow::anyhow!("in config {}: {e}", path.display()))
     }
 
     /// Parses TOML text.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
         toml::from_str(text)
-            .map_err(|e| anyhow::anyhow!("{}", e.message()).context(location(text, &e)))
+            .map_err(|e| anyhow::anyhow!("{} ({})", e.message(), location(text, &e)))
     }
 
     /// The TOML text that reproduces this config.
@@ -138,49 +261,65 @@ impl TrainConfig {
         toml::to_string(self).expect("a TrainConfig always serialises")
     }
 
-    /// The validated environment config (episodes are cut by the runner, so no `max_cycles`).
-    pub fn env_config(&self) -> anyhow::Result<EnvConfig> {
-        let kind: ScenarioKind = self.scenario.parse()?;
-        let flavour: Flavour = self.flavour.parse()?;
-        let mut cfg = EnvConfig::new(kind, flavour);
+    /// The keys a TOML text sets (for messages that say where a value came from).
+    pub fn keys_in(text: &str) -> Vec<String> {
+        let Ok(table) = text.parse::<toml::Table>() else {
+            return Vec::new();
+        };
+        let mut keys = Vec::new();
+        for (k, v) in &table {
+            match (k.as_str(), v) {
+                ("scenario_args", toml::Value::Table(args)) => {
+                    keys.extend(args.keys().map(|a| format!("scenario_args.{a}")))
+                }
+                _ => keys.push(k.clone()),
+            }
+        }
+        keys
+    }
+
+    /// The environment config (episodes are cut by the runner, so no `max_cycles`).
+    pub fn env_config(&self) -> Result<EnvConfig, ConfigError> {
+        let mut cfg = EnvConfig::new(self.scenario, self.flavour);
         for (k, v) in &self.scenario_args {
+            let key = format!("scenario_args.{k}");
+            if k == "max_cycles" || k == "continuous_actions" {
+                return Err(ConfigError::new(&key, "is set by the trainer (episodes last `episode_len` steps; actions are vectors); remove it"));
+            }
             let text = match v {
                 toml::Value::String(s) => s.clone(),
                 other => other.to_string(),
             };
-            if k == "max_cycles" || k == "continuous_actions" {
-                bail!("`scenario_args.{k}` is set by the trainer (episodes last `episode_len` steps; actions are vectors); remove it");
-            }
             cfg.set(k, &text)
-                .with_context(|| format!("in `scenario_args.{k}`"))?;
-        }
-        if let Some(n) = self.agents {
-            let Some(key) = agents_key(kind) else {
-                bail!("`agents` applies to simple_spread, simple_tag, simple_adversary and simple_world_comm, not {kind}; use `scenario_args`");
-            };
-            cfg.set(key, &n.to_string()).context("in `agents`")?;
+                .map_err(|e| ConfigError::new(&key, e.to_string()))?;
         }
         cfg.max_cycles = None;
         cfg.continuous_actions = true;
-        cfg.validate()?;
+        cfg.validate()
+            .map_err(|e| ConfigError::new("scenario_args", e.to_string()))?;
+        if let Some(n) = self.agents {
+            let Some(arg) = agents_key(self.scenario) else {
+                return Err(ConfigError::new("agents", format!("applies to simple_spread, simple_tag, simple_adversary and simple_world_comm, not {}; use `scenario_args`", self.scenario)));
+            };
+            cfg.set(arg, &n.to_string())
+                .and_then(|_| cfg.validate())
+                .map_err(|e| ConfigError::new("agents", e.to_string()))?;
+        }
         Ok(cfg)
     }
 
-    fn agent_settings(&self, name: &str, key: &str) -> anyhow::Result<AgentSettings> {
+    fn agent_settings(&self, choice: AlgorithmChoice) -> AgentSettings {
         let smoothing = Smoothing {
             sigma: self.sigma,
-            clip: self.noise_clip,
-            clamp_unit: self.clamp_noisy_actions,
+            noise_clip: self.noise_clip,
+            clamp_noisy_actions: self.clamp_noisy_actions,
         };
-        let mut s = match name.to_ascii_lowercase().as_str() {
-            "maddpg-pc" => AgentSettings {
+        let mut s = match choice {
+            AlgorithmChoice::MaddpgPc => AgentSettings {
                 smoothing: self.smoothing.then_some(smoothing),
                 ..AgentSettings::maddpg_pc(self.critics)
             },
-            other => {
-                let alg: Algorithm = other.parse().map_err(|_| {
-                    anyhow::anyhow!("`{key}` = {name:?} is not an algorithm; valid: maddpg, ddpg, matd3, maddpg-pc, maddpg-Upc, maddpg-Upc-wo-ps")
-                })?;
+            AlgorithmChoice::Named(alg) => {
                 let mut s = alg.settings();
                 if s.smoothing.is_some() {
                     s.smoothing = Some(smoothing);
@@ -189,14 +328,14 @@ impl TrainConfig {
             }
         };
         s.phi = self.phi;
-        Ok(s)
+        s
     }
 
-    /// The algorithm name of the adversary team and of the good team.
-    pub fn team_algorithms(&self) -> (&str, &str) {
+    /// The algorithm of the adversary team and of the good team.
+    pub fn team_algorithms(&self) -> (AlgorithmChoice, AlgorithmChoice) {
         (
-            self.adversaries.as_deref().unwrap_or(&self.algorithm),
-            self.good.as_deref().unwrap_or(&self.algorithm),
+            self.adversaries.unwrap_or(self.algorithm),
+            self.good.unwrap_or(self.algorithm),
         )
     }
 
@@ -205,140 +344,106 @@ impl TrainConfig {
         if !self.label.is_empty() {
             return self.label.clone();
         }
-        let (critics, smoothing) = match self.algorithm.to_ascii_lowercase().as_str() {
-            "maddpg-pc" => (self.critics, self.smoothing),
-            other => match other.parse::<Algorithm>() {
-                Ok(Algorithm::MaddpgPc { critics, smoothing }) => (critics, smoothing),
-                Ok(a) => return a.to_string().to_uppercase(),
-                Err(_) => return self.algorithm.clone(),
-            },
+        let (critics, smoothing) = match self.algorithm {
+            AlgorithmChoice::MaddpgPc => (self.critics, self.smoothing),
+            AlgorithmChoice::Named(Algorithm::MaddpgPc { critics, smoothing }) => {
+                (critics, smoothing)
+            }
+            AlgorithmChoice::Named(a) => return a.to_string().to_uppercase(),
         };
         let ps = if smoothing { "" } else { " wo/ps" };
         format!("MADDPG-{critics}PC{ps}")
     }
 
-    /// Checks every value; the message names the key and its valid range.
-    pub fn validate(&self) -> anyhow::Result<()> {
-        self.env_config()?;
-        if !(1..=64).contains(&self.critics) {
-            return Err(range_err("critics", self.critics, "1..=64"));
-        }
-        if !(0.0..=1.0).contains(&self.phi) {
-            return Err(range_err("phi", self.phi, "[0, 1]"));
-        }
-        if !(self.sigma >= 0.0 && self.sigma.is_finite()) {
-            return Err(range_err("sigma", self.sigma, "0 or more"));
-        }
-        if !(self.noise_clip >= 0.0 && self.noise_clip.is_finite()) {
-            return Err(range_err("noise_clip", self.noise_clip, "0 or more"));
-        }
-        if !(self.lr > 0.0 && self.lr.is_finite()) {
-            return Err(range_err("lr", self.lr, "a positive number"));
-        }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return Err(range_err("gamma", self.gamma, "[0, 1]"));
-        }
-        if !(self.tau > 0.0 && self.tau <= 1.0) {
-            return Err(range_err("tau", self.tau, "(0, 1]"));
-        }
-        if self.batch == 0 {
-            return Err(range_err("batch", self.batch, "1 or more"));
-        }
-        if self.batch > self.buffer {
-            bail!(
-                "`batch` = {} is larger than `buffer` = {}: the replay buffer cannot hold a batch",
-                self.batch,
-                self.buffer
-            );
-        }
-        if self.hidden.is_empty() || self.hidden.contains(&0) {
-            return Err(range_err(
-                "hidden",
-                format!("{:?}", self.hidden),
-                "one or more positive widths, e.g. [64, 64]",
-            ));
-        }
-        for (key, v, valid) in [
-            ("update_every", self.update_every, "1 or more"),
-            ("buffer", self.buffer, "1 or more"),
-            ("episodes", self.episodes, "1 or more"),
-            ("episode_len", self.episode_len, "1 or more"),
-            ("checkpoint_every", self.checkpoint_every, "1 or more"),
-        ] {
-            if v == 0 {
-                return Err(range_err(key, v, valid));
-            }
-        }
-        if !matches!(self.target_init.as_str(), "independent" | "copy") {
-            bail!(
-                "`target_init` = {:?} is not valid; valid: independent, copy",
-                self.target_init
-            );
-        }
-        let (adv, good) = self.team_algorithms();
-        let key = |team: &Option<String>, name: &'static str| {
-            if team.is_some() {
-                name
-            } else {
-                "algorithm"
-            }
-        };
-        self.agent_settings(adv, key(&self.adversaries, "adversaries"))?;
-        self.agent_settings(good, key(&self.good, "good"))?;
-        Ok(())
-    }
-
     /// The learner settings for an environment whose agent `i` is an adversary when
-    /// `adversary[i]`.
-    pub fn settings(&self, adversary: &[bool]) -> anyhow::Result<Settings> {
+    /// `adversary[i]` (not validated: see [`TrainConfig::validate`]).
+    pub fn settings(&self, adversary: &[bool]) -> Settings {
         let (adv, good) = self.team_algorithms();
-        let (adv, good) = (
-            self.agent_settings(adv, "adversaries")?,
-            self.agent_settings(good, "good")?,
-        );
-        let s = Settings {
+        let (adv, good) = (self.agent_settings(adv), self.agent_settings(good));
+        Settings {
             lr: self.lr,
             gamma: self.gamma,
-            batch_size: self.batch,
+            batch: self.batch,
             hidden: self.hidden.clone(),
             update_every: self.update_every,
             tau: self.tau,
             episode_len: self.episode_len,
-            buffer_capacity: self.buffer,
-            target_init: if self.target_init == "copy" {
-                TargetInit::Copy
-            } else {
-                TargetInit::Independent
-            },
+            buffer: self.buffer,
+            target_init: self.target_init,
             seed: self.seed,
             agents: adversary
                 .iter()
                 .map(|&a| if a { adv } else { good })
                 .collect(),
             ..Settings::default()
-        };
-        s.validate(adversary.len())?;
-        Ok(s)
+        }
     }
 
-    /// Applies `KEY=VALUE` overrides (TOML values; bare words are taken as strings).
-    pub fn set(&mut self, key: &str, value: &str) -> anyhow::Result<()> {
+    /// Checks every value — the environment's arguments, the learner's settings, the run's
+    /// own keys, and that the run fits in memory — and returns the environment and learner
+    /// settings it describes. The error names the key and its valid range.
+    pub fn validate(&self) -> Result<(EnvConfig, Settings), ConfigError> {
+        let env_config = self.env_config()?;
+        let env = mpe::Env::new(env_config.clone())
+            .map_err(|e| ConfigError::new("scenario_args", e.to_string()))?;
+        let adversary: Vec<bool> = (0..env.num_agents()).map(|i| env.is_adversary(i)).collect();
+        let settings = self.settings(&adversary);
+        settings.validate(adversary.len()).map_err(|e| match e {
+            learners::Error::Invalid { field, message } => {
+                ConfigError::new(key_of_learner_field(&field), message)
+            }
+            other => ConfigError::new("algorithm", other.to_string()),
+        })?;
+        for (key, v) in [
+            ("episodes", self.episodes),
+            ("checkpoint_every", self.checkpoint_every),
+        ] {
+            if v == 0 {
+                return Err(ConfigError::new(key, "0 is out of range; valid: 1 or more"));
+            }
+        }
+        let obs_dims = env.obs_dims().to_vec();
+        let action_dims: Vec<usize> = (0..env.num_agents()).map(|i| env.action_dim(i)).collect();
+        memory::check(&settings, &obs_dims, &action_dims)
+            .map_err(|m| ConfigError::new(m.key, m.to_string()))?;
+        Ok((env_config, settings))
+    }
+
+    /// Applies a `KEY=VALUE` override with a TOML value (bare words are taken as strings).
+    pub fn set(&mut self, key: &str, value: &str) -> Result<(), ConfigError> {
         let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
             .ok()
             .and_then(|mut t| t.remove("v"))
             .unwrap_or_else(|| toml::Value::String(value.to_string()));
-        let mut table = toml::Table::try_from(&*self).expect("a TrainConfig always serialises");
         if let Some(arg) = key.strip_prefix("scenario_args.") {
             self.scenario_args.insert(arg.to_string(), parsed);
             return Ok(());
         }
+        let mut table = toml::Table::try_from(&*self).expect("a TrainConfig always serialises");
         table.insert(key.to_string(), parsed);
         *self = toml::Value::Table(table)
             .try_into()
-            .map_err(|e: toml::de::Error| {
-                anyhow::anyhow!("bad value for `{key}`: {}", e.message())
-            })?;
+            .map_err(|e: toml::de::Error| ConfigError::new(key, e.message()))?;
         Ok(())
+    }
+
+    /// The keys whose values differ between two configs, as `key: a → b` phrases.
+    pub fn differences(&self, other: &TrainConfig) -> Vec<String> {
+        let (ta, tb) = (
+            toml::Table::try_from(self).unwrap_or_default(),
+            toml::Table::try_from(other).unwrap_or_default(),
+        );
+        let mut keys: Vec<&String> = ta.keys().chain(tb.keys()).collect();
+        keys.sort();
+        keys.dedup();
+        keys.into_iter()
+            .filter(|k| ta.get(*k) != tb.get(*k))
+            .map(|k| {
+                let show =
+                    |t: &toml::Table| t.get(k).map_or("(unset)".to_string(), |v| v.to_string());
+                format!("`{k}` {} → {}", show(&ta), show(&tb))
+            })
+            .collect()
     }
 }
 
@@ -346,8 +451,119 @@ fn location(text: &str, e: &toml::de::Error) -> String {
     match e.span() {
         Some(span) => {
             let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
-            format!("at line {line}")
+            format!("line {line}")
         }
         None => "in the config".to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers_main_setting_and_valid() {
+        let c = TrainConfig::default();
+        assert_eq!(c.scenario, ScenarioKind::SimpleSpread);
+        assert_eq!(c.flavour, Flavour::OpenAi);
+        assert_eq!(c.resolved_label(), "MADDPG-3PC");
+        assert_eq!((c.lr, c.gamma, c.batch, c.tau), (0.01, 0.95, 1024, 0.01));
+        assert_eq!(
+            (c.episodes, c.episode_len, c.update_every),
+            (60_000, 25, 100)
+        );
+        let (_, s) = c.validate().unwrap();
+        assert_eq!(s.agents.len(), 3);
+        assert_eq!(s.agents[0].critics, 3);
+    }
+
+    #[test]
+    fn toml_round_trips_with_text_for_typed_keys() {
+        let mut c = TrainConfig::default();
+        c.good = Some("ddpg".parse().unwrap());
+        c.target_init = TargetInit::Copy;
+        let text = c.to_toml();
+        assert!(text.contains("flavour = \"openai\""), "{text}");
+        assert!(text.contains("algorithm = \"maddpg-pc\""), "{text}");
+        assert!(text.contains("good = \"ddpg\""), "{text}");
+        assert!(text.contains("target_init = \"copy\""), "{text}");
+        assert_eq!(TrainConfig::parse(&text).unwrap(), c);
+    }
+
+    #[test]
+    fn errors_name_the_key_as_written() {
+        let cases: Vec<(&str, &str, &str)> = vec![
+            ("batch", "1024", "buffer"),
+            ("critics", "0", "critics"),
+            ("phi", "1.5", "phi"),
+            ("sigma", "-1.0", "sigma"),
+            ("noise_clip", "-0.5", "noise_clip"),
+            ("lr", "0.0", "lr"),
+            ("gamma", "2.0", "gamma"),
+            ("hidden", "[]", "hidden"),
+            ("episodes", "0", "episodes"),
+            ("checkpoint_every", "0", "checkpoint_every"),
+            ("scenario_args.N", "0", "scenario_args"),
+            ("scenario_args.bogus", "1", "scenario_args.bogus"),
+            ("agents", "0", "agents"),
+        ];
+        for (key, value, expect) in cases {
+            let mut c = TrainConfig::default();
+            if key == "batch" {
+                c.buffer = 20_000;
+            }
+            c.set(key, value).unwrap();
+            let e = c.validate().unwrap_err();
+            let named = if expect == "buffer" { "batch" } else { expect };
+            assert_eq!(e.key, named, "{key}={value}: {e}");
+            if expect == "buffer" {
+                assert!(e.message.contains("buffer"), "{e}");
+                assert!(!e.message.contains("batch_size"), "{e}");
+            }
+        }
+    }
+
+    #[test]
+    fn bad_typed_values_are_refused_while_parsing() {
+        for (key, value) in [
+            ("flavour", "\"gym\""),
+            ("scenario", "\"simple_maze\""),
+            ("algorithm", "\"sac\""),
+            ("target_init", "\"zeros\""),
+            ("batch", "-3"),
+            ("nonsense", "1"),
+        ] {
+            let mut c = TrainConfig::default();
+            let e = c.set(key, value).unwrap_err();
+            assert_eq!(e.key, key, "{e}");
+        }
+        let e = TrainConfig::parse("lr = 0.01\nflavour = \"gym\"\n").unwrap_err();
+        assert!(e.to_string().contains("line 2"), "{e}");
+        assert!(e.to_string().contains("mpe2, openai"), "{e}");
+    }
+
+    #[test]
+    fn labels_follow_the_algorithm() {
+        let mut c = TrainConfig::default();
+        c.smoothing = false;
+        assert_eq!(c.resolved_label(), "MADDPG-3PC wo/ps");
+        c.algorithm = "maddpg".parse().unwrap();
+        assert_eq!(c.resolved_label(), "MADDPG");
+        c.algorithm = "maddpg-4pc".parse().unwrap();
+        assert_eq!(c.resolved_label(), "MADDPG-4PC");
+        c.label = "mine".into();
+        assert_eq!(c.resolved_label(), "mine");
+    }
+
+    #[test]
+    fn differences_list_changed_keys() {
+        let a = TrainConfig::default();
+        let mut b = a.clone();
+        b.seed = 2;
+        b.episodes = 100;
+        let d = a.differences(&b);
+        assert_eq!(d.len(), 2, "{d:?}");
+        assert!(d[0].starts_with("`episodes` 60000 → 100"), "{d:?}");
+        assert!(a.differences(&a).is_empty());
     }
 }

@@ -43,7 +43,10 @@ pub fn load_policy(path: &Path) -> anyhow::Result<Policy> {
             env.obs_dims()
         );
     }
-    let settings = config.settings(&adversary)?;
+    let settings = config.settings(&adversary);
+    settings
+        .validate(adversary.len())
+        .map_err(|e| anyhow::anyhow!("checkpoint {}: {e}", path.display()))?;
     let mut learner = Learner::new(&settings, env.obs_dims(), &action_dims)?;
     ckpt.restore_learner(&mut learner)?;
     Ok(Policy {

@@ -1,5 +1,6 @@
-//! `pcmarl reproduce`: an experiment grid (axes of config overrides × seeds), run in parallel,
-//! resumable: finished runs are skipped, interrupted ones continue from their checkpoints.
+//! Experiment grids (`pcmarl reproduce`): axes of config overrides × seeds, run in parallel and
+//! resumable: finished runs are skipped, interrupted ones continue from their checkpoints, and a
+//! run whose recorded config differs from what the grid now asks for is refused.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -9,7 +10,7 @@ use anyhow::{bail, Context};
 use serde::Deserialize;
 
 use crate::config::TrainConfig;
-use crate::run;
+use crate::run::{self, Outcome};
 
 /// An experiment file.
 #[derive(Debug, Deserialize)]
@@ -66,6 +67,18 @@ impl Experiment {
         }
         let mut combos: Vec<(Vec<String>, toml::Table)> = vec![(Vec::new(), self.defaults.clone())];
         for axis in &self.axes {
+            let mut seen = std::collections::BTreeSet::new();
+            for v in &axis.values {
+                if let Some(toml::Value::String(id)) = v.get("id") {
+                    if !seen.insert(id.as_str()) {
+                        bail!(
+                            "axis `{}` of experiment {} has the id {id:?} twice; ids name run directories and must differ",
+                            axis.name,
+                            self.name
+                        );
+                    }
+                }
+            }
             let mut next = Vec::new();
             for (ids, table) in &combos {
                 for v in &axis.values {
@@ -116,7 +129,7 @@ impl Experiment {
                         })?;
                 config
                     .validate()
-                    .with_context(|| format!("run {name} of experiment {}", self.name))?;
+                    .map_err(|e| anyhow::anyhow!("run {name} of experiment {}: {e}", self.name))?;
                 runs.push(PlannedRun { name, config });
             }
         }
@@ -131,15 +144,58 @@ pub struct GridOutcome {
     pub skipped: usize,
     /// Runs trained (started or resumed) to completion now.
     pub completed: usize,
+    /// Runs another process is training now (each with the holder's description).
+    pub busy: Vec<(String, String)>,
     /// Runs that failed, with their error.
     pub failed: Vec<(String, String)>,
+    /// The signal that stopped the grid, if one did (every started run was checkpointed).
+    pub interrupted: Option<i32>,
 }
 
-fn finished(dir: &Path, config: &TrainConfig) -> bool {
-    let rows = std::fs::read_to_string(dir.join(run::EPISODES_FILE))
-        .map(|s| s.lines().count().saturating_sub(1))
-        .unwrap_or(0);
-    dir.join(run::SUMMARY_FILE).exists() && rows >= config.episodes
+/// Where a planned run stands on disk.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RunState {
+    /// No directory, or one without a config.
+    NotStarted,
+    /// Trained up to this many episodes.
+    Partial(usize),
+    /// Every episode logged and summarised.
+    Finished,
+}
+
+/// Where `run` stands under `out`; a recorded config that differs from the planned one is an
+/// error naming the keys and how to proceed.
+pub fn state(out: &Path, run: &PlannedRun) -> anyhow::Result<RunState> {
+    let dir = out.join(&run.name);
+    let config_path = dir.join(run::CONFIG_FILE);
+    if !config_path.is_file() {
+        return Ok(RunState::NotStarted);
+    }
+    let recorded = TrainConfig::load(&config_path)?;
+    if recorded != run.config {
+        bail!(
+            "{} was made with other settings than the experiment now asks for ({}); to keep it, restore the experiment file; to train it anew, delete that directory; or give another --out",
+            dir.display(),
+            recorded.differences(&run.config).join("; ")
+        );
+    }
+    let rows = run::csv_log::complete_rows(&dir.join(run::EPISODES_FILE))?.unwrap_or(0);
+    Ok(
+        if dir.join(run::SUMMARY_FILE).exists() && rows >= run.config.episodes {
+            RunState::Finished
+        } else {
+            RunState::Partial(rows)
+        },
+    )
+}
+
+/// Trains one planned run under `out` (starting or resuming it).
+pub fn run_one(out: &Path, r: &PlannedRun, show_progress: bool) -> anyhow::Result<Outcome> {
+    let dir: PathBuf = out.join(&r.name);
+    match state(out, r)? {
+        RunState::NotStarted => run::start(&r.config, &dir, show_progress),
+        _ => run::resume(&dir, show_progress),
+    }
 }
 
 /// Runs every planned run under `out` with `jobs` runs at a time.
@@ -167,22 +223,26 @@ pub fn run_grid(
     std::thread::scope(|s| {
         for _ in 0..jobs.max(1) {
             s.spawn(|| loop {
+                if crate::signals::requested().is_some() {
+                    break;
+                }
                 let k = next.fetch_add(1, Ordering::SeqCst);
                 let Some(r) = runs.get(k) else { break };
-                let dir: PathBuf = out.join(&r.name);
-                let result = if finished(&dir, &r.config) {
+                if matches!(state(out, r), Ok(RunState::Finished)) {
                     outcome.lock().unwrap().skipped += 1;
                     bar.inc(1);
                     continue;
-                } else if dir.join(run::CONFIG_FILE).exists() {
-                    run::resume(&dir, false)
-                } else {
-                    run::start(&r.config, &dir, false)
-                };
+                }
+                let result = run_one(out, r, false);
                 let mut o = outcome.lock().unwrap();
                 match result {
-                    Ok(_) => o.completed += 1,
-                    Err(e) => o.failed.push((r.name.clone(), format!("{e:#}"))),
+                    Ok(Outcome::Finished(_)) => o.completed += 1,
+                    Ok(Outcome::AlreadyFinished(_)) => o.skipped += 1,
+                    Ok(Outcome::Interrupted { signal, .. }) => o.interrupted = Some(signal),
+                    Err(e) => match e.downcast_ref::<run::lock::Busy>() {
+                        Some(b) => o.busy.push((r.name.clone(), b.holder.clone())),
+                        None => o.failed.push((r.name.clone(), format!("{e:#}"))),
+                    },
                 }
                 bar.set_message(r.name.clone());
                 bar.inc(1);
@@ -191,4 +251,68 @@ pub fn run_grid(
     });
     bar.finish_and_clear();
     Ok(outcome.into_inner().unwrap())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GRID: &str = r#"
+name = "t"
+[defaults]
+episodes = 10
+[[axis]]
+name = "algorithm"
+[[axis.values]]
+id = "MADDPG"
+algorithm = "maddpg"
+[[axis.values]]
+id = "PC"
+algorithm = "maddpg-pc"
+critics = 2
+"#;
+
+    #[test]
+    fn a_grid_is_the_product_of_its_axes_and_seeds() {
+        let exp: Experiment = toml::from_str(GRID).unwrap();
+        let runs = exp.plan(2, None).unwrap();
+        let names: Vec<&str> = runs.iter().map(|r| r.name.as_str()).collect();
+        assert_eq!(
+            names,
+            ["MADDPG-seed1", "MADDPG-seed2", "PC-seed1", "PC-seed2"]
+        );
+        assert_eq!(runs[3].config.critics, 2);
+        assert_eq!(runs[3].config.seed, 2);
+        assert_eq!(runs[0].config.experiment, "t");
+        let short = exp.plan(1, Some(5)).unwrap();
+        assert_eq!(short[0].config.episodes, 5);
+        assert_eq!(short[0].config.checkpoint_every, 5);
+    }
+
+    #[test]
+    fn duplicate_ids_are_refused() {
+        let text = GRID.replace("id = \"PC\"", "id = \"MADDPG\"");
+        let exp: Experiment = toml::from_str(&text).unwrap();
+        let e = exp.plan(1, None).unwrap_err().to_string();
+        assert!(e.contains("\"MADDPG\" twice"), "{e}");
+    }
+
+    #[test]
+    fn a_recorded_config_that_differs_is_refused_with_the_keys() {
+        let out = std::env::temp_dir().join(format!("pcmarl-grid-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let exp: Experiment = toml::from_str(GRID).unwrap();
+        let runs = exp.plan(1, None).unwrap();
+        assert_eq!(state(&out, &runs[0]).unwrap(), RunState::NotStarted);
+        let dir = out.join(&runs[0].name);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut other = runs[0].config.clone();
+        other.lr = 0.001;
+        std::fs::write(dir.join(run::CONFIG_FILE), other.to_toml()).unwrap();
+        let e = state(&out, &runs[0]).unwrap_err().to_string();
+        assert!(e.contains("`lr` 0.001 → 0.01"), "{e}");
+        std::fs::write(dir.join(run::CONFIG_FILE), runs[0].config.to_toml()).unwrap();
+        assert_eq!(state(&out, &runs[0]).unwrap(), RunState::Partial(0));
+        std::fs::remove_dir_all(&out).unwrap();
+    }
 }

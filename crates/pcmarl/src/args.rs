@@ -1,0 +1,524 @@
+//! The command line, parsed once by clap into typed values: the subcommands and their flags.
+//! [`crate::commands`] turns them into work.
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+
+use clap::builder::RangedU64ValueParser;
+use clap::{Parser, Subcommand};
+use learners::TargetInit;
+use mpe::{Action, EnvConfig, Flavour, ScenarioKind, Space};
+
+use crate::bench_env::ActionMode;
+use crate::config::{AlgorithmChoice, ConfigError, TrainConfig};
+
+/// Parallel-critic multi-agent reinforcement learning on the Multi-agent Particle Environment.
+#[derive(Parser, Debug)]
+#[command(name = "pcmarl", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// A count of at least one.
+fn at_least_one() -> RangedU64ValueParser<usize> {
+    RangedU64ValueParser::<usize>::new().range(1..)
+}
+
+/// The subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Train agents. With no arguments: the paper's main setting, MADDPG-3PC on cooperative
+    /// navigation (simple_spread, N=3, openai flavour, 60,000 episodes of 25 steps).
+    Train(Box<TrainArgs>),
+    /// Evaluate a trained checkpoint: returns and task indicators over K episodes.
+    Eval(EvalArgs),
+    /// Write an animated GIF of an episode played by a trained checkpoint.
+    Render(RenderArgs),
+    /// Run an experiment grid (e.g. experiments/table3.toml): every configuration × seed, in
+    /// parallel; re-running skips finished runs and resumes interrupted ones.
+    Reproduce(ReproduceArgs),
+    /// Read the run directories under DIR and write the paper's metrics, tables (Markdown, CSV)
+    /// and figures (PNG, SVG) into --out.
+    Report(ReportArgs),
+    /// Environment tools: fixture verification, scenario facts, episode rendering.
+    #[command(subcommand)]
+    Mpe(MpeCommand),
+    /// Benchmarks (figures for the README and the issue notes).
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+/// `pcmarl eval`.
+#[derive(clap::Args, Debug)]
+pub struct EvalArgs {
+    /// Run directory (or checkpoint file) to load.
+    pub run: PathBuf,
+    /// Episodes to play.
+    #[arg(long, default_value_t = 100, value_parser = at_least_one())]
+    pub episodes: usize,
+    /// Deterministic actions softmax(logits) instead of Gumbel-softmax samples.
+    #[arg(long)]
+    pub deterministic: bool,
+    /// Seed of the first reset.
+    #[arg(long, default_value_t = 12345)]
+    pub seed: u64,
+    /// Directory for eval.csv and eval.json (default: the run directory).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Frame sizes that fit in memory for a whole episode of frames.
+fn frame_size() -> RangedU64ValueParser<u32> {
+    RangedU64ValueParser::<u32>::new().range(16..=4096)
+}
+
+/// `pcmarl render`.
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    /// Run directory (or checkpoint file) to load.
+    pub run: PathBuf,
+    /// Output GIF.
+    #[arg(long, default_value = "episode.gif")]
+    pub out: PathBuf,
+    /// Deterministic actions softmax(logits) instead of Gumbel-softmax samples.
+    #[arg(long)]
+    pub deterministic: bool,
+    /// Seed of the reset.
+    #[arg(long, default_value_t = 12345)]
+    pub seed: u64,
+    /// Frame size in pixels (square, 16 to 4096).
+    #[arg(long, default_value_t = 700, value_parser = frame_size())]
+    pub size: u32,
+    /// Frames per second.
+    #[arg(long, default_value_t = 10, value_parser = RangedU64ValueParser::<u32>::new().range(1..=100))]
+    pub fps: u32,
+}
+
+/// `pcmarl reproduce`.
+#[derive(clap::Args, Debug)]
+pub struct ReproduceArgs {
+    /// Experiment file.
+    pub experiment: PathBuf,
+    /// Directory for the run directories.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Seeds per configuration (1..=K).
+    #[arg(long, default_value_t = 5, value_parser = RangedU64ValueParser::<u64>::new().range(1..))]
+    pub seeds: u64,
+    /// Runs trained at the same time (each is single-threaded).
+    #[arg(long, default_value_t = 2, value_parser = at_least_one())]
+    pub jobs: usize,
+    /// Episodes per run instead of the experiment's budget (for a quick look).
+    #[arg(long, value_parser = at_least_one())]
+    pub episodes: Option<usize>,
+    /// Only print the planned runs.
+    #[arg(long)]
+    pub dry_run: bool,
+}
+
+/// `pcmarl report`.
+#[derive(clap::Args, Debug)]
+pub struct ReportArgs {
+    /// Directory holding run directories (searched recursively).
+    pub dir: PathBuf,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The paper's published numbers, shown beside ours.
+    #[arg(long, default_value = "experiments/paper_results.toml")]
+    pub paper: PathBuf,
+    /// Episodes per window.
+    #[arg(long, default_value_t = 100, value_parser = at_least_one())]
+    pub window: usize,
+    /// Windows from this episode on form the "after" region (the paper: 40,000).
+    #[arg(long, default_value_t = 40_000)]
+    pub start_episode: u64,
+}
+
+/// `pcmarl mpe …`.
+#[derive(Subcommand, Debug)]
+pub enum MpeCommand {
+    /// Replay every fixture file in DIR and report `N passed, M failed`.
+    Verify {
+        /// Directory of fixture JSON files (`format: "mpe-fixture/1"`).
+        dir: PathBuf,
+    },
+    /// Print a scenario's agents, observation sizes and action spaces.
+    Info {
+        #[command(flatten)]
+        env: EnvArgs,
+    },
+    /// Play one episode with random actions and write it as an animated GIF (and PNG frames).
+    Render {
+        #[command(flatten)]
+        env: EnvArgs,
+        /// Output GIF file.
+        #[arg(long, default_value = "episode.gif")]
+        out: PathBuf,
+        /// Also write every frame as PNG into this directory.
+        #[arg(long)]
+        png_dir: Option<PathBuf>,
+        /// Reset seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Steps to play (1 to 1000).
+        #[arg(long, default_value_t = 25, value_parser = RangedU64ValueParser::<usize>::new().range(1..=1000))]
+        steps: usize,
+        /// Frame size in pixels (square, 16 to 4096).
+        #[arg(long, default_value_t = 700, value_parser = frame_size())]
+        size: u32,
+        /// Frames per second of the GIF.
+        #[arg(long, default_value_t = 10, value_parser = RangedU64ValueParser::<u32>::new().range(1..=100))]
+        fps: u32,
+    },
+}
+
+/// `pcmarl bench …`.
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// One update round at simple_spread shapes (3 agents, batch 1024, 64-64), against the
+    /// matrix-product peak of the same gemm setup.
+    Update {
+        /// Number of critics U per agent (1 = MADDPG; more = MADDPG-UPC).
+        #[arg(long, default_value_t = 1, value_parser = RangedU64ValueParser::<usize>::new().range(1..=64))]
+        critics: usize,
+        /// Rounds to time.
+        #[arg(long, default_value_t = 100, value_parser = at_least_one())]
+        rounds: usize,
+    },
+    /// Environment steps per second with random actions and a reset every 25 steps.
+    Env {
+        #[command(flatten)]
+        env: EnvArgs,
+        /// Action path to drive.
+        #[arg(long, value_enum, default_value_t = ActionMode::Continuous)]
+        mode: ActionMode,
+        /// Seconds to run.
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// Threads, each stepping its own environments.
+        #[arg(long, default_value_t = 1, value_parser = RangedU64ValueParser::<usize>::new().range(1..=256))]
+        threads: usize,
+        /// Environments per thread, stepped round-robin.
+        #[arg(long, default_value_t = 16, value_parser = RangedU64ValueParser::<usize>::new().range(1..=100_000))]
+        envs: usize,
+    },
+}
+
+/// Scenario, flavour and constructor arguments, shared by every subcommand that makes an
+/// environment.
+#[derive(clap::Args, Clone, Debug)]
+pub struct EnvArgs {
+    /// Scenario: simple, simple_adversary, simple_crypto, simple_push, simple_reference,
+    /// simple_speaker_listener, simple_spread, simple_tag, simple_world_comm.
+    #[arg(long, default_value = "simple_spread")]
+    pub scenario: ScenarioKind,
+    /// Implementation to reproduce: mpe2 (maintained package) or openai (the papers' original code).
+    #[arg(long, default_value = "mpe2")]
+    pub flavour: Flavour,
+    /// A scenario constructor argument as KEY=VALUE (repeatable), e.g. --arg N=4 --arg continuous_actions=true.
+    #[arg(long = "arg", value_name = "KEY=VALUE")]
+    pub args: Vec<String>,
+}
+
+impl EnvArgs {
+    /// The validated environment config.
+    pub fn config(&self) -> anyhow::Result<EnvConfig> {
+        let mut config = EnvConfig::new(self.scenario, self.flavour);
+        for kv in &self.args {
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| anyhow::anyhow!("--arg `{kv}` is not KEY=VALUE (e.g. N=4)"))?;
+            config.set(k.trim(), v.trim())?;
+        }
+        config.validate()?;
+        Ok(config)
+    }
+}
+
+/// Plays one episode with uniformly random actions and returns its frames (reset included).
+pub fn random_episode_frames(
+    config: &EnvConfig,
+    seed: u64,
+    steps: usize,
+    size: u32,
+) -> anyhow::Result<Vec<mpe::render::Frame>> {
+    let mut config = config.clone();
+    config.max_cycles = None;
+    let mut env = mpe::Env::new(config)?;
+    env.reset(Some(seed));
+    let opts = mpe::render::RenderOptions {
+        width: size,
+        height: size,
+        ..Default::default()
+    };
+    let mut frames = vec![env.render(&opts)];
+    let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for _ in 0..steps {
+        let actions: Vec<Action> = (0..env.num_agents())
+            .map(|i| match env.action_space(i) {
+                Space::Discrete(n) => Action::Discrete((next() % *n as u64) as usize),
+                Space::Box { dim, .. } => Action::Continuous(
+                    (0..*dim)
+                        .map(|_| (next() >> 40) as f32 / 16_777_216.0)
+                        .collect(),
+                ),
+            })
+            .collect();
+        env.step(&actions)?;
+        frames.push(env.render(&opts));
+    }
+    Ok(frames)
+}
+
+/// Options of `pcmarl train`; every flag overrides the config file's key of the same name
+/// (`--noise-clip` sets `noise_clip`).
+#[derive(clap::Args, Debug, Default)]
+pub struct TrainArgs {
+    /// TOML config file (keys as below; unknown keys are errors).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Continue the run in DIR from its last checkpoint, with its recorded config.
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
+    /// Output directory (default: runs/<scenario>-<label>-seed<seed>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Scenario (simple_spread, simple_tag, simple_adversary, …).
+    #[arg(long)]
+    pub scenario: Option<ScenarioKind>,
+    /// Flavour: openai or mpe2.
+    #[arg(long)]
+    pub flavour: Option<Flavour>,
+    /// A scenario argument KEY=VALUE (repeatable), e.g. --arg num_obstacles=3.
+    #[arg(long = "arg", value_name = "KEY=VALUE")]
+    pub args: Vec<String>,
+    /// Main team size (simple_spread N, simple_tag predators, simple_adversary good agents).
+    #[arg(long, value_parser = at_least_one())]
+    pub agents: Option<usize>,
+    /// Algorithm of every agent: maddpg, ddpg, matd3, maddpg-pc (or maddpg-3pc, maddpg-3pc-wo-ps).
+    #[arg(long)]
+    pub algorithm: Option<AlgorithmChoice>,
+    /// Algorithm of the adversary team.
+    #[arg(long)]
+    pub adversaries: Option<AlgorithmChoice>,
+    /// Algorithm of the good team.
+    #[arg(long)]
+    pub good: Option<AlgorithmChoice>,
+    /// U, parallel critics per maddpg-pc agent.
+    #[arg(long, value_parser = at_least_one())]
+    pub critics: Option<usize>,
+    /// φ, weight of the shared critic loss, in [0, 1].
+    #[arg(long)]
+    pub phi: Option<f64>,
+    /// Target policy smoothing on or off (true/false).
+    #[arg(long, value_name = "BOOL")]
+    pub smoothing: Option<bool>,
+    /// ς, smoothing noise standard deviation.
+    #[arg(long)]
+    pub sigma: Option<f64>,
+    /// λ, smoothing noise clip.
+    #[arg(long)]
+    pub noise_clip: Option<f64>,
+    /// Clamp noisy target actions to [0, 1] (true/false).
+    #[arg(long, value_name = "BOOL")]
+    pub clamp_noisy_actions: Option<bool>,
+    /// Target initialisation: independent or copy.
+    #[arg(long)]
+    pub target_init: Option<TargetInit>,
+    /// Learning rate.
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Discount γ, in [0, 1].
+    #[arg(long)]
+    pub gamma: Option<f64>,
+    /// Soft update rate τ, in [0, 1].
+    #[arg(long)]
+    pub tau: Option<f64>,
+    /// Minibatch size.
+    #[arg(long, value_parser = at_least_one())]
+    pub batch: Option<usize>,
+    /// Hidden widths, comma-separated (e.g. 64,64).
+    #[arg(long, value_delimiter = ',', value_parser = at_least_one())]
+    pub hidden: Option<Vec<usize>>,
+    /// Environment steps between update rounds.
+    #[arg(long, value_parser = at_least_one())]
+    pub update_every: Option<usize>,
+    /// Replay capacity.
+    #[arg(long, value_parser = at_least_one())]
+    pub buffer: Option<usize>,
+    /// Episodes to train.
+    #[arg(long, value_parser = at_least_one())]
+    pub episodes: Option<usize>,
+    /// Steps per episode.
+    #[arg(long, value_parser = at_least_one())]
+    pub episode_len: Option<usize>,
+    /// Seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Episodes between checkpoints.
+    #[arg(long, value_parser = at_least_one())]
+    pub checkpoint_every: Option<usize>,
+    /// Report label (default: derived from the algorithm).
+    #[arg(long)]
+    pub label: Option<String>,
+    /// Experiment name recorded with the run.
+    #[arg(long)]
+    pub experiment: Option<String>,
+}
+
+macro_rules! overrides {
+    ($self:ident, $cfg:ident, $given:ident; $($field:ident),*; $($opt:ident),*) => {{
+        $( if let Some(v) = &$self.$field { $cfg.$field = v.clone(); $given.insert(stringify!($field).to_string()); } )*
+        $( if let Some(v) = &$self.$opt { $cfg.$opt = Some(v.clone()); $given.insert(stringify!($opt).to_string()); } )*
+    }};
+}
+
+impl TrainArgs {
+    /// The config file (or the defaults) with every given flag applied, validated. An error
+    /// names the key as the user gave it: `--batch` for a flag, `batch` in FILE for the file.
+    pub fn config(&self) -> anyhow::Result<TrainConfig> {
+        let (mut c, in_file) = match &self.config {
+            Some(p) => {
+                let text = std::fs::read_to_string(p)
+                    .map_err(|e| anyhow::anyhow!("cannot read config {}: {e}", p.display()))?;
+                let c = TrainConfig::parse(&text)
+                    .map_err(|e| anyhow::anyhow!("in config {}: {e}", p.display()))?;
+                (c, TrainConfig::keys_in(&text))
+            }
+            None => (TrainConfig::default(), Vec::new()),
+        };
+        let mut given = BTreeSet::new();
+        overrides!(self, c, given;
+            scenario, flavour, algorithm, critics, phi, smoothing, sigma, noise_clip,
+            clamp_noisy_actions, target_init, lr, gamma, tau, batch, hidden, update_every, buffer,
+            episodes, episode_len, seed, checkpoint_every, label, experiment;
+            agents, adversaries, good);
+        for kv in &self.args {
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| anyhow::anyhow!("--arg `{kv}` is not KEY=VALUE (e.g. N=4)"))?;
+            let key = format!("scenario_args.{}", k.trim());
+            c.set(&key, v.trim())
+                .map_err(|e| self.explain(&e, &given, &in_file))?;
+            given.insert(key);
+        }
+        c.validate()
+            .map_err(|e| self.explain(&e, &given, &in_file))?;
+        Ok(c)
+    }
+
+    /// Says where the offending value came from.
+    fn explain(
+        &self,
+        e: &ConfigError,
+        given: &BTreeSet<String>,
+        in_file: &[String],
+    ) -> anyhow::Error {
+        let flag = |key: &str| match key.strip_prefix("scenario_args.") {
+            Some(arg) => format!("--arg {arg}=…"),
+            None => format!("--{}", key.replace('_', "-")),
+        };
+        let from_flags = given.contains(&e.key)
+            || (e.key == "scenario_args" && given.iter().any(|k| k.starts_with("scenario_args.")));
+        let from_file = in_file
+            .iter()
+            .any(|k| k == &e.key || k.starts_with(&format!("{}.", e.key)));
+        let place = if from_flags {
+            let key = if e.key == "scenario_args" {
+                "scenario_args.…"
+            } else {
+                &e.key
+            };
+            flag(key)
+        } else if let (true, Some(p)) = (from_file, &self.config) {
+            format!("`{}` in {}", e.key, p.display())
+        } else {
+            format!("`{}` (default)", e.key)
+        };
+        anyhow::anyhow!("{place}: {}", e.message)
+    }
+
+    /// `--resume` takes the run's recorded config: refuse flags that would silently be ignored.
+    pub fn ensure_no_overrides(&self) -> anyhow::Result<()> {
+        let probe = TrainArgs {
+            resume: self.resume.clone(),
+            quiet: self.quiet,
+            ..Default::default()
+        };
+        if format!("{self:?}") != format!("{probe:?}") {
+            anyhow::bail!("--resume continues a run with the config recorded in its directory; remove the other options (or start a new run with --out)");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(args: &[&str]) -> Result<Cli, clap::Error> {
+        Cli::try_parse_from(std::iter::once("pcmarl").chain(args.iter().copied()))
+    }
+
+    fn train_error(args: &[&str]) -> String {
+        match parse(args).unwrap().command {
+            Command::Train(t) => t.config().unwrap_err().to_string(),
+            _ => unreachable!(),
+        }
+    }
+
+    #[test]
+    fn errors_name_the_flag_the_user_typed() {
+        let e = train_error(&["train", "--batch", "1024", "--buffer", "20000"]);
+        assert!(e.starts_with("--batch:"), "{e}");
+        assert!(e.contains("buffer 20000"), "{e}");
+        assert!(
+            !e.contains("batch_size") && !e.contains("buffer_capacity"),
+            "{e}"
+        );
+        let e = train_error(&["train", "--noise-clip", "-1"]);
+        assert!(e.starts_with("--noise-clip:"), "{e}");
+        let e = train_error(&["train", "--arg", "N=0"]);
+        assert!(
+            e.starts_with("--arg scenario_args.…") || e.starts_with("--arg"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn errors_name_the_key_of_the_file() {
+        let dir = std::env::temp_dir().join(format!("pcmarl-args-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("c.toml");
+        std::fs::write(&p, "phi = 2.0\n").unwrap();
+        let e = train_error(&["train", "--config", p.to_str().unwrap()]);
+        assert!(e.starts_with(&format!("`phi` in {}", p.display())), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn typed_flags_are_checked_by_clap() {
+        for args in [
+            ["train", "--flavour", "gym"],
+            ["train", "--algorithm", "sac"],
+            ["train", "--batch", "0"],
+            ["train", "--target-init", "zeros"],
+        ] {
+            let e = parse(&args).unwrap_err().to_string();
+            assert!(e.contains(args[1]), "{e}");
+        }
+        assert!(parse(&["mpe", "render", "--size", "100000"]).is_err());
+    }
+}

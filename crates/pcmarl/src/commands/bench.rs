@@ -1,0 +1,81 @@
+//! `pcmarl bench update | env`.
+
+use std::io::Write;
+use std::process::ExitCode;
+
+use super::say;
+use crate::args::BenchCommand;
+use crate::bench_env;
+
+/// One update round at simple_spread shapes, against the gemm peak.
+pub fn update(critics: usize, rounds: usize, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
+    let peak = learners::bench::gemm_peak_gflops(1024, 4);
+    let agent = if critics == 1 {
+        learners::AgentSettings::maddpg()
+    } else {
+        learners::AgentSettings::maddpg_pc(critics)
+    };
+    let r = learners::bench::bench_update_round(agent, rounds, 100_000, peak);
+    say!(
+        out,
+        "simple_spread shapes, {} agents, U = {}, batch 1024, hidden 64-64, {} rounds",
+        r.agents,
+        r.critics,
+        r.rounds
+    );
+    say!(
+        out,
+        "flops_per_round: {:.3e}  achieved: {:.1} GFLOP/s  gemm peak: {:.1} GFLOP/s  fraction: {:.0}%",
+        r.flops_per_round,
+        r.gflops,
+        r.peak_gflops,
+        100.0 * r.fraction_of_peak
+    );
+    say!(out, "round_ms: {:.3}", 1e3 * r.seconds_per_round);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Environment steps per second.
+pub fn env(command: BenchCommand, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
+    let BenchCommand::Env {
+        env,
+        mode,
+        seconds,
+        threads,
+        envs,
+    } = command
+    else {
+        unreachable!("dispatched on BenchCommand::Env")
+    };
+    anyhow::ensure!(
+        seconds > 0.0 && seconds <= 3600.0,
+        "--seconds must be in (0, 3600]"
+    );
+    let mut config = env.config()?;
+    config.max_cycles = None;
+    match (mode, config.flavour) {
+        (bench_env::ActionMode::Discrete, mpe::Flavour::OpenAi) => {
+            anyhow::bail!("the openai flavour takes action vectors only; use --mode continuous")
+        }
+        (bench_env::ActionMode::Discrete, _) => config.continuous_actions = false,
+        (bench_env::ActionMode::Continuous, _) => config.continuous_actions = true,
+    }
+    let r = bench_env::run(&config, mode, seconds, threads, envs, 25)?;
+    say!(
+        out,
+        "scenario: {} ({}), {:?} actions, {} thread(s) x {} envs",
+        config.scenario,
+        config.flavour,
+        mode,
+        threads,
+        envs
+    );
+    say!(
+        out,
+        "steps: {} in {:.2} s",
+        r.steps,
+        r.elapsed.as_secs_f64()
+    );
+    say!(out, "steps_per_sec: {:.0}", r.steps_per_sec());
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,53 @@
+//! One function per subcommand: each takes its parsed arguments and the writer for standard
+//! output, does the work through the library, and returns the exit code.
+
+mod bench;
+mod eval;
+mod mpe_tools;
+mod report;
+mod reproduce;
+mod train;
+
+use std::io::Write;
+use std::process::ExitCode;
+
+use crate::args::{BenchCommand, Command, MpeCommand};
+
+/// Writes one line of output; a failed write (a full disk behind a redirection, say) is an
+/// error that says so.
+macro_rules! say {
+    ($out:expr, $($fmt:tt)*) => {
+        writeln!($out, $($fmt)*).map_err($crate::commands::output_error)?
+    };
+}
+pub(crate) use say;
+
+/// The error for a failed write to standard output.
+pub(crate) fn output_error(e: std::io::Error) -> anyhow::Error {
+    anyhow::anyhow!("cannot write to standard output: {e}")
+}
+
+/// Exit code of a run stopped by `signal` (as a shell reports a process it killed).
+pub fn interrupted_code(signal: i32) -> ExitCode {
+    ExitCode::from((128 + signal).clamp(0, 255) as u8)
+}
+
+/// Runs one subcommand, writing its report to `out`.
+pub fn run(command: Command, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
+    let code = match command {
+        Command::Train(args) => train::train(&args, out)?,
+        Command::Eval(args) => eval::eval(&args, out)?,
+        Command::Render(args) => eval::render(&args, out)?,
+        Command::Reproduce(args) => reproduce::reproduce(&args, out)?,
+        Command::Report(args) => report::report(&args, out)?,
+        Command::Mpe(MpeCommand::Verify { dir }) => mpe_tools::verify(&dir, out)?,
+        Command::Mpe(MpeCommand::Info { env }) => mpe_tools::info(&env, out)?,
+        Command::Mpe(render @ MpeCommand::Render { .. }) => mpe_tools::render(render, out)?,
+        Command::Bench(BenchCommand::Update { critics, rounds }) => {
+            bench::update(critics, rounds, out)?
+        }
+        Command::Bench(env @ BenchCommand::Env { .. }) => bench::env(env, out)?,
+    };
+    out.flush().map_err(output_error)?;
+    Ok(code)
+}

@@ -1,0 +1,72 @@
+//! `pcmarl train`.
+
+use std::io::{IsTerminal, Write};
+use std::process::ExitCode;
+
+use super::{interrupted_code, say};
+use crate::args::TrainArgs;
+use crate::run::{self, Outcome};
+use crate::signals;
+
+/// Starts (or with `--resume` continues) one run and prints what it reached.
+pub fn train(args: &TrainArgs, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
+    let show = !args.quiet && std::io::stderr().is_terminal();
+    let (outcome, dir) = match &args.resume {
+        Some(dir) => {
+            args.ensure_no_overrides()?;
+            (run::resume(dir, show)?, dir.clone())
+        }
+        None => {
+            let config = args.config()?;
+            let dir = args
+                .out
+                .clone()
+                .unwrap_or_else(|| run::default_dir(&config));
+            (run::start(&config, &dir, show)?, dir)
+        }
+    };
+    let summary = match &outcome {
+        Outcome::Interrupted { signal, episodes } => {
+            eprintln!(
+                "stopped by {} after episode {episodes}; the checkpoint in {} holds it. Continue with: pcmarl train --resume {}",
+                signals::name(*signal),
+                dir.display(),
+                dir.display()
+            );
+            return Ok(interrupted_code(*signal));
+        }
+        Outcome::AlreadyFinished(s) => {
+            say!(
+                out,
+                "{}: already finished ({} episodes); nothing to train. Mean all-agent return over the last {}: {:.3}",
+                dir.display(),
+                s.episodes,
+                s.final_window,
+                s.final_return_all
+            );
+            return Ok(ExitCode::SUCCESS);
+        }
+        Outcome::Finished(s) => s,
+    };
+    say!(
+        out,
+        "{}: {} episodes ({} on {} {}), mean all-agent return over the last {}: {:.3}",
+        dir.display(),
+        summary.episodes,
+        summary.label,
+        summary.scenario,
+        summary.flavour,
+        summary.final_window,
+        summary.final_return_all
+    );
+    say!(
+        out,
+        "time: {:.1} s (environment {:.1} s, learner {:.1} s, logging {:.1} s), {:.0} episodes/s",
+        summary.timing.wall_s,
+        summary.timing.env_s,
+        summary.timing.learner_s,
+        summary.timing.logging_s,
+        summary.episodes_per_sec
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,97 @@
+//! Writing a run directory's small files atomically, and removing what killed writes leave.
+
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The temporary file beside `path` that an atomic write goes through (`DIR/.NAME.tmp`).
+pub fn temporary(path: &Path) -> PathBuf {
+    let name = path.file_name().unwrap_or_default().to_string_lossy();
+    path.with_file_name(format!(".{name}.tmp"))
+}
+
+/// Writes `bytes` to `path` through a temporary file: write, fsync, rename, fsync of the
+/// directory. A reader sees the old file or the new one, never half of one.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let tmp = temporary(path);
+    let result = File::create(&tmp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_all()
+    });
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        anyhow::bail!("cannot write {}: {e}", path.display());
+    }
+    rename_durably(&tmp, path)
+}
+
+/// Renames `tmp` to `path` and makes the rename durable.
+pub fn rename_durably(tmp: &Path, path: &Path) -> anyhow::Result<()> {
+    std::fs::rename(tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(tmp);
+        anyhow::anyhow!("cannot write {}: {e}", path.display())
+    })?;
+    if let Some(dir) = path.parent().and_then(|d| File::open(d).ok()) {
+        let _ = dir.sync_all();
+    }
+    Ok(())
+}
+
+/// Removes the temporary files that writes killed half-way left in the run directory `dir`:
+/// only regular files named `.NAME.tmp` (and the names older versions used), only in `dir`
+/// itself. Returns how many bytes were freed.
+pub fn remove_stale_temporaries(dir: &Path) -> anyhow::Result<u64> {
+    const LEGACY: [&str; 4] = [
+        "checkpoint.safetensors.tmp",
+        "config.tmp",
+        "summary.tmp",
+        "episodes.tmp",
+    ];
+    let mut freed = 0;
+    let entries = std::fs::read_dir(dir)
+        .map_err(|e| anyhow::anyhow!("cannot read run directory {}: {e}", dir.display()))?;
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let ours = (name.starts_with('.') && name.ends_with(".tmp") && name.len() > 5)
+            || LEGACY.contains(&name.as_str());
+        let Ok(meta) = entry.metadata() else { continue };
+        if ours && meta.is_file() {
+            std::fs::remove_file(entry.path())
+                .map_err(|e| anyhow::anyhow!("cannot remove {}: {e}", entry.path().display()))?;
+            freed += meta.len();
+        }
+    }
+    Ok(freed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stale_temporaries_are_removed_and_nothing_else() {
+        let dir = std::env::temp_dir().join(format!("pcmarl-files-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join(".sub.tmp")).unwrap();
+        for name in [
+            ".checkpoint.safetensors.tmp",
+            "checkpoint.safetensors.tmp",
+            "keep.tmp",
+            "episodes.csv",
+            ".tmp",
+        ] {
+            std::fs::write(dir.join(name), b"12345").unwrap();
+        }
+        assert_eq!(remove_stale_temporaries(&dir).unwrap(), 10);
+        let mut left: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(left, [".sub.tmp", ".tmp", "episodes.csv", "keep.tmp"]);
+        write_atomic(&dir.join("a.txt"), b"hello").unwrap();
+        assert_eq!(std::fs::read(dir.join("a.txt")).unwrap(), b"hello");
+        assert!(!temporary(&dir.join("a.txt")).exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

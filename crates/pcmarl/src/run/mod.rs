@@ -1,0 +1,430 @@
+//! A training run on disk. A run directory holds the resolved `config.toml`, the per-episode
+//! `episodes.csv`, `checkpoint.safetensors` and, once finished, `summary.json`.
+//!
+//! What is guaranteed:
+//! - **One writer.** A process that trains a run holds its lock ([`lock`]); a second writer is
+//!   refused at once, naming the holder.
+//! - **Nothing half-written is taken for whole.** Files are replaced atomically; a checkpoint
+//!   carries a digest of its tensors and metadata that every load verifies; temporaries left by
+//!   a killed write are removed when the run is next opened.
+//! - **Exact resume.** A run killed at any moment and resumed ends with the same CSV and
+//!   checkpoint, byte for byte, as an uninterrupted one.
+//! - **Signals.** SIGINT or SIGTERM finish the current episode, write a checkpoint and end with
+//!   [`Outcome::Interrupted`] (the program then exits with 128 + the signal number); a second
+//!   signal exits at once.
+
+pub mod csv_log;
+pub mod files;
+pub mod lock;
+pub mod summary;
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::bail;
+use learners::{Settings, Trainer};
+
+use crate::checkpoint::{self, EnvState, Meta};
+use crate::config::TrainConfig;
+use crate::signals;
+use crate::tracked_env::TrackedEnv;
+pub use summary::{Summary, Timing};
+
+/// Name of the resolved config file in a run directory.
+pub const CONFIG_FILE: &str = "config.toml";
+/// Name of the per-episode log.
+pub const EPISODES_FILE: &str = "episodes.csv";
+/// Name of the end-of-run summary.
+pub const SUMMARY_FILE: &str = "summary.json";
+
+/// How a call that trains a run ended.
+#[derive(Clone, Debug)]
+pub enum Outcome {
+    /// Trained to the last episode now.
+    Finished(Summary),
+    /// Nothing was left to train; the summary is the run's (rewritten from `episodes.csv` when
+    /// it was missing).
+    AlreadyFinished(Summary),
+    /// Stopped by a signal after a checkpoint at `episodes` episodes.
+    Interrupted {
+        /// The signal number (SIGINT 2, SIGTERM 15).
+        signal: i32,
+        /// Episodes in the checkpoint.
+        episodes: usize,
+    },
+}
+
+impl Outcome {
+    /// The summary, unless interrupted.
+    pub fn summary(&self) -> Option<&Summary> {
+        match self {
+            Outcome::Finished(s) | Outcome::AlreadyFinished(s) => Some(s),
+            Outcome::Interrupted { .. } => None,
+        }
+    }
+}
+
+/// Starts a new run in `dir` (created if needed; refused if it already holds a run). The
+/// config is validated and the environment and learner are built before anything is written;
+/// a start that fails leaves no run directory behind.
+pub fn start(config: &TrainConfig, dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
+    let (_, settings) = config.validate()?;
+    let created = !dir.exists();
+    std::fs::create_dir_all(dir)
+        .map_err(|e| anyhow::anyhow!("cannot create run directory {}: {e}", dir.display()))?;
+    let lock = lock::RunLock::acquire(dir)?;
+    let prepared = (|| {
+        files::remove_stale_temporaries(dir)?;
+        if dir.join(EPISODES_FILE).exists() || dir.join(checkpoint::FILE).exists() {
+            bail!(
+                "{} already holds a run; continue it with `pcmarl train --resume {}` or choose another --out",
+                dir.display(),
+                dir.display()
+            );
+        }
+        let prepared = Prepared::new(config, &settings, None)?;
+        files::write_atomic(&dir.join(CONFIG_FILE), config.to_toml().as_bytes())?;
+        Ok(prepared)
+    })();
+    let prepared = match prepared {
+        Ok(p) => p,
+        Err(e) => {
+            let _ = std::fs::remove_file(lock.path());
+            drop(lock);
+            if created {
+                let _ = std::fs::remove_dir(dir);
+            }
+            return Err(e);
+        }
+    };
+    execute(config, dir, prepared, show_progress)
+}
+
+/// Continues the run in `dir` from its last checkpoint (or from the start if it has logged
+/// nothing yet). A finished run is left as it is.
+pub fn resume(dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
+    let config_path = dir.join(CONFIG_FILE);
+    if !config_path.is_file() {
+        bail!(
+            "{} is not a run directory (it has no {CONFIG_FILE}); start a run with `pcmarl train --out {}`",
+            dir.display(),
+            dir.display()
+        );
+    }
+    let _lock = lock::RunLock::acquire(dir)?;
+    files::remove_stale_temporaries(dir)?;
+    let config = TrainConfig::load(&config_path)?;
+    let (_, settings) = config
+        .validate()
+        .map_err(|e| anyhow::anyhow!("in {}: {e}", config_path.display()))?;
+    let ckpt_path = dir.join(checkpoint::FILE);
+    let ckpt = if ckpt_path.exists() {
+        let c = checkpoint::load(&ckpt_path)?;
+        if c.meta.config != config {
+            bail!(
+                "checkpoint {} was written with a different config than {}: {}",
+                ckpt_path.display(),
+                config_path.display(),
+                c.meta.config.differences(&config).join("; ")
+            );
+        }
+        Some(c)
+    } else {
+        let rows = csv_log::complete_rows(&dir.join(EPISODES_FILE))?.unwrap_or(0);
+        if rows > 0 {
+            bail!(
+                "{} has {rows} logged episodes but no {}: it cannot be resumed exactly. Delete the directory to train it again from the start",
+                dir.display(),
+                checkpoint::FILE
+            );
+        }
+        None
+    };
+    let done = ckpt.as_ref().map_or(0, |c| c.meta.episodes_done);
+    if done >= config.episodes {
+        return finished_already(&config, dir, ckpt.as_ref());
+    }
+    let prepared = Prepared::new(&config, &settings, ckpt)?;
+    execute(&config, dir, prepared, show_progress)
+}
+
+/// The outcome for a run whose checkpoint holds every episode: its summary, rewritten from
+/// `episodes.csv` when a kill came between the last checkpoint and the summary.
+fn finished_already(
+    config: &TrainConfig,
+    dir: &Path,
+    ckpt: Option<&checkpoint::Checkpoint>,
+) -> anyhow::Result<Outcome> {
+    let path = dir.join(SUMMARY_FILE);
+    if path.exists() {
+        return Ok(Outcome::AlreadyFinished(summary::read(&path)?));
+    }
+    let meta = &ckpt.expect("a finished run has a checkpoint").meta;
+    let means = summary::final_means(&dir.join(EPISODES_FILE), &meta.agents, &meta.adversary)?;
+    let s = make_summary(
+        config,
+        &means,
+        meta.global_step,
+        meta.critic_updates.first().copied().unwrap_or(0),
+        Timing::default(),
+        0,
+    );
+    files::write_atomic(&path, serde_json::to_string_pretty(&s)?.as_bytes())?;
+    Ok(Outcome::AlreadyFinished(s))
+}
+
+/// The environment and learner of a run, built (and restored) before anything is written.
+struct Prepared {
+    trainer: Trainer<TrackedEnv>,
+    names: Vec<String>,
+    adversary: Vec<bool>,
+    obs_dims: Vec<usize>,
+    action_dims: Vec<usize>,
+    done: usize,
+}
+
+impl Prepared {
+    fn new(
+        config: &TrainConfig,
+        settings: &Settings,
+        ckpt: Option<checkpoint::Checkpoint>,
+    ) -> anyhow::Result<Prepared> {
+        let mut env = mpe::Env::new(config.env_config()?)?;
+        let names = env.agents().to_vec();
+        let adversary: Vec<bool> = (0..env.num_agents()).map(|i| env.is_adversary(i)).collect();
+        let obs_dims = env.obs_dims().to_vec();
+        let action_dims: Vec<usize> = (0..env.num_agents()).map(|i| env.action_dim(i)).collect();
+        let done = ckpt.as_ref().map_or(0, |c| c.meta.episodes_done);
+        if let Some(c) = &ckpt {
+            if c.meta.obs_dims != obs_dims
+                || c.meta.action_dims != action_dims
+                || c.meta.agents != names
+            {
+                bail!(
+                    "checkpoint does not fit: it has agents {:?} with observation sizes {:?} and action sizes {:?}; this environment has {:?}, {:?}, {:?}",
+                    c.meta.agents, c.meta.obs_dims, c.meta.action_dims, names, obs_dims, action_dims
+                );
+            }
+            c.meta.env.restore(&mut env)?;
+        }
+        let env_seed = ckpt.is_none().then_some(config.seed);
+        let mut trainer = Trainer::new(TrackedEnv::new(env), settings, env_seed)?;
+        if let Some(c) = &ckpt {
+            c.restore_learner(trainer.learner_mut())?;
+            c.restore_replay(trainer.replay_mut())?;
+            trainer.set_progress(c.meta.global_step, c.meta.episodes_done);
+        }
+        Ok(Prepared {
+            trainer,
+            names,
+            adversary,
+            obs_dims,
+            action_dims,
+            done,
+        })
+    }
+
+    fn meta(&self, config: &TrainConfig, episodes_done: usize) -> Meta {
+        let state = self.trainer.learner().state();
+        let a = self.trainer.replay().arrays();
+        Meta {
+            format: checkpoint::FORMAT.into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            config: config.clone(),
+            agents: self.names.clone(),
+            adversary: self.adversary.clone(),
+            obs_dims: self.obs_dims.clone(),
+            action_dims: self.action_dims.clone(),
+            episodes_done,
+            global_step: self.trainer.global_step(),
+            learner_rng: state.rng,
+            critic_updates: state.critic_updates,
+            adam_steps: state.adam_steps,
+            env: EnvState::of(&self.trainer.env().env),
+            replay_len: a.len,
+            replay_pos: a.pos,
+            replay_capacity: self.trainer.replay().capacity(),
+        }
+    }
+
+    /// Writes a checkpoint after checking that every parameter is finite.
+    fn checkpoint(
+        &self,
+        config: &TrainConfig,
+        dir: &Path,
+        episodes_done: usize,
+    ) -> anyhow::Result<()> {
+        let learner = self.trainer.learner();
+        let mut finite = true;
+        learner.visit_tensors(|_, t| finite &= t.iter().all(|x| x.is_finite()));
+        if !finite {
+            bail!(
+                "training diverged before episode {episodes_done}: a network parameter is not finite; the last good checkpoint in {} is kept",
+                dir.display()
+            );
+        }
+        checkpoint::save(
+            dir,
+            &self.meta(config, episodes_done),
+            learner,
+            self.trainer.replay(),
+        )?;
+        Ok(())
+    }
+}
+
+fn make_summary(
+    config: &TrainConfig,
+    means: &summary::FinalMeans,
+    env_steps: u64,
+    update_rounds: u64,
+    timing: Timing,
+    ran: usize,
+) -> Summary {
+    Summary {
+        scenario: config.scenario.to_string(),
+        flavour: config.flavour.to_string(),
+        label: config.resolved_label(),
+        episodes: means.episodes,
+        env_steps,
+        update_rounds,
+        episodes_per_sec: ran as f64 / timing.wall_s.max(1e-9),
+        timing,
+        final_window: means.window,
+        final_return_all: means.all,
+        final_return_per_agent: means.per_agent.clone(),
+        final_return_per_team: means.per_team.clone(),
+    }
+}
+
+fn execute(
+    config: &TrainConfig,
+    dir: &Path,
+    mut run: Prepared,
+    show_progress: bool,
+) -> anyhow::Result<Outcome> {
+    let wall = Instant::now();
+    let header = csv_log::header(&run.names, &run.adversary);
+    let csv_path = dir.join(EPISODES_FILE);
+    let mut csv = csv_log::CsvLog::open(&csv_path, &header, run.done)?;
+
+    let bar = progress_bar(config.episodes as u64, run.done as u64, show_progress);
+    let mut recent: std::collections::VecDeque<f64> = Default::default();
+    let mut learner_time = Duration::ZERO;
+    let mut logging = Duration::ZERO;
+    let started_env_time = run.trainer.env().time;
+    for ep in run.done..config.episodes {
+        let t = Instant::now();
+        let report = run.trainer.run_episode()?;
+        learner_time += t.elapsed();
+        let losses = run.trainer.learner().last_losses();
+        if let Some((i, l)) = losses
+            .iter()
+            .enumerate()
+            .find(|(_, l)| !l.critic.is_finite() || l.actor.is_some_and(|a| !a.is_finite()))
+        {
+            bail!(
+                "training diverged at episode {}: {} (agent {i}) has a non-finite loss (critic {}, actor {}); the last good checkpoint in {} is kept. Try a smaller `lr` or `batch`, or check the scenario arguments",
+                ep + 1,
+                run.names[i],
+                l.critic,
+                l.actor.map_or("not updated".to_string(), |a| a.to_string()),
+                dir.display()
+            );
+        }
+        let t = Instant::now();
+        let ind = run.trainer.env().episode;
+        csv.append(&csv_log::row(
+            ep,
+            report.total_return,
+            &report.agent_returns,
+            &run.adversary,
+            &ind,
+        ))?;
+        recent.push_back(report.total_return);
+        if recent.len() > summary::FINAL_WINDOW {
+            recent.pop_front();
+        }
+        let finished = ep + 1;
+        let stop = signals::requested();
+        if finished % config.checkpoint_every == 0 || finished == config.episodes || stop.is_some()
+        {
+            csv.sync()?;
+            run.checkpoint(config, dir, finished)?;
+        }
+        if let Some(signal) = stop {
+            bar.abandon();
+            return Ok(Outcome::Interrupted {
+                signal,
+                episodes: finished,
+            });
+        }
+        let mean = recent.iter().sum::<f64>() / recent.len() as f64;
+        bar.set_message(format!("mean return (last {}): {mean:.1}", recent.len()));
+        bar.inc(1);
+        logging += t.elapsed();
+    }
+    bar.finish_and_clear();
+    drop(csv);
+
+    let env_s = (run.trainer.env().time - started_env_time).as_secs_f64();
+    let timing = Timing {
+        wall_s: wall.elapsed().as_secs_f64(),
+        env_s,
+        learner_s: learner_time.as_secs_f64() - env_s,
+        logging_s: logging.as_secs_f64(),
+    };
+    let means = summary::final_means(&csv_path, &run.names, &run.adversary)?;
+    let update_rounds = run
+        .trainer
+        .learner()
+        .state()
+        .critic_updates
+        .first()
+        .copied()
+        .unwrap_or(0);
+    let s = make_summary(
+        config,
+        &means,
+        run.trainer.global_step(),
+        update_rounds,
+        timing,
+        config.episodes - run.done,
+    );
+    files::write_atomic(
+        &dir.join(SUMMARY_FILE),
+        serde_json::to_string_pretty(&s)?.as_bytes(),
+    )?;
+    Ok(Outcome::Finished(s))
+}
+
+fn progress_bar(total: u64, done: u64, show: bool) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} episodes  {per_sec}  ETA {eta}  {msg}",
+        )
+        .expect("valid template"),
+    );
+    bar.set_position(done);
+    bar
+}
+
+/// The default output directory of a run.
+pub fn default_dir(config: &TrainConfig) -> PathBuf {
+    let label: String = config
+        .resolved_label()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    PathBuf::from("runs").join(format!("{}-{}-seed{}", config.scenario, label, config.seed))
+}
