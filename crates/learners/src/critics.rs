@@ -104,7 +104,7 @@ impl<T: Real> CriticSet<T> {
         self.online.is_empty()
     }
 
-    /// Shared target `y` and private targets `y_j` of the last [`CriticSet::compute_targets`].
+    /// Shared target `y` and private targets `y_j` of the last `compute_targets`.
     pub fn targets(&self, rows: usize) -> (&[T], Vec<&[T]>) {
         (
             &self.y[..rows],

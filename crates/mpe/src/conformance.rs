@@ -3,7 +3,7 @@
 //!
 //! The contract: reset states (mpe2: drawn from the seed; openai: injected), every state after
 //! every step and every observation bit for bit; rewards within `1e-12·max(1, |r|)` (numpy's
-//! vectorised `exp` differs from libm by an ulp now and then, SPEC §10).
+//! vectorised `exp` differs from libm by an ulp now and then; docs/environment.md, section 9).
 
 use std::path::{Path, PathBuf};
 

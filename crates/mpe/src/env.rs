@@ -553,7 +553,8 @@ impl Env {
         Ok(())
     }
 
-    /// Decodes a checked action vector (SPEC §3.1; openai: §9 item 2, no clipping).
+    /// Decodes a checked action vector (docs/environment.md, section 2.1; the openai flavour does
+    /// not clip).
     #[inline]
     fn decode_vector(&mut self, i: usize, a: &[f32]) {
         let e = &self.world.entities[i];
@@ -585,7 +586,7 @@ impl Env {
         }
     }
 
-    /// Decodes a checked discrete index (SPEC §3.2).
+    /// Decodes a checked discrete index (docs/environment.md, section 2.2).
     #[inline]
     fn decode_index(&mut self, i: usize, index: usize) {
         let e = &self.world.entities[i];

@@ -1,7 +1,7 @@
 //! numpy-compatible random numbers: `SeedSequence` + `PCG64` + the two `Generator` methods MPE uses.
 //!
 //! `Rng::from_seed(s)` reproduces `numpy.random.Generator(PCG64(SeedSequence(s)))` bit for bit, so an
-//! environment reset with seed `s` draws exactly what mpe2's `reset(seed=s)` draws (SPEC §6).
+//! environment reset with seed `s` draws exactly what mpe2's `reset(seed=s)` draws (docs/environment.md, section 5).
 
 const INIT_A: u32 = 0x43b0_d7e5;
 const MULT_A: u32 = 0x931e_8875;

@@ -1,4 +1,5 @@
-//! Entities, world state and one physics step (SPEC §2 and §4), for both flavours.
+//! Entities, world state and one physics step (docs/environment.md, sections 1 and 3), for both
+//! flavours.
 
 use crate::Flavour;
 

@@ -3,7 +3,7 @@
 //! A run directory holds `config.toml` (keys `experiment`, `label`, `scenario`, `agents`,
 //! `seed`, `episodes`) and `episodes.csv` (`episode`, `return_all`, per-agent and team returns,
 //! task indicators). [`build`] finds every run under a directory, computes per-run metrics over
-//! 100-episode windows of the all-agent summed return (ALGORITHMS.md §5), aggregates them per
+//! 100-episode windows of the all-agent summed return (docs/metrics.md), aggregates them per
 //! configuration across seeds with percentile-bootstrap 95% intervals, and writes CSV, JSON,
 //! Markdown tables and PNG/SVG figures.
 //!

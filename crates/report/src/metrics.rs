@@ -1,4 +1,4 @@
-//! Per-run metrics of the paper (ALGORITHMS.md §5) over 100-episode windows of the all-agent
+//! Per-run metrics of the paper (docs/metrics.md) over 100-episode windows of the all-agent
 //! summed return.
 //!
 //! All standard deviations are population STDs (divide by the number of windows).

@@ -1,5 +1,30 @@
 //! `simple_adversary`: physical deception. Good agents cover the goal landmark while hiding which
 //! one it is from an adversary that does not know it.
+//!
+//! Agents, in order: `adversary_0`, then `agent_0 … agent_{N−1}` (openai: `agent 0` is the
+//! adversary, `agent 1 … agent N` the good agents); size 0.15, no collisions, silent. Landmarks
+//! `landmark 0 … landmark N−1`: size 0.08, no collisions. One landmark, drawn at reset, is the
+//! goal of every good agent. No entity collides, so there are no contact forces. Communication
+//! size 2.
+//!
+//! Actions: `Box(0, 1, (5,))` or `Discrete(5)` for every agent.
+//!
+//! Reward:
+//! - adversary: mpe2 `−‖p_adv − p_goal‖`; openai `−‖p_adv − p_goal‖²`.
+//! - every good agent, the same value in both flavours:
+//!   `−min_g ‖p_g − p_goal‖ + ‖p_adv − p_goal‖` (nearest good agent to the goal).
+//!
+//! Observation (relative positions `p_other − p_self`, other agents in world order; neither role
+//! sees its own position or velocity):
+//! - adversary (4N; 8 by default): `[landmark_rel_positions (2N), other_agent_rel_positions (2N)]`.
+//! - good agent (2 + 4N; 10 by default): `[goal_rel_position (2), landmark_rel_positions (2N),
+//!   other_agent_rel_positions (2N)]`.
+//!
+//! Constructor arguments:
+//! - `N=2`: good agents and landmarks (there is always exactly one adversary).
+//! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
+//! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
+//!   the openai flavour always takes action vectors.
 
 use super::{landmarks, scatter, set_color, Goals, Indicators, ObsWriter, Scenario};
 use crate::rng::Rng;

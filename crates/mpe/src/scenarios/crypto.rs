@@ -1,5 +1,29 @@
 //! `simple_crypto`: covert communication. Alice tells Bob the goal colour using a shared key;
 //! Eve listens without the key.
+//!
+//! Agents, in order: `eve_0` (adversary), `bob_0`, `alice_0` (openai: `agent 0`, `agent 1`,
+//! `agent 2`); immovable, no collisions, all speak. Landmarks `landmark 0`, `landmark 1`,
+//! coloured with the one-hot vectors `[1, 0, 0, 0]` and `[0, 1, 0, 0]`; at reset a goal landmark
+//! and a key landmark are drawn (positions are drawn too, but nothing moves and no reward uses
+//! them). Communication size 4.
+//!
+//! Actions: communication only, `Box(0, 1, (4,))` (the four raw values) or `Discrete(4)` (a
+//! one-hot word), for every agent.
+//!
+//! Reward (both flavours), with `sq(c) = Σ_k (c_k − goal_colour_k)²`, counted only when `c` is
+//! not all zeros (the agent spoke):
+//! - eve: `−sq(c_eve)` if Eve spoke, else 0.
+//! - alice and bob, the same value: `sq(c_eve)` (if Eve spoke) `− sq(c_bob)` (if Bob spoke).
+//!
+//! Observation (communication states after the step; `key` is the key landmark's colour):
+//! - eve (4): `[alice_comm (4)]`.
+//! - bob (8): `[key (4), alice_comm (4)]`.
+//! - alice (8): `[goal_colour (4), key (4)]`.
+//!
+//! Constructor arguments:
+//! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
+//! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
+//!   the openai flavour always takes action vectors.
 
 use super::{landmarks, scatter, set_color, Goals, Indicators, ObsWriter, Scenario};
 use crate::rng::Rng;

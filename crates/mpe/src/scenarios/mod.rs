@@ -1,4 +1,5 @@
-//! The nine scenarios: entities, reset draws, observations, rewards and task indicators (SPEC §7).
+//! The nine scenarios: entities, reset draws, observations, rewards and task indicators
+//! (docs/environment.md; each scenario module documents its own).
 
 mod adversary;
 mod crypto;
@@ -192,7 +193,9 @@ pub(crate) fn chase_indicators(world: &World, num_adv: usize, n: usize) -> Indic
 pub struct Indicators {
     /// Overlapping agent–agent pairs among agents that collide (spread, tag, push, world_comm).
     pub collisions: u32,
-    /// Landmarks with an agent centre within 0.1 (spread); goal reached by a good agent (adversary, push, simple, speaker_listener: 0 or 1).
+    /// Landmarks with an agent centre within 0.1 (spread); goal reached by a good agent
+    /// (adversary, push, simple, speaker_listener: 0 or 1); agents whose partner is within 0.1 of
+    /// their goal (reference: 0 to 2).
     pub occupied_landmarks: u32,
     /// Overlapping (good agent, adversary) pairs: captures of the prey (tag, world_comm).
     pub captures: u32,
@@ -207,7 +210,7 @@ pub struct Indicators {
 pub(crate) trait Scenario: CloneScenario + Send + Sync + std::fmt::Debug {
     /// The entities (agents first), communication dimension, and agents' names.
     fn make_world(&self) -> World;
-    /// Draws a new episode's state (SPEC §6.2) and sets colours and goals.
+    /// Draws a new episode's state (docs/environment.md, section 5) and sets colours and goals.
     fn reset(&mut self, world: &mut World, rng: &mut Rng);
     /// Observation length of agent `i`.
     fn obs_dim(&self, world: &World, i: usize) -> usize;

@@ -1,4 +1,27 @@
 //! `simple_push`: keep-away. A good agent heads for the goal; an adversary pushes it away.
+//!
+//! Agents, in order: `adversary_0`, `agent_0` (openai: `agent 0`, `agent 1`); size 0.05,
+//! colliding with each other, silent. Landmarks `landmark 0`, `landmark 1`: size 0.05, no
+//! collisions, colours (0.1, 0.9, 0.1) and (0.1, 0.1, 0.9). One landmark, drawn at reset, is the
+//! goal; the good agent's colour, (0.25, 0.25, 0.25) with 0.5 added to channel `goal + 1`, tells
+//! it which. Communication size 2.
+//!
+//! Actions: `Box(0, 1, (5,))` or `Discrete(5)` for both agents.
+//!
+//! Reward (both flavours):
+//! - good agent: `−‖p_good − p_goal‖`.
+//! - adversary: `‖p_good − p_goal‖ − ‖p_adv − p_goal‖`.
+//!
+//! Observation (relative positions `p_other − p_self`):
+//! - adversary (8): `[self_vel (2), landmark_rel_positions (4), good_agent_rel_position (2)]`; it
+//!   is not told the goal.
+//! - good agent (19): `[self_vel (2), goal_rel_position (2), self_colour (3),
+//!   landmark_rel_positions (4), landmark_colours (6), adversary_rel_position (2)]`.
+//!
+//! Constructor arguments:
+//! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
+//! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
+//!   the openai flavour always takes action vectors.
 
 use super::{
     agent_collisions, landmarks, scatter, set_color, Goals, Indicators, ObsWriter, Scenario,

@@ -1,4 +1,27 @@
 //! `simple_reference`: two agents, each knowing the other's target landmark, must tell each other.
+//!
+//! Agents: `agent_0`, `agent_1` (openai: `agent 0`, `agent 1`); size 0.05, no collisions,
+//! movable, both speak. Landmarks `landmark 0 … landmark 2`: no collisions, colours
+//! (0.75, 0.25, 0.25), (0.25, 0.75, 0.25), (0.25, 0.25, 0.75). At reset each agent k draws a goal
+//! landmark `goal(k)` that its *partner* must reach. Communication size 10.
+//!
+//! Actions: `Box(0, 1, (15,))` = 5 movement + 10 communication entries, or `Discrete(50)` with
+//! index = move + 5·word, for both agents.
+//!
+//! Reward, with `d_k = ‖p_partner(k) − p_goal(k)‖`:
+//! - mpe2: `local_k = −d_k`, `g = (local_0 + local_1) / 2`; agent k gets
+//!   `g·(1 − local_ratio) + local_k·local_ratio`.
+//! - openai: both agents get `−d_0² − d_1²` (squared distances, summed over the two agents).
+//!
+//! Observation (21, both agents): `[self_vel (2), landmark_rel_positions (6), goal_colour (3),
+//! partner_comm (10)]`, with `goal_colour` the colour of `goal(k)` (the partner's target) and
+//! relative positions `p_landmark − p_self`.
+//!
+//! Constructor arguments:
+//! - `local_ratio=0.5` (mpe2 only): weight of the local reward, in [0, 1].
+//! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
+//! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
+//!   the openai flavour always takes action vectors.
 
 use super::{landmarks, scatter, set_color, Goals, Indicators, ObsWriter, Scenario};
 use crate::rng::Rng;

@@ -1,4 +1,20 @@
 //! `simple`: one agent that should reach one landmark.
+//!
+//! Agents: `agent_0` (openai: `agent 0`), size 0.05, no collisions, silent. One landmark
+//! `landmark 0`, no collisions. Communication size 0.
+//!
+//! Actions: `Box(0, 1, (5,))` movement vector, or `Discrete(5)`.
+//!
+//! Reward (both flavours): minus the squared distance to the landmark,
+//! `−‖p_agent − p_landmark‖²`.
+//!
+//! Observation (4): `[self_vel (2), landmark_rel_position (2)]`, with the relative position
+//! `p_landmark − p_agent`.
+//!
+//! Constructor arguments:
+//! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
+//! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
+//!   the openai flavour always takes action vectors.
 
 use super::{landmarks, scatter, set_color, Indicators, ObsWriter, Scenario};
 use crate::rng::Rng;

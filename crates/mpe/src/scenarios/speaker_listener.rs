@@ -1,4 +1,25 @@
 //! `simple_speaker_listener`: an immovable speaker tells a silent listener which landmark to reach.
+//!
+//! Agents, in order: `speaker_0` (immovable, speaks) and `listener_0` (movable, silent); openai:
+//! `agent 0`, `agent 1`. Both size 0.075, no collisions. Landmarks `landmark 0 … landmark 2`:
+//! size 0.04, no collisions, colours (0.65, 0.15, 0.15), (0.15, 0.65, 0.15), (0.15, 0.15, 0.65);
+//! the goal landmark is drawn at reset. Communication size 3.
+//!
+//! Actions: speaker `Box(0, 1, (3,))` (raw communication) or `Discrete(3)` (a one-hot word);
+//! listener `Box(0, 1, (5,))` or `Discrete(5)`.
+//!
+//! Reward, the same value for both agents: mpe2 `−‖p_listener − p_goal‖²`; openai
+//! `2·(−‖p_listener − p_goal‖²)` (the sum over the two agents).
+//!
+//! Observation:
+//! - speaker (3): `[goal_colour (3)]`.
+//! - listener (11): `[self_vel (2), landmark_rel_positions (6), speaker_comm (3)]`, relative
+//!   positions `p_landmark − p_listener`.
+//!
+//! Constructor arguments:
+//! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
+//! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
+//!   the openai flavour always takes action vectors.
 
 use super::{landmarks, scatter, set_color, Goals, Indicators, ObsWriter, Scenario};
 use crate::rng::Rng;

@@ -1,4 +1,29 @@
 //! `simple_spread`: cooperative navigation. N agents should cover N landmarks without colliding.
+//!
+//! Agents: `agent_0 … agent_{N−1}` (openai: `agent i`), size 0.15, colliding with each other,
+//! silent. Landmarks `landmark 0 … landmark N−1`, size 0.05, no collisions. Communication size 2.
+//!
+//! Actions: `Box(0, 1, (5,))` or `Discrete(5)` for every agent.
+//!
+//! Reward, with `g = −Σ_l min_j ‖p_j − p_l‖` (minus each landmark's distance to its nearest
+//! agent, summed over landmarks):
+//! - mpe2: agent i gets `g·(1 − local_ratio) + local_i·local_ratio`, where `local_i` is −1 for
+//!   every *other* agent overlapping agent i (centres closer than 0.3).
+//! - openai: agent i's own reward is `g` minus 1 for every agent overlapping it, itself included
+//!   (so at most `g − 1`); every agent receives the sum of the own rewards over all agents.
+//!
+//! Observation (6N; 18 for N = 3), the same layout for every agent:
+//! `[self_vel (2), self_pos (2), landmark_rel_positions (2N), other_agent_rel_positions (2(N−1)),
+//! communication (2(N−1))]`. Relative positions are `p_other − p_self`, other agents in world
+//! order; `communication` holds the other agents' communication states, always zeros because
+//! every agent is silent.
+//!
+//! Constructor arguments:
+//! - `N=3`: number of agents and of landmarks.
+//! - `local_ratio=0.5` (mpe2 only): weight of the local reward, in [0, 1].
+//! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
+//! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
+//!   the openai flavour always takes action vectors.
 
 use super::{
     agent_collisions, landmarks, occupied, scatter, set_color, Indicators, ObsWriter, Scenario,

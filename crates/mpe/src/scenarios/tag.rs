@@ -1,4 +1,34 @@
 //! `simple_tag`: predator–prey. Slower adversaries chase faster good agents among obstacles.
+//!
+//! Agents, in order: adversaries `adversary_0 … adversary_{A−1}` (size 0.075, accel 3.0, max
+//! speed 1.0), then good agents `agent_0 … agent_{G−1}` (size 0.05, accel 4.0, max speed 1.3);
+//! openai: `agent i` for every agent. All collide, all are silent. Obstacles
+//! `landmark 0 … landmark L−1`: size 0.2, collide, immovable. Communication size 2.
+//!
+//! Actions: `Box(0, 1, (5,))` or `Discrete(5)` for every agent.
+//!
+//! Reward (both flavours):
+//! - adversary: +10 for every overlapping (good agent, adversary) pair, over all pairs: every
+//!   adversary receives the team total.
+//! - good agent: −10 for every adversary overlapping it, then minus `bound(|x|) + bound(|y|)` of
+//!   its position, where `bound(v)` is 0 below 0.9, `10·(v − 0.9)` below 1 and
+//!   `min(exp(2v − 2), 10)` from 1 on.
+//!
+//! Observation of agent i (A adversaries, G good agents, L obstacles):
+//! `[self_vel (2), self_pos (2), landmark_rel_positions (2L), other_agent_rel_positions (2(A+G−1)),
+//! other_good_agent_vels (2 per good agent other than i)]`, relative positions `p_other − p_self`,
+//! others in world order.
+//! - adversary: 4 + 2L + 2(A+G−1) + 2G values (16 by default);
+//! - good agent: 4 + 2L + 2(A+G−1) + 2(G−1) values (14 by default: a single prey sees no
+//!   velocities).
+//!
+//! Constructor arguments:
+//! - `num_good=1`: good agents G.
+//! - `num_adversaries=3`: adversaries A.
+//! - `num_obstacles=2`: obstacles L.
+//! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
+//! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
+//!   the openai flavour always takes action vectors.
 
 use super::{bound, clear_dynamics, landmarks, place, set_color, Indicators, ObsWriter, Scenario};
 use crate::rng::Rng;

@@ -1,5 +1,48 @@
 //! `simple_world_comm`: predator–prey with a speaking leader, food for the prey and forests that
 //! hide whoever is inside them.
+//!
+//! Agents, in order: the leader `leadadversary_0`, the adversaries `adversary_0 … adversary_{A−2}`,
+//! the good agents `agent_0 … agent_{G−1}` (openai: `agent i` for every agent). Leader and
+//! adversaries: size 0.075, accel 3.0, max speed 1.0; good agents: size 0.045, accel 4.0, max
+//! speed 1.3. All collide; only the leader speaks. Landmarks, in order: obstacles `landmark i`
+//! (size 0.2, collide), food `food i` (size 0.03, no collisions), forests `forest i` (size 0.3,
+//! no collisions). Communication size 4.
+//!
+//! Actions: leader `Box(0, 1, (9,))` = 5 movement + 4 communication entries, or `Discrete(20)`
+//! (move + 5·word); every other agent `Box(0, 1, (5,))` or `Discrete(5)`.
+//!
+//! Reward (`bound` as in `simple_tag`; "overlapping" means centres closer than the sum of radii):
+//! - adversary and leader: `−0.1·min_good ‖p_good − p_i‖`, plus 5 for every overlapping
+//!   (good agent, adversary) pair over all pairs (the team total).
+//! - good agent: −5 for every adversary overlapping it, then `−2·bound(|x|) − 2·bound(|y|)`, then
+//!   +2 for every food it overlaps, then mpe2 `−0.05·min_food ‖p_food − p_i‖`, openai
+//!   `+0.05·min_food ‖p_food − p_i‖` (the original's sign).
+//!
+//! Forests: agent i is inside forest f when they overlap. Another agent j is *visible* to i when
+//! some forest holds both, or neither is in any forest, or i is the leader; a hidden agent's
+//! relative position (and velocity) reads as zeros.
+//!
+//! Observation of agent i (A adversaries with the leader, G good agents, L obstacles, F food,
+//! R forests; `landmark_rel_positions` covers obstacles, food and forests in that order;
+//! relative positions `p_other − p_self`, other agents in world order; `in_forest` is +1 for each
+//! forest holding agent i, else −1):
+//! - leader and adversaries (4 + 2(L+F+R) + 2(A+G−1) + 2G + R + 4; 34 by default):
+//!   `[self_vel (2), self_pos (2), landmark_rel_positions (2(L+F+R)),
+//!   other_agent_rel_positions (2(A+G−1)), good_agent_vels (2G), in_forest (R), leader_comm (4)]`.
+//! - good agents (4 + 2(L+F+R) + 2(A+G−1) + R + 2(G−1); 28 by default):
+//!   `[self_vel (2), self_pos (2), landmark_rel_positions (2(L+F+R)),
+//!   other_agent_rel_positions (2(A+G−1)), in_forest (R), other_good_agent_vels (2(G−1))]`; no
+//!   communication, and `in_forest` comes before the velocities.
+//!
+//! Constructor arguments:
+//! - `num_good=2`: good agents G.
+//! - `num_adversaries=4`: adversaries A, the leader included.
+//! - `num_obstacles=1`: obstacles L.
+//! - `num_food=2`: food F.
+//! - `num_forests=2`: forests R (at most 64).
+//! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
+//! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
+//!   the openai flavour always takes action vectors.
 
 use super::{
     bound, clear_dynamics, landmarks, place, set_color, Indicators, ObsWriter, Params, Scenario,
