@@ -13,7 +13,7 @@ pub struct TrainArgs {
     /// Continue the run in DIR from its last checkpoint, with its recorded config.
     #[arg(long, value_name = "DIR")]
     pub resume: Option<PathBuf>,
-    /// Output directory (default: runs/<scenario>-<label>-seed<seed>).
+    /// Output directory (default: runs/SCENARIO-LABEL-seedN).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// No progress bar.
