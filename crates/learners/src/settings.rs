@@ -24,16 +24,13 @@ impl fmt::Display for TargetInit {
 }
 
 impl FromStr for TargetInit {
-    type Err = Error;
+    type Err = String;
 
-    fn from_str(s: &str) -> Result<Self, Error> {
+    fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "independent" => Ok(TargetInit::Independent),
             "copy" => Ok(TargetInit::Copy),
-            other => Err(invalid(
-                "target_init",
-                format!("{other:?} is not valid; valid: independent, copy"),
-            )),
+            other => Err(format!("{other:?} is not valid; valid: independent, copy")),
         }
     }
 }
@@ -141,38 +138,35 @@ impl AgentSettings {
 
     /// Checks every field; `field` prefixes the names in error messages.
     pub fn validate(&self, field: &str) -> Result<(), Error> {
-        if self.critics == 0 {
+        if !(1..=64).contains(&self.critics) {
             return Err(invalid(
                 &format!("{field}.critics"),
-                "number of critics U must be at least 1",
+                format!("{} is out of range; valid: 1..=64", self.critics),
             ));
         }
         if !(0.0..=1.0).contains(&self.phi) {
             return Err(invalid(
                 &format!("{field}.phi"),
-                format!("φ must be in [0, 1], got {}", self.phi),
+                format!("{} is out of range; valid: [0, 1] (φ)", self.phi),
             ));
         }
         if self.policy_delay == 0 {
             return Err(invalid(
                 &format!("{field}.policy_delay"),
-                "must be at least 1",
+                "0 is out of range; valid: 1 or more",
             ));
         }
         if let Some(s) = self.smoothing {
             if !s.sigma.is_finite() || s.sigma < 0.0 {
                 return Err(invalid(
                     &format!("{field}.smoothing.sigma"),
-                    format!(
-                        "noise standard deviation must be finite and ≥ 0, got {}",
-                        s.sigma
-                    ),
+                    format!("{} is out of range; valid: 0 or more (finite)", s.sigma),
                 ));
             }
             if s.noise_clip.is_nan() || s.noise_clip < 0.0 {
                 return Err(invalid(
                     &format!("{field}.smoothing.noise_clip"),
-                    format!("noise clip bound must be ≥ 0, got {}", s.noise_clip),
+                    format!("{} is out of range; valid: 0 or more", s.noise_clip),
                 ));
             }
         }
@@ -260,7 +254,7 @@ impl FromStr for Algorithm {
         if critics == 0 {
             return Err(invalid(
                 "algorithm",
-                "number of critics U must be at least 1",
+                "0 is out of range; valid: 1 or more (U, the number of critics)",
             ));
         }
         Ok(Algorithm::MaddpgPc { critics, smoothing })
@@ -376,21 +370,24 @@ impl Settings {
             if v > 0.0 && v.is_finite() {
                 Ok(())
             } else {
-                Err(invalid(name, format!("must be finite and > 0, got {v}")))
+                Err(invalid(
+                    name,
+                    format!("{v} is out of range; valid: a finite number > 0"),
+                ))
             }
         };
         let unit = |name: &str, v: f64| {
             if (0.0..=1.0).contains(&v) {
                 Ok(())
             } else {
-                Err(invalid(name, format!("must be in [0, 1], got {v}")))
+                Err(invalid(name, format!("{v} is out of range; valid: [0, 1]")))
             }
         };
         let open_unit = |name: &str, v: f64| {
             if (0.0..1.0).contains(&v) {
                 Ok(())
             } else {
-                Err(invalid(name, format!("must be in [0, 1), got {v}")))
+                Err(invalid(name, format!("{v} is out of range; valid: [0, 1)")))
             }
         };
         positive("lr", self.lr)?;
@@ -398,7 +395,12 @@ impl Settings {
         open_unit("adam_beta2", self.adam_beta2)?;
         positive("adam_eps", self.adam_eps)?;
         unit("gamma", self.gamma)?;
-        unit("tau", self.tau)?;
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return Err(invalid(
+                "tau",
+                format!("{} is out of range; valid: (0, 1]", self.tau),
+            ));
+        }
         positive("grad_clip", self.grad_clip)?;
         if !self.logits_reg.is_finite() || self.logits_reg < 0.0 {
             return Err(invalid(
@@ -407,7 +409,7 @@ impl Settings {
             ));
         }
         if self.batch == 0 {
-            return Err(invalid("batch", "must be at least 1"));
+            return Err(invalid("batch", "0 is out of range; valid: 1 or more"));
         }
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return Err(invalid(
@@ -416,13 +418,28 @@ impl Settings {
             ));
         }
         if self.update_every == 0 {
-            return Err(invalid("update_every", "must be at least 1"));
+            return Err(invalid(
+                "update_every",
+                "0 is out of range; valid: 1 or more",
+            ));
         }
         if self.episode_len == 0 {
-            return Err(invalid("episode_len", "must be at least 1"));
+            return Err(invalid(
+                "episode_len",
+                "0 is out of range; valid: 1 or more",
+            ));
         }
         if self.buffer == 0 {
-            return Err(invalid("buffer", "must be at least 1"));
+            return Err(invalid("buffer", "0 is out of range; valid: 1 or more"));
+        }
+        if self.batch > self.buffer {
+            return Err(invalid(
+                "batch",
+                format!(
+                    "{} is larger than `buffer` = {}: the replay buffer cannot hold a batch",
+                    self.batch, self.buffer
+                ),
+            ));
         }
         if self.batch.saturating_mul(self.episode_len) > self.buffer {
             return Err(invalid(

@@ -365,16 +365,25 @@ pub fn replay_file(path: &Path) -> CaseReport {
     }
 }
 
-/// Whether a JSON file is a case file (not an index or RNG vector file).
+/// Whether a JSON file is a case file (not the index or an RNG vector file). A `.json` file that
+/// cannot be read or parsed counts as a case, so that a broken fixture fails instead of being
+/// skipped.
 pub fn is_case_file(path: &Path) -> bool {
-    path.extension().is_some_and(|e| e == "json")
-        && std::fs::read_to_string(path)
-            .ok()
-            .and_then(|t| serde_json::from_str::<Value>(&t).ok())
-            .is_some_and(|v| {
-                v.get("format").and_then(Value::as_str) == Some("mpe-fixture/1")
-                    && v.get("episodes").is_some()
-            })
+    if path.extension().is_none_or(|e| e != "json") {
+        return false;
+    }
+    // A file that cannot be read or parsed is taken for a case, so that replaying it reports
+    // the failure instead of skipping it; only JSON of another format is not a case.
+    match std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+    {
+        None => true,
+        Some(v) => {
+            v.get("format").and_then(Value::as_str) == Some("mpe-fixture/1")
+                && v.get("cases").is_none()
+        }
+    }
 }
 
 /// Replays every case file in a directory, in name order.

@@ -214,10 +214,10 @@ pub struct EnvArgs {
     /// Scenario: simple, simple_adversary, simple_crypto, simple_push, simple_reference,
     /// simple_speaker_listener, simple_spread, simple_tag, simple_world_comm.
     #[arg(long, default_value = "simple_spread")]
-    pub scenario: ScenarioKind,
+    pub scenario: String,
     /// Implementation to reproduce: mpe2 (maintained package) or openai (the papers' original code).
     #[arg(long, default_value = "mpe2")]
-    pub flavour: Flavour,
+    pub flavour: String,
     /// A scenario constructor argument as KEY=VALUE (repeatable), e.g. --arg N=4 --arg continuous_actions=true.
     #[arg(long = "arg", value_name = "KEY=VALUE")]
     pub args: Vec<String>,
@@ -226,7 +226,9 @@ pub struct EnvArgs {
 impl EnvArgs {
     /// The validated environment config.
     pub fn config(&self) -> anyhow::Result<EnvConfig> {
-        let mut config = EnvConfig::new(self.scenario, self.flavour);
+        let scenario: ScenarioKind = self.scenario.parse()?;
+        let flavour: Flavour = self.flavour.parse()?;
+        let mut config = EnvConfig::new(scenario, flavour);
         for kv in &self.args {
             let (k, v) = kv
                 .split_once('=')
@@ -320,16 +322,16 @@ pub struct TrainArgs {
     #[arg(long, value_parser = at_least_one())]
     pub critics: Option<usize>,
     /// φ, weight of the shared critic loss, in [0, 1].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub phi: Option<f64>,
     /// Target policy smoothing on or off (true/false).
     #[arg(long, value_name = "BOOL")]
     pub smoothing: Option<bool>,
     /// ς, smoothing noise standard deviation.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub sigma: Option<f64>,
     /// λ, smoothing noise clip.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub noise_clip: Option<f64>,
     /// Clamp noisy target actions to [0, 1] (true/false).
     #[arg(long, value_name = "BOOL")]
@@ -338,13 +340,13 @@ pub struct TrainArgs {
     #[arg(long)]
     pub target_init: Option<TargetInit>,
     /// Learning rate.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub lr: Option<f64>,
     /// Discount γ, in [0, 1].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub gamma: Option<f64>,
     /// Soft update rate τ, in [0, 1].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub tau: Option<f64>,
     /// Minibatch size.
     #[arg(long, value_parser = at_least_one())]
@@ -435,19 +437,20 @@ impl TrainArgs {
         let from_file = in_file
             .iter()
             .any(|k| k == &e.key || k.starts_with(&format!("{}.", e.key)));
-        let place = if from_flags {
+        if e.key.is_empty() {
+            anyhow::anyhow!("{e}")
+        } else if from_flags {
             let key = if e.key == "scenario_args" {
                 "scenario_args.…"
             } else {
                 &e.key
             };
-            flag(key)
+            anyhow::anyhow!("{}: {e}", flag(key))
         } else if let (true, Some(p)) = (from_file, &self.config) {
-            format!("`{}` in {}", e.key, p.display())
+            anyhow::anyhow!("in config {}: {e}", p.display())
         } else {
-            format!("`{}` (default)", e.key)
-        };
-        anyhow::anyhow!("{place}: {}", e.message)
+            anyhow::anyhow!("{e} (the default)")
+        }
     }
 
     /// `--resume` takes the run's recorded config: refuse flags that would silently be ignored.
@@ -489,7 +492,10 @@ mod tests {
             "{e}"
         );
         let e = train_error(&["train", "--noise-clip", "-1"]);
-        assert!(e.starts_with("--noise-clip:"), "{e}");
+        assert!(
+            e.starts_with("--noise-clip: `noise_clip` = -1 is out of range"),
+            "{e}"
+        );
         let e = train_error(&["train", "--arg", "N=0"]);
         assert!(
             e.starts_with("--arg scenario_args.…") || e.starts_with("--arg"),
@@ -504,7 +510,13 @@ mod tests {
         let p = dir.join("c.toml");
         std::fs::write(&p, "phi = 2.0\n").unwrap();
         let e = train_error(&["train", "--config", p.to_str().unwrap()]);
-        assert!(e.starts_with(&format!("`phi` in {}", p.display())), "{e}");
+        assert!(
+            e.starts_with(&format!(
+                "in config {}: `phi` = 2 is out of range",
+                p.display()
+            )),
+            "{e}"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

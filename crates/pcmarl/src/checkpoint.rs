@@ -16,8 +16,9 @@ use crate::run::files;
 
 /// Format tag stored in every checkpoint.
 pub const FORMAT: &str = "pcmarl-checkpoint/2";
-/// Metadata key of the digest.
-const DIGEST_KEY: &str = "pcmarl.blake3";
+/// Name of the 32-byte tensor that holds the digest (a tensor, not a metadata entry: the
+/// metadata map is written in no fixed order, and a checkpoint must be the same bytes every time).
+const DIGEST_TENSOR: &str = "digest.blake3";
 /// The file name of a run's checkpoint.
 pub const FILE: &str = "checkpoint.safetensors";
 
@@ -197,16 +198,17 @@ pub fn save(
         TensorView::new(Dtype::U8, vec![rows, n], &a.dones[..rows * n])?,
     ));
     let meta_json = serde_json::to_string(meta)?;
-    let mut info = HashMap::new();
-    info.insert(
-        DIGEST_KEY.to_string(),
-        digest(
-            &meta_json,
-            views
-                .iter()
-                .map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())),
-        ),
+    let hash = digest(
+        &meta_json,
+        views
+            .iter()
+            .map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())),
     );
+    views.push((
+        DIGEST_TENSOR.to_string(),
+        TensorView::new(Dtype::U8, vec![hash.len()], &hash)?,
+    ));
+    let mut info = HashMap::new();
     info.insert("pcmarl".to_string(), meta_json);
     let path = dir.join(FILE);
     let tmp = files::temporary(&path);
@@ -224,13 +226,13 @@ pub fn save(
     Ok(path)
 }
 
-/// The digest of a checkpoint: its metadata text and every tensor (name, type, shape, bytes),
-/// in name order, as hexadecimal BLAKE3.
+/// The digest of a checkpoint: its metadata text and every other tensor (name, type, shape,
+/// bytes), in name order, as BLAKE3.
 fn digest<'a>(
     meta_json: &str,
     tensors: impl Iterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>,
-) -> String {
-    let mut tensors: Vec<_> = tensors.collect();
+) -> [u8; 32] {
+    let mut tensors: Vec<_> = tensors.filter(|t| t.0 != DIGEST_TENSOR).collect();
     tensors.sort_by(|a, b| a.0.cmp(b.0));
     let mut h = blake3::Hasher::new();
     h.update(&(meta_json.len() as u64).to_le_bytes());
@@ -245,7 +247,7 @@ fn digest<'a>(
         h.update(&(data.len() as u64).to_le_bytes());
         h.update(data);
     }
-    h.finalize().to_hex().to_string()
+    *h.finalize().as_bytes()
 }
 
 /// Reads a checkpoint file; a file that is not a pcmarl checkpoint is refused with the reason.
@@ -260,20 +262,20 @@ pub fn load(path: &Path) -> anyhow::Result<Checkpoint> {
         .as_ref()
         .and_then(|m| m.get("pcmarl"))
         .ok_or_else(|| bad("no pcmarl metadata".into()))?;
-    let stored = header
-        .metadata()
-        .as_ref()
-        .and_then(|m| m.get(DIGEST_KEY))
-        .ok_or_else(|| bad("no digest: written by an older pcmarl, or not by pcmarl".into()))?;
     let st = SafeTensors::deserialize(&bytes).map_err(|e| bad(format!("corrupt file ({e})")))?;
     let views = st.tensors();
+    let stored = views
+        .iter()
+        .find(|(n, _)| n == DIGEST_TENSOR)
+        .map(|(_, v)| v.data().to_vec())
+        .ok_or_else(|| bad("no digest: written by an older pcmarl, or not by pcmarl".into()))?;
     let computed = digest(
         json,
         views
             .iter()
             .map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())),
     );
-    if &computed != stored {
+    if computed[..] != stored[..] {
         bail!(bad(
             "its contents do not match its digest (the file is corrupt or was changed); resume from a copy, or delete the run directory to train again".into()
         ));
@@ -307,6 +309,7 @@ pub fn load(path: &Path) -> anyhow::Result<Checkpoint> {
                 }
             }
             Dtype::U8 if name == "replay.dones" => replay_dones = view.data().to_vec(),
+            Dtype::U8 if name == DIGEST_TENSOR => {}
             other => bail!(bad(format!("unexpected tensor {name} of type {other:?}"))),
         }
     }

@@ -15,16 +15,44 @@ use serde::{Deserialize, Serialize};
 use crate::memory;
 
 /// A value that the configuration refuses, with the key it belongs to.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("`{key}`: {message}")]
+#[derive(Clone, Debug, PartialEq)]
 pub struct ConfigError {
-    /// The key as a TOML file writes it (`batch`, `scenario_args.N`, …).
+    /// The key as a TOML file writes it (`batch`, `scenario_args.N`, …); empty when the
+    /// config as a whole is refused (a run that does not fit in memory).
     pub key: String,
     /// What is wrong and what is valid.
     pub message: String,
 }
 
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.key.is_empty() {
+            return f.write_str(&self.message);
+        }
+        f.write_str(&self.placed(&format!("`{}`", self.key)))
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// `place = VALUE is …` for a message that starts with the offending value (`0 is out of
+/// range; …`), `place: message` otherwise.
+fn placed(place: &str, message: &str) -> String {
+    let value = message.split(' ').next().unwrap_or_default();
+    if !value.is_empty() && message[value.len()..].starts_with(" is ") {
+        format!("{place} = {message}")
+    } else {
+        format!("{place}: {message}")
+    }
+}
+
 impl ConfigError {
+    /// The message after `place` (a key or a flag): `place = 0 is out of range; valid: …` for
+    /// a value out of its range, `place: message` otherwise.
+    pub fn placed(&self, place: &str) -> String {
+        placed(place, &self.message)
+    }
+
     fn new(key: &str, message: impl Into<String>) -> Self {
         ConfigError {
             key: key.to_string(),
@@ -252,8 +280,14 @@ impl TrainConfig {
 
     /// Parses TOML text.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
-        toml::from_str(text)
-            .map_err(|e| anyhow::anyhow!("{} ({})", e.message(), location(text, &e)))
+        toml::from_str(text).map_err(|e| {
+            let (line, key) = location(text, &e);
+            let message = match key {
+                Some(key) => placed(&format!("`{key}`"), e.message()),
+                None => e.message().to_string(),
+            };
+            anyhow::anyhow!("{line}: {message}")
+        })
     }
 
     /// The TOML text that reproduces this config.
@@ -405,7 +439,7 @@ impl TrainConfig {
         let obs_dims = env.obs_dims().to_vec();
         let action_dims: Vec<usize> = (0..env.num_agents()).map(|i| env.action_dim(i)).collect();
         memory::check(&settings, &obs_dims, &action_dims)
-            .map_err(|m| ConfigError::new(m.key, m.to_string()))?;
+            .map_err(|m| ConfigError::new("", m.to_string()))?;
         Ok((env_config, settings))
     }
 
@@ -427,8 +461,9 @@ impl TrainConfig {
         Ok(())
     }
 
-    /// The keys whose values differ between two configs, as `key: a → b` phrases.
-    pub fn differences(&self, other: &TrainConfig) -> Vec<String> {
+    /// The keys whose values differ between this config (called `this`) and `other`, as
+    /// ``"`key` is A in this, B in other"`` phrases.
+    pub fn differences(&self, other: &TrainConfig, this: &str, other_name: &str) -> Vec<String> {
         let (ta, tb) = (
             toml::Table::try_from(self).unwrap_or_default(),
             toml::Table::try_from(other).unwrap_or_default(),
@@ -441,20 +476,29 @@ impl TrainConfig {
             .map(|k| {
                 let show =
                     |t: &toml::Table| t.get(k).map_or("(unset)".to_string(), |v| v.to_string());
-                format!("`{k}` {} → {}", show(&ta), show(&tb))
+                format!(
+                    "`{k}` is {} in {this}, {} {other_name}",
+                    show(&ta),
+                    show(&tb)
+                )
             })
             .collect()
     }
 }
 
-fn location(text: &str, e: &toml::de::Error) -> String {
-    match e.span() {
-        Some(span) => {
-            let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
-            format!("line {line}")
-        }
-        None => "in the config".to_string(),
-    }
+/// The line of a parse error and, for a value that a key's type refused, that key.
+fn location(text: &str, e: &toml::de::Error) -> (String, Option<String>) {
+    let Some(span) = e.span() else {
+        return ("in the config".to_string(), None);
+    };
+    let start = span.start.min(text.len());
+    let line = text[..start].matches('\n').count() + 1;
+    let line_text = text.lines().nth(line - 1).unwrap_or_default();
+    let key = line_text
+        .split_once('=')
+        .map(|(k, _)| k.trim().to_string())
+        .filter(|k| !k.is_empty() && !k.contains(' ') && e.message().contains(" is "));
+    (format!("at line {line}"), key)
 }
 
 #[cfg(test)]
@@ -538,8 +582,14 @@ mod tests {
             assert_eq!(e.key, key, "{e}");
         }
         let e = TrainConfig::parse("lr = 0.01\nflavour = \"gym\"\n").unwrap_err();
-        assert!(e.to_string().contains("line 2"), "{e}");
+        assert!(e.to_string().starts_with("at line 2: "), "{e}");
         assert!(e.to_string().contains("mpe2, openai"), "{e}");
+        let e = TrainConfig::parse("algorithm = \"sac\"\n").unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("at line 1: `algorithm` = \"sac\" is not an algorithm"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -561,9 +611,9 @@ mod tests {
         let mut b = a.clone();
         b.seed = 2;
         b.episodes = 100;
-        let d = a.differences(&b);
+        let d = a.differences(&b, "the checkpoint", "here");
         assert_eq!(d.len(), 2, "{d:?}");
-        assert!(d[0].starts_with("`episodes` 60000 → 100"), "{d:?}");
-        assert!(a.differences(&a).is_empty());
+        assert_eq!(d[0], "`episodes` is 60000 in the checkpoint, 100 here");
+        assert!(a.differences(&a, "a", "b").is_empty());
     }
 }

@@ -176,7 +176,7 @@ pub fn state(out: &Path, run: &PlannedRun) -> anyhow::Result<RunState> {
         bail!(
             "{} was made with other settings than the experiment now asks for ({}); to keep it, restore the experiment file; to train it anew, delete that directory; or give another --out",
             dir.display(),
-            recorded.differences(&run.config).join("; ")
+            recorded.differences(&run.config, "the run directory", "in the experiment").join("; ")
         );
     }
     let rows = run::csv_log::complete_rows(&dir.join(run::EPISODES_FILE))?.unwrap_or(0);
@@ -310,7 +310,10 @@ critics = 2
         other.lr = 0.001;
         std::fs::write(dir.join(run::CONFIG_FILE), other.to_toml()).unwrap();
         let e = state(&out, &runs[0]).unwrap_err().to_string();
-        assert!(e.contains("`lr` 0.001 → 0.01"), "{e}");
+        assert!(
+            e.contains("`lr` is 0.001 in the run directory, 0.01 in the experiment"),
+            "{e}"
+        );
         std::fs::write(dir.join(run::CONFIG_FILE), runs[0].config.to_toml()).unwrap();
         assert_eq!(state(&out, &runs[0]).unwrap(), RunState::Partial(0));
         std::fs::remove_dir_all(&out).unwrap();

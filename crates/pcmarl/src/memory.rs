@@ -8,7 +8,7 @@ use learners::Settings;
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[error("the run needs about {need} of memory (replay buffer {replay}, networks {networks}) but this machine has {limit} available; lower `buffer`, `hidden`, `critics` or the number of agents")]
 pub struct TooLarge {
-    /// The key most responsible for the size.
+    /// The key most responsible for the size (`buffer` or `hidden`).
     pub key: &'static str,
     /// Estimated total.
     pub need: Bytes,

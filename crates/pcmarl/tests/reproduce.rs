@@ -75,14 +75,17 @@ fn a_tiny_table3_grid_reproduces_and_reports() {
         "{cfg}"
     );
 
-    // Finished runs are skipped; an interrupted one (no summary yet) is resumed.
-    std::fs::remove_file(runs.join("spread-MADDPG-seed1/summary.json")).unwrap();
+    // Finished runs are skipped; one killed between its last checkpoint and its summary has
+    // nothing left to train: it is counted as finished and its summary is written again.
+    let summary = runs.join("spread-MADDPG-seed1/summary.json");
+    std::fs::remove_file(&summary).unwrap();
     let (code, out, _) = pcmarl(&args);
     assert_eq!(code, 0);
     assert!(
-        out.contains("1 trained, 23 already finished, 0 failed"),
+        out.contains("0 trained, 24 already finished, 0 failed"),
         "{out}"
     );
+    assert!(summary.exists());
 
     let (code, out, err) = pcmarl(&[
         "report",

@@ -39,11 +39,11 @@ pub fn reproduce(args: &ReproduceArgs, out: &mut dyn Write) -> anyhow::Result<Ex
     let o = grid::run_grid(&runs, &args.out, args.jobs, std::io::stderr().is_terminal())?;
     say!(
         out,
-        "{} trained, {} already finished, {} busy, {} failed, in {:.1} s",
+        "{} trained, {} already finished, {} failed, {} busy, in {:.1} s",
         o.completed,
         o.skipped,
-        o.busy.len(),
         o.failed.len(),
+        o.busy.len(),
         t.elapsed().as_secs_f64()
     );
     for (name, e) in &o.failed {

@@ -125,7 +125,10 @@ pub fn resume(dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
                 "checkpoint {} was written with a different config than {}: {}",
                 ckpt_path.display(),
                 config_path.display(),
-                c.meta.config.differences(&config).join("; ")
+                c.meta
+                    .config
+                    .differences(&config, "the checkpoint", "here")
+                    .join("; ")
             );
         }
         Some(c)
