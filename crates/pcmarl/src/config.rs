@@ -523,9 +523,11 @@ mod tests {
 
     #[test]
     fn toml_round_trips_with_text_for_typed_keys() {
-        let mut c = TrainConfig::default();
-        c.good = Some("ddpg".parse().unwrap());
-        c.target_init = TargetInit::Copy;
+        let c = TrainConfig {
+            good: Some("ddpg".parse().unwrap()),
+            target_init: TargetInit::Copy,
+            ..TrainConfig::default()
+        };
         let text = c.to_toml();
         assert!(text.contains("flavour = \"openai\""), "{text}");
         assert!(text.contains("algorithm = \"maddpg-pc\""), "{text}");
@@ -594,8 +596,10 @@ mod tests {
 
     #[test]
     fn labels_follow_the_algorithm() {
-        let mut c = TrainConfig::default();
-        c.smoothing = false;
+        let mut c = TrainConfig {
+            smoothing: false,
+            ..TrainConfig::default()
+        };
         assert_eq!(c.resolved_label(), "MADDPG-3PC wo/ps");
         c.algorithm = "maddpg".parse().unwrap();
         assert_eq!(c.resolved_label(), "MADDPG");
