@@ -8,9 +8,9 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
-use crate::metrics::{self, MetricsParams, RunMetrics};
-use crate::runs::Run;
+use crate::metrics::RunMetrics;
 use crate::stats::{self, Estimate};
+use crate::windows::RunWindows;
 
 /// The label of the baseline every rate is computed against.
 pub const BASELINE: &str = "MADDPG";
@@ -132,8 +132,9 @@ pub struct RunRecord {
     pub dir: PathBuf,
 }
 
-/// Computes the per-run records, sorted by configuration, seed and directory.
-pub fn run_records(runs: &[Run], params: &MetricsParams) -> Vec<RunRecord> {
+/// Computes the per-run records from the runs' window means, sorted by configuration, seed and
+/// directory.
+pub fn run_records(runs: &[RunWindows]) -> Vec<RunRecord> {
     let mut records: Vec<RunRecord> = runs
         .iter()
         .map(|run| RunRecord {
@@ -145,19 +146,24 @@ pub fn run_records(runs: &[Run], params: &MetricsParams) -> Vec<RunRecord> {
             },
             seed: run.config.seed,
             episodes_planned: run.config.episodes,
-            episodes_done: run.log.len(),
+            episodes_done: run.episodes_done,
             finished: run.finished(),
-            metrics: metrics::run_metrics(&run.log, params),
+            metrics: run.metrics(),
             dir: run.dir.clone(),
         })
         .collect();
+    sort_records(&mut records);
+    records
+}
+
+/// Sorts records by configuration, seed and directory (the order of `metrics_runs.csv`).
+pub fn sort_records(records: &mut [RunRecord]) {
     records.sort_by(|a, b| {
         a.key
             .cmp(&b.key)
             .then(a.seed.cmp(&b.seed))
             .then_with(|| a.dir.cmp(&b.dir))
     });
-    records
 }
 
 /// A per-run metric, or a rate derived from one.

@@ -5,8 +5,12 @@ use std::path::PathBuf;
 /// Everything that can stop a report from being built.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
-    /// No directory under the runs directory holds both `config.toml` and `episodes.csv`.
-    #[error("no runs found under {dir}: no directory holds both config.toml and episodes.csv")]
+    /// No directory under the runs directory holds both `config.toml` and `episodes.csv`, and it
+    /// holds no previous report's `windows.csv` or `metrics_runs.csv` with a run.
+    #[error(
+        "no runs found under {dir}: no directory holds both config.toml and episodes.csv, and \
+         there is no windows.csv or metrics_runs.csv of a previous report"
+    )]
     NoRuns {
         /// The directory that was searched.
         dir: PathBuf,
@@ -41,6 +45,14 @@ pub enum ReportError {
     #[error("{path}: {message}")]
     Paper {
         /// The paper-results file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A previous report's data that cannot give the report asked for.
+    #[error("{path}: {message}")]
+    Input {
+        /// The data file.
         path: PathBuf,
         /// What is wrong.
         message: String,

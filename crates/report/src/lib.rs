@@ -2,10 +2,16 @@
 //!
 //! A run directory holds `config.toml` (keys `experiment`, `label`, `scenario`, `agents`,
 //! `seed`, `episodes`) and `episodes.csv` (`episode`, `return_all`, per-agent and team returns,
-//! task indicators). [`build`] finds every run under a directory, computes per-run metrics over
-//! 100-episode windows of the all-agent summed return (ALGORITHMS.md §5), aggregates them per
-//! configuration across seeds with percentile-bootstrap 95% intervals, and writes CSV, JSON,
-//! Markdown tables and PNG/SVG figures.
+//! task indicators). [`build`] finds every run under a directory, reduces each to 100-episode
+//! window means (kept in `windows.csv`), computes per-run metrics over the windows of the
+//! all-agent summed return (ALGORITHMS.md §5), aggregates them per configuration across seeds
+//! with percentile-bootstrap 95% intervals, adds the robust statistics of [`robust`] (IQM and
+//! probability of improvement), and writes CSV, JSON, Markdown tables and PNG/SVG figures.
+//!
+//! The input may also be a previous report directory: with its `windows.csv` the report is
+//! rebuilt in full (the same CSV, JSON and Markdown files, byte for byte, and the same figures);
+//! with only its `metrics_runs.csv`, everything but the window file and the curve and indicator
+//! figures.
 //!
 //! All STDs are population STDs. With the paper's numbers:
 //!
@@ -29,9 +35,11 @@ pub mod metrics;
 mod output;
 pub mod paper;
 pub mod plots;
+pub mod robust;
 pub mod runs;
 pub mod stats;
 pub mod tables;
+pub mod windows;
 
 use std::fmt;
 use std::fs;
@@ -44,6 +52,7 @@ pub use metrics::{MetricsParams, Region, RunMetrics};
 pub use paper::{load_paper_results, PaperResults};
 pub use runs::{load_runs, Run};
 pub use stats::Estimate;
+pub use windows::RunWindows;
 
 /// How a report is computed.
 #[derive(Debug, Clone, PartialEq)]
@@ -66,9 +75,32 @@ impl Default for Options {
     }
 }
 
+/// What a report was built from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Input {
+    /// Run directories (`config.toml` + `episodes.csv`).
+    RunDirs,
+    /// A previous report's `windows.csv`.
+    Windows,
+    /// A previous report's `metrics_runs.csv` (no curves, no indicator figures).
+    RunMetrics,
+}
+
+impl fmt::Display for Input {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Input::RunDirs => "run directories",
+            Input::Windows => "windows.csv",
+            Input::RunMetrics => "metrics_runs.csv (no curve or indicator figures)",
+        })
+    }
+}
+
 /// What [`build`] did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Summary {
+    /// What the report was built from.
+    pub input: Input,
     /// Runs read.
     pub runs: usize,
     /// Runs with fewer episodes than planned.
@@ -85,9 +117,10 @@ impl fmt::Display for Summary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{} runs ({} unfinished), {} configurations, {} files written",
+            "{} runs ({} unfinished) from {}, {} configurations, {} files written",
             self.runs,
             self.unfinished_runs,
+            self.input,
             self.configurations,
             self.files.len()
         )?;
@@ -106,16 +139,20 @@ pub fn build(runs_dir: &Path, out_dir: &Path) -> Result<Summary, ReportError> {
 }
 
 /// Builds the report of every run under `runs_dir` into `out_dir` (created if missing).
+///
+/// Without run directories under it, `runs_dir` may be a previous report directory: one holding
+/// `windows.csv` (written with the same window and start episode), else one holding
+/// `metrics_runs.csv`.
 pub fn build_with(
     runs_dir: &Path,
     out_dir: &Path,
     options: &Options,
 ) -> Result<Summary, ReportError> {
-    let runs = runs::load_runs(runs_dir)?;
+    let (input, windows, records) = load_input(runs_dir, &options.params)?;
     fs::create_dir_all(out_dir).map_err(|e| ReportError::io(out_dir, e))?;
-    let records = configs::run_records(&runs, &options.params);
     let configs = configs::aggregate(&records, options.resamples);
     let claims = claims::check_claims(&configs, options.resamples);
+    let robust = robust::robust_stats(&records, options.resamples);
 
     let mut files = vec![
         output::write_runs_csv(&out_dir.join("metrics_runs.csv"), &records)?,
@@ -129,8 +166,14 @@ pub fn build_with(
         )?,
         output::write_claims_csv(&out_dir.join("claims.csv"), &claims)?,
     ];
+    if let Some(windows) = &windows {
+        files.push(windows::write_windows_csv(
+            &out_dir.join(windows::WINDOWS_CSV),
+            windows,
+        )?);
+    }
 
-    let input = tables::TableInput {
+    let input_tables = tables::TableInput {
         configs: &configs,
         claims: &claims,
         paper: options.paper.as_ref(),
@@ -140,19 +183,41 @@ pub fn build_with(
     for experiment in tables::experiments(&configs) {
         let stem = tables::file_stem(&experiment);
         let md = out_dir.join(format!("{stem}.md"));
-        output::write_file(&md, tables::render_markdown(&experiment, &input).as_bytes())?;
+        output::write_file(
+            &md,
+            tables::render_markdown(&experiment, &input_tables).as_bytes(),
+        )?;
         let csv_path = out_dir.join(format!("{stem}.csv"));
-        let csv = tables::render_csv(&experiment, &input)
+        let csv = tables::render_csv(&experiment, &input_tables)
             .map_err(|e| ReportError::io(&csv_path, std::io::Error::other(e.to_string())))?;
         output::write_file(&csv_path, csv.as_bytes())?;
         files.extend([md, csv_path]);
     }
-    files.extend(plots::write_figures(&runs, options.params.window, out_dir)?);
+    let stats_md = out_dir.join("stats.md");
+    output::write_file(
+        &stats_md,
+        robust::render_markdown(&robust, options.resamples, options.params.start_episode)
+            .as_bytes(),
+    )?;
+    let stats_csv = out_dir.join("stats.csv");
+    let csv = robust::render_csv(&robust)
+        .map_err(|e| ReportError::io(&stats_csv, std::io::Error::other(e.to_string())))?;
+    output::write_file(&stats_csv, csv.as_bytes())?;
+    files.extend([stats_md, stats_csv]);
+    if let Some(windows) = &windows {
+        files.extend(plots::write_figures(
+            windows,
+            options.params.window,
+            out_dir,
+        )?);
+    }
+    files.extend(plots::write_robust_figures(&robust, out_dir)?);
 
     let count = |v: Verdict| claims.iter().filter(|c| c.verdict == v).count();
     Ok(Summary {
-        runs: runs.len(),
-        unfinished_runs: runs.iter().filter(|r| !r.finished()).count(),
+        input,
+        runs: records.len(),
+        unfinished_runs: records.iter().filter(|r| !r.finished).count(),
         configurations: configs.len(),
         files,
         verdicts: [
@@ -160,5 +225,75 @@ pub fn build_with(
             count(Verdict::NotSupported),
             count(Verdict::Inconclusive),
         ],
+    })
+}
+
+type Loaded = (Input, Option<Vec<RunWindows>>, Vec<RunRecord>);
+
+/// Reads the input of a report: the run directories under `dir`, else a previous report's
+/// `windows.csv` in `dir`, else its `metrics_runs.csv`.
+fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError> {
+    let dirs = runs::find_run_dirs(dir)?;
+    if !dirs.is_empty() {
+        // One run's full log at a time: only its windows are kept.
+        let windows: Vec<RunWindows> = dirs
+            .iter()
+            .map(|d| runs::load_run(d).map(|run| RunWindows::from_run(&run, params)))
+            .collect::<Result<_, _>>()?;
+        let records = configs::run_records(&windows);
+        return Ok((Input::RunDirs, Some(windows), records));
+    }
+    let windows_csv = dir.join(windows::WINDOWS_CSV);
+    if windows_csv.is_file() {
+        let windows = windows::read_windows_csv(&windows_csv)?;
+        if windows.is_empty() {
+            return Err(ReportError::NoRuns {
+                dir: dir.to_path_buf(),
+            });
+        }
+        if let Some(w) = windows
+            .iter()
+            .find(|w| w.window != params.window.max(1) || w.start_episode != params.start_episode)
+        {
+            return Err(ReportError::Input {
+                path: windows_csv,
+                message: format!(
+                    "run {} was cut into windows of {} episodes from episode {}; this report asks \
+                     for windows of {} from episode {}",
+                    w.dir.display(),
+                    w.window,
+                    w.start_episode,
+                    params.window,
+                    params.start_episode
+                ),
+            });
+        }
+        let records = configs::run_records(&windows);
+        return Ok((Input::Windows, Some(windows), records));
+    }
+    let runs_csv = dir.join("metrics_runs.csv");
+    if runs_csv.is_file() {
+        let records = output::read_runs_csv(&runs_csv)?;
+        if records.is_empty() {
+            return Err(ReportError::NoRuns {
+                dir: dir.to_path_buf(),
+            });
+        }
+        if let Some(r) = records.iter().find(|r| {
+            matches!(r.metrics.map(|m| m.region), Some(Region::After { start }) if start != params.start_episode)
+        }) {
+            return Err(ReportError::Input {
+                path: runs_csv,
+                message: format!(
+                    "run {} has metrics from another start episode than {}",
+                    r.dir.display(),
+                    params.start_episode
+                ),
+            });
+        }
+        return Ok((Input::RunMetrics, None, records));
+    }
+    Err(ReportError::NoRuns {
+        dir: dir.to_path_buf(),
     })
 }

@@ -151,6 +151,7 @@ mod tests {
         EpisodeLog {
             episode: (0..returns.len() as u64).collect(),
             return_all: returns,
+            teams: Vec::new(),
             indicators: Vec::new(),
         }
     }

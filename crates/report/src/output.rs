@@ -1,5 +1,5 @@
-//! The machine-readable outputs: `metrics_runs.csv`, `metrics_configs.csv`,
-//! `metrics_configs.json` and `claims.csv`.
+//! The machine-readable outputs: `metrics_runs.csv` (which a report can also be rebuilt from),
+//! `metrics_configs.csv`, `metrics_configs.json` and `claims.csv`.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -73,6 +73,126 @@ pub fn write_runs_csv(path: &Path, records: &[RunRecord]) -> Result<PathBuf, Rep
     }
     write_file(path, &csv_bytes(path, rows)?)?;
     Ok(path.to_path_buf())
+}
+
+/// Parses a region as [`crate::metrics::Region`]'s `Display` writes it.
+pub fn parse_region(text: &str) -> Option<crate::metrics::Region> {
+    use crate::metrics::Region;
+    if let Some(rest) = text.strip_prefix("episodes >= ") {
+        return Some(Region::After {
+            start: rest.parse().ok()?,
+        });
+    }
+    let rest = text
+        .strip_prefix("last third (episodes >= ")?
+        .strip_suffix(')')?;
+    let (start, of) = rest.split_once(" of ")?;
+    Some(Region::LastThird {
+        start: start.parse().ok()?,
+        of: of.parse().ok()?,
+    })
+}
+
+/// Reads a `metrics_runs.csv` written by [`write_runs_csv`] back into run records.
+pub fn read_runs_csv(path: &Path) -> Result<Vec<RunRecord>, ReportError> {
+    let text = fs::read_to_string(path).map_err(|e| ReportError::io(path, e))?;
+    parse_runs_csv(&text).map_err(|(line, message)| ReportError::Csv {
+        path: path.to_path_buf(),
+        line,
+        message,
+    })
+}
+
+fn parse_runs_csv(text: &str) -> Result<Vec<RunRecord>, (u64, String)> {
+    use crate::configs::ConfigKey;
+    use crate::metrics::RunMetrics;
+    let mut reader = csv::Reader::from_reader(text.as_bytes());
+    let headers = reader.headers().map_err(|e| (1, e.to_string()))?.clone();
+    let names = [
+        "experiment",
+        "scenario",
+        "agents",
+        "label",
+        "seed",
+        "episodes_planned",
+        "episodes_done",
+        "finished",
+        "region",
+        "windows",
+        "max",
+        "mean",
+        "std",
+        "std_all",
+        "dir",
+    ];
+    let cols: Vec<usize> = names
+        .iter()
+        .map(|n| {
+            headers
+                .iter()
+                .position(|h| h == *n)
+                .ok_or((1, format!("no `{n}` column")))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut records = Vec::new();
+    for record in reader.records() {
+        let record = record.map_err(|e| (e.position().map_or(0, |p| p.line()), e.to_string()))?;
+        let line = record.position().map_or(0, |p| p.line());
+        let field = |i: usize| record.get(cols[i]).unwrap_or("");
+        let bad = |i: usize| {
+            (
+                line,
+                format!("column `{}`: `{}` is not valid", names[i], field(i)),
+            )
+        };
+        fn parsed<T: std::str::FromStr>(t: &str) -> Result<Option<T>, ()> {
+            if t.is_empty() {
+                Ok(None)
+            } else {
+                t.parse().map(Some).map_err(|_| ())
+            }
+        }
+        let int = |i: usize| parsed::<i64>(field(i)).map_err(|_| bad(i));
+        let num = |i: usize| {
+            parsed::<f64>(field(i))
+                .map_err(|_| bad(i))?
+                .ok_or_else(|| bad(i))
+        };
+        let metrics = if field(8).is_empty() {
+            None
+        } else {
+            Some(RunMetrics {
+                region: parse_region(field(8)).ok_or_else(|| bad(8))?,
+                windows: parsed::<usize>(field(9))
+                    .map_err(|_| bad(9))?
+                    .ok_or_else(|| bad(9))?,
+                max: num(10)?,
+                mean: num(11)?,
+                std: num(12)?,
+                std_all: num(13)?,
+            })
+        };
+        records.push(RunRecord {
+            key: ConfigKey {
+                experiment: field(0).to_string(),
+                scenario: field(1).to_string(),
+                agents: int(2)?,
+                label: field(3).to_string(),
+            },
+            seed: int(4)?,
+            episodes_planned: int(5)?,
+            episodes_done: parsed::<usize>(field(6))
+                .map_err(|_| bad(6))?
+                .ok_or_else(|| bad(6))?,
+            finished: parsed::<bool>(field(7))
+                .map_err(|_| bad(7))?
+                .ok_or_else(|| bad(7))?,
+            metrics,
+            dir: PathBuf::from(field(14)),
+        });
+    }
+    crate::configs::sort_records(&mut records);
+    Ok(records)
 }
 
 /// Every per-configuration metric, in the order of the outputs.

@@ -4,7 +4,8 @@
 //! The file holds one array of tables per experiment (`[[table3]]`, `[[table4]]`, …); each entry
 //! names `scenario`, `label` and optionally `agents`, and gives any of `max`, `mean`, `std`,
 //! `std_all`, `increase_rate`, `reduction_rate`, `reduction_rate_all`. Rates are fractions
-//! (0.12 = 12%). A value left out prints as "n/a".
+//! (0.12 = 12%). A value left out prints as "n/a". Labels may be written as the paper prints them:
+//! [`canonical_label`] maps them onto ours.
 
 use std::collections::BTreeMap;
 use std::fs;
@@ -73,12 +74,15 @@ pub struct PaperResults {
 }
 
 impl PaperResults {
-    /// The entry for a configuration, if the file has one.
+    /// The entry for a configuration, if the file has one; labels are compared after
+    /// [`canonical_label`].
     pub fn entry(&self, key: &ConfigKey) -> Option<&PaperEntry> {
-        self.experiments
-            .get(&key.experiment)?
-            .iter()
-            .find(|e| e.scenario == key.scenario && e.label == key.label && e.agents == key.agents)
+        let label = canonical_label(&key.label);
+        self.experiments.get(&key.experiment)?.iter().find(|e| {
+            e.scenario == key.scenario
+                && canonical_label(&e.label) == label
+                && e.agents == key.agents
+        })
     }
 
     /// The published value of one metric of a configuration, if given.
@@ -102,6 +106,19 @@ impl PaperResults {
             .any(Option::is_some)
         })
     }
+}
+
+/// Our spelling of a label as the paper prints it: `MADDPG-3PC (w/ps)` (with policy smoothing)
+/// is our `MADDPG-3PC`, `MADDPG-3PC (wo/ps)` our `MADDPG-3PC wo/ps`; other labels are only
+/// trimmed.
+pub fn canonical_label(label: &str) -> String {
+    let label = label.trim();
+    for (suffix, ours) in [("(w/ps)", ""), ("w/ps", ""), ("(wo/ps)", " wo/ps")] {
+        if let Some(stem) = label.strip_suffix(suffix) {
+            return format!("{}{ours}", stem.trim_end());
+        }
+    }
+    label.to_string()
 }
 
 /// Reads a paper-results file.
@@ -171,8 +188,86 @@ label = "MADDPG"
         let path =
             Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments/paper_results.toml");
         let p = load_paper_results(&path).unwrap();
-        for name in ["table3", "table4", "table5"] {
-            assert!(!p.experiments[name].is_empty(), "{name}");
+        assert!(p.source.as_deref().unwrap().contains("IEEE Access 8"));
+        assert_eq!(p.experiments["table3"].len(), 12);
+        assert_eq!(p.experiments["table4"].len(), 18);
+        assert_eq!(p.experiments["table5"].len(), 9);
+        let key = |experiment: &str, scenario: &str, agents: Option<i64>, label: &str| ConfigKey {
+            experiment: experiment.into(),
+            scenario: scenario.into(),
+            agents,
+            label: label.into(),
+        };
+        // Values from the paper's printed tables (PAPER.md), looked up with our labels.
+        let checks = [
+            (
+                key("table3", "simple_spread", None, "MADDPG"),
+                Metric::Mean,
+                -431.13,
+            ),
+            (
+                key("table3", "simple_spread", None, "MADDPG-2PC"),
+                Metric::ReductionRate,
+                0.1771,
+            ),
+            (
+                key("table3", "simple_tag", None, "MADDPG-4PC"),
+                Metric::IncreaseRate,
+                0.3831,
+            ),
+            (
+                key("table3", "simple_adversary", None, "MADDPG-3PC"),
+                Metric::Max,
+                4.28,
+            ),
+            (
+                key("table4", "simple_spread", Some(2), "MADDPG-3PC"),
+                Metric::Mean,
+                -417.80,
+            ),
+            (
+                key("table4", "simple_tag", Some(4), "MADDPG"),
+                Metric::Std,
+                4.49,
+            ),
+            (
+                key("table4", "simple_adversary", Some(5), "MADDPG-3PC"),
+                Metric::IncreaseRate,
+                0.3942,
+            ),
+            (
+                key("table5", "simple_spread", None, "MADDPG"),
+                Metric::StdAll,
+                81.75,
+            ),
+            (
+                key("table5", "simple_tag", None, "MADDPG-3PC wo/ps"),
+                Metric::Std,
+                4.61,
+            ),
+            (
+                key("table5", "simple_adversary", None, "MADDPG-3PC"),
+                Metric::StdAll,
+                4.70,
+            ),
+        ];
+        for (k, metric, expected) in checks {
+            assert_eq!(p.value(&k, metric), Some(expected), "{k} {}", metric.name());
         }
+        // Table 5 prints no means; the baseline has no rates.
+        assert_eq!(
+            p.value(&key("table5", "simple_tag", None, "MADDPG"), Metric::Mean),
+            None
+        );
+        let base = key("table3", "simple_tag", None, "MADDPG");
+        assert_eq!(p.value(&base, Metric::IncreaseRate), None);
+    }
+
+    #[test]
+    fn paper_labels_map_onto_ours() {
+        assert_eq!(canonical_label("MADDPG-3PC (w/ps)"), "MADDPG-3PC");
+        assert_eq!(canonical_label("MADDPG-3PC (wo/ps)"), "MADDPG-3PC wo/ps");
+        assert_eq!(canonical_label("MADDPG-3PC wo/ps"), "MADDPG-3PC wo/ps");
+        assert_eq!(canonical_label(" MADDPG "), "MADDPG");
     }
 }

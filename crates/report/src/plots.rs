@@ -11,9 +11,9 @@ use plotters::style::{register_font, FontStyle};
 
 use crate::configs::compare_labels;
 use crate::error::ReportError;
-use crate::metrics::window_curve;
-use crate::runs::{Indicator, Run};
+use crate::runs::Indicator;
 use crate::stats;
+use crate::windows::RunWindows;
 
 /// z-value of the two-sided 95% normal band drawn around each curve.
 const Z95: f64 = 1.959_963_984_540_054;
@@ -52,7 +52,7 @@ pub struct FigureGroup<'a> {
     /// Main team size, when given.
     pub agents: Option<i64>,
     /// The runs, any label.
-    pub runs: Vec<&'a Run>,
+    pub runs: Vec<&'a RunWindows>,
 }
 
 impl FigureGroup<'_> {
@@ -92,8 +92,8 @@ impl FigureGroup<'_> {
 }
 
 /// Groups runs by (experiment, scenario, agents), in order.
-pub fn figure_groups(runs: &[Run]) -> Vec<FigureGroup<'_>> {
-    let mut map: BTreeMap<(String, String, Option<i64>), Vec<&Run>> = BTreeMap::new();
+pub fn figure_groups(runs: &[RunWindows]) -> Vec<FigureGroup<'_>> {
+    let mut map: BTreeMap<(String, String, Option<i64>), Vec<&RunWindows>> = BTreeMap::new();
     for r in runs {
         let c = &r.config;
         map.entry((c.experiment.clone(), c.scenario.clone(), c.agents))
@@ -138,7 +138,7 @@ pub fn combine_seeds(per_seed: &[Vec<(f64, f64)>]) -> Vec<(f64, f64, f64, f64)> 
 }
 
 /// Reward curves of a group: window means of `return_all` per label, across seeds.
-pub fn reward_curves(group: &FigureGroup<'_>, window: usize) -> Vec<Curve> {
+pub fn reward_curves(group: &FigureGroup<'_>) -> Vec<Curve> {
     group
         .labels()
         .into_iter()
@@ -147,7 +147,7 @@ pub fn reward_curves(group: &FigureGroup<'_>, window: usize) -> Vec<Curve> {
                 .runs
                 .iter()
                 .filter(|r| r.config.label == label)
-                .map(|r| window_curve(&r.log.episode, &r.log.return_all, window))
+                .map(|r| r.curve(|w| Some(w.return_all)))
                 .collect();
             Curve {
                 points: combine_seeds(&per_seed),
@@ -157,17 +157,21 @@ pub fn reward_curves(group: &FigureGroup<'_>, window: usize) -> Vec<Curve> {
         .collect()
 }
 
-/// Indicator curves of a group, per indicator that is present and non-zero somewhere, each
-/// min–max normalised to [0, 1] over all its labels' points (a constant indicator maps to 0.5).
-pub fn indicator_curves(group: &FigureGroup<'_>, window: usize) -> Vec<(Indicator, Vec<Curve>)> {
+/// Indicator curves of a group, per indicator that is present with a finite non-zero window mean
+/// somewhere, each min–max normalised to [0, 1] over all its labels' points (a constant
+/// indicator maps to 0.5).
+pub fn indicator_curves(group: &FigureGroup<'_>) -> Vec<(Indicator, Vec<Curve>)> {
     let labels = group.labels();
     Indicator::ALL
         .iter()
         .filter_map(|&ind| {
             let nonzero = group.runs.iter().any(|r| {
-                r.log
-                    .indicator(ind)
-                    .is_some_and(|v| v.iter().any(|x| x.is_finite() && *x != 0.0))
+                r.indicator_index(ind).is_some_and(|i| {
+                    r.all
+                        .iter()
+                        .chain(&r.after)
+                        .any(|w| w.indicators[i].is_finite() && w.indicators[i] != 0.0)
+                })
             });
             if !nonzero {
                 return None;
@@ -180,8 +184,8 @@ pub fn indicator_curves(group: &FigureGroup<'_>, window: usize) -> Vec<(Indicato
                         .iter()
                         .filter(|r| &r.config.label == label)
                         .filter_map(|r| {
-                            let values = r.log.indicator(ind)?;
-                            Some(window_curve(&r.log.episode, values, window))
+                            let i = r.indicator_index(ind)?;
+                            Some(r.curve(|w| Some(w.indicators[i])))
                         })
                         .collect();
                     Curve {
@@ -405,9 +409,179 @@ impl Figure for IndicatorFigure {
     }
 }
 
+/// One row of an interval figure: a name, the estimate and its 95% interval.
+type IntervalRow = (String, f64, f64, f64);
+
+fn draw_intervals<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    caption: &str,
+    x_desc: &str,
+    rows: &[IntervalRow],
+    x_range: (f64, f64),
+    reference: Option<f64>,
+) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let n = rows.len().max(1) as i32;
+    let names: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 16))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(230)
+        .build_cartesian_2d(x_range.0..x_range.1, (0..n).into_segmented())
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .x_desc(x_desc)
+        .y_labels(rows.len().max(1))
+        .y_label_formatter(&|v| match v {
+            SegmentValue::CenterOf(i) => names.get(*i as usize).cloned().unwrap_or_default(),
+            _ => String::new(),
+        })
+        .label_style(("sans-serif", 12))
+        .draw()
+        .map_err(err)?;
+    if let Some(x) = reference {
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(x, SegmentValue::Exact(0)), (x, SegmentValue::Exact(n))],
+                BLACK.mix(0.5).stroke_width(1),
+            )))
+            .map_err(err)?;
+    }
+    for (i, (_, value, lo, hi)) in rows.iter().enumerate() {
+        let y = SegmentValue::CenterOf(i as i32);
+        let c = color(i);
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(*lo, y.clone()), (*hi, y.clone())],
+                c.stroke_width(3),
+            )))
+            .map_err(err)?;
+        chart
+            .draw_series(std::iter::once(Circle::new((*value, y), 5, c.filled())))
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+struct RobustFigure {
+    title: String,
+    /// Per group: the panel caption and its IQM rows.
+    iqm: Vec<(String, Vec<IntervalRow>)>,
+    /// P(improvement) rows over all groups.
+    improvement: Vec<IntervalRow>,
+}
+
+impl RobustFigure {
+    fn columns(&self) -> usize {
+        self.iqm.len().clamp(1, 3)
+    }
+
+    fn iqm_rows(&self) -> usize {
+        self.iqm.len().div_ceil(self.columns()).max(1)
+    }
+
+    fn panel_height(&self) -> u32 {
+        let most = self.iqm.iter().map(|(_, r)| r.len()).max().unwrap_or(1);
+        120 + 34 * most as u32
+    }
+
+    fn improvement_height(&self) -> u32 {
+        120 + 28 * self.improvement.len().max(1) as u32
+    }
+}
+
+impl Figure for RobustFigure {
+    fn size(&self) -> (u32, u32) {
+        let width = (560 * self.columns() as u32).max(900);
+        let height = 40 + self.panel_height() * self.iqm_rows() as u32 + self.improvement_height();
+        (width, height)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let root = root
+            .titled(&self.title, ("sans-serif", 18))
+            .map_err(|e| e.to_string())?;
+        let split = self.panel_height() * self.iqm_rows() as u32;
+        let (top, bottom) = root.split_vertically(split);
+        let panels = top.split_evenly((self.iqm_rows(), self.columns()));
+        for ((caption, rows), area) in self.iqm.iter().zip(panels.iter()) {
+            let lo = rows.iter().map(|r| r.2).fold(f64::INFINITY, f64::min);
+            let hi = rows.iter().map(|r| r.3).fold(f64::NEG_INFINITY, f64::max);
+            draw_intervals(
+                area,
+                caption,
+                "IQM of the runs' mean return",
+                rows,
+                padded(lo, hi),
+                None,
+            )?;
+        }
+        if !self.improvement.is_empty() {
+            draw_intervals(
+                &bottom,
+                "probability of improvement over MADDPG (0.5: no difference)",
+                "P(algorithm > MADDPG)",
+                &self.improvement,
+                (-0.02, 1.02),
+                Some(0.5),
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// Writes one figure per experiment (`fig_stats_<experiment>`): the IQM with its 95% interval per
+/// configuration, a panel per scenario (and agents), and P(improvement over MADDPG) with its
+/// interval per configuration.
+pub fn write_robust_figures(
+    rows: &[crate::robust::RobustRow],
+    out_dir: &Path,
+) -> Result<Vec<PathBuf>, ReportError> {
+    let mut files = Vec::new();
+    let mut experiments: Vec<&str> = Vec::new();
+    for r in rows {
+        if !experiments.contains(&r.key.experiment.as_str()) {
+            experiments.push(&r.key.experiment);
+        }
+    }
+    for exp in experiments {
+        let mut groups: Vec<(String, Vec<IntervalRow>)> = Vec::new();
+        let mut improvement = Vec::new();
+        for r in rows.iter().filter(|r| r.key.experiment == exp) {
+            let mut group = r.key.scenario.clone();
+            if let Some(a) = r.key.agents {
+                group.push_str(&format!(", {a} agents"));
+            }
+            let iqm_row = (r.key.label.clone(), r.iqm.value, r.iqm.lo, r.iqm.hi);
+            match groups.iter_mut().find(|(g, _)| *g == group) {
+                Some((_, list)) => list.push(iqm_row),
+                None => groups.push((group.clone(), vec![iqm_row])),
+            }
+            if let Some(p) = r.improvement {
+                improvement.push((format!("{group}: {}", r.key.label), p.value, p.lo, p.hi));
+            }
+        }
+        let name = if exp.is_empty() { "runs" } else { exp };
+        let fig = RobustFigure {
+            title: format!(
+                "{name}: IQM and probability of improvement, 95% stratified bootstrap intervals"
+            ),
+            iqm: groups,
+            improvement,
+        };
+        let stem = format!("fig_stats_{}", crate::tables::file_stem(exp));
+        files.extend(save(&fig, out_dir, &stem)?);
+    }
+    Ok(files)
+}
+
 /// Writes the reward-curve and indicator figures of every group; returns the files written.
 pub fn write_figures(
-    runs: &[Run],
+    runs: &[RunWindows],
     window: usize,
     out_dir: &Path,
 ) -> Result<Vec<PathBuf>, ReportError> {
@@ -416,10 +590,10 @@ pub fn write_figures(
         let reward = RewardFigure {
             title: group.title(),
             window,
-            curves: reward_curves(&group, window),
+            curves: reward_curves(&group),
         };
         files.extend(save(&reward, out_dir, &group.stem("curves"))?);
-        let panels = indicator_curves(&group, window);
+        let panels = indicator_curves(&group);
         if !panels.is_empty() {
             let fig = IndicatorFigure {
                 title: group.title(),

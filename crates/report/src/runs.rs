@@ -69,6 +69,8 @@ pub struct EpisodeLog {
     pub episode: Vec<u64>,
     /// All-agent summed return of each episode.
     pub return_all: Vec<f64>,
+    /// The team-return columns present in the file (`return_good`, `return_adversary`, …).
+    pub teams: Vec<(String, Vec<f64>)>,
     /// The indicator columns present in the file.
     pub indicators: Vec<(Indicator, Vec<f64>)>,
 }
@@ -306,7 +308,17 @@ fn parse_complete(input: &[u8]) -> Result<EpisodeLog, (u64, String)> {
         .filter_map(|&i| column(i.column()).map(|c| (i, c)))
         .collect();
 
+    let team_cols: Vec<(String, usize)> = headers
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| crate::windows::is_team_column(h))
+        .map(|(i, h)| (h.to_string(), i))
+        .collect();
     let mut log = EpisodeLog {
+        teams: team_cols
+            .iter()
+            .map(|(n, _)| (n.clone(), Vec::new()))
+            .collect(),
         indicators: indicator_cols
             .iter()
             .map(|&(i, _)| (i, Vec::new()))
@@ -329,6 +341,9 @@ fn parse_complete(input: &[u8]) -> Result<EpisodeLog, (u64, String)> {
         log.episode.push(episode);
         log.return_all
             .push(parse_number("return_all", field(return_col)).map_err(|m| (line, m))?);
+        for ((name, col), (_, values)) in team_cols.iter().zip(log.teams.iter_mut()) {
+            values.push(parse_number(name, field(*col)).map_err(|m| (line, m))?);
+        }
         for ((ind, col), (_, values)) in indicator_cols.iter().zip(log.indicators.iter_mut()) {
             values.push(parse_number(ind.column(), field(*col)).map_err(|m| (line, m))?);
         }
@@ -428,6 +443,10 @@ mod tests {
         assert_eq!(log.indicator(Indicator::Collisions), Some(&[2.0, 1.0][..]));
         assert_eq!(log.indicator(Indicator::MinDist), Some(&[0.5, 0.25][..]));
         assert_eq!(log.indicator(Indicator::Captures), None);
+        assert_eq!(
+            log.teams,
+            vec![("return_good".to_string(), vec![-10.5, -9.0])]
+        );
     }
 
     #[test]

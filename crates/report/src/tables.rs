@@ -126,15 +126,42 @@ fn key(experiment: &str, scenario: &str, agents: Option<i64>, label: &str) -> Co
     }
 }
 
-fn paper_cell(paper: Option<&PaperResults>, key: &ConfigKey, metric: Metric) -> String {
+/// Whether a published value lies inside our 95% interval (ends included).
+pub fn inside(paper: f64, ours: &crate::stats::Estimate) -> bool {
+    ours.lo <= paper && paper <= ours.hi
+}
+
+/// The mark of [`inside`]: ✓ inside our interval, ✗ outside.
+pub fn inside_mark(paper: f64, ours: &crate::stats::Estimate) -> &'static str {
+    if inside(paper, ours) {
+        "✓"
+    } else {
+        "✗"
+    }
+}
+
+fn paper_cell(
+    paper: Option<&PaperResults>,
+    key: &ConfigKey,
+    metric: Metric,
+    ours: Option<&ConfigMetrics>,
+) -> String {
     if metric.is_rate() && key.label == BASELINE {
         return "—".to_string();
     }
-    match paper.and_then(|p| p.value(key, metric)) {
-        Some(v) if metric.is_rate() => format!("{:+.1}%", 100.0 * v),
-        Some(v) => format!("{v:.2}"),
-        None => "n/a".to_string(),
+    let Some(v) = paper.and_then(|p| p.value(key, metric)) else {
+        return "n/a".to_string();
+    };
+    let mut cell = if metric.is_rate() {
+        format!("{:+.1}%", 100.0 * v)
+    } else {
+        format!("{v:.2}")
+    };
+    if let Some(e) = ours.and_then(|c| c.get(metric)) {
+        cell.push(' ');
+        cell.push_str(inside_mark(v, &e));
     }
+    cell
 }
 
 fn our_cell(config: Option<&ConfigMetrics>, metric: Metric) -> String {
@@ -169,7 +196,8 @@ pub fn render_markdown(experiment: &str, input: &TableInput<'_>) -> String {
          Rates are against {BASELINE} of the same scenario and agent count: increase rate = \
          (mean_PC − mean_MADDPG) / |mean_MADDPG|, reduction rate = (std_MADDPG − std_PC) / \
          std_MADDPG, as percentages, with intervals from resampling both configurations' seeds \
-         independently. Paper cells: the published value; n/a where it is not available.\n",
+         independently. Paper cells: the published value, then ✓ where it lies inside our 95% \
+         interval and ✗ where it lies outside; n/a where the paper gives no value.\n",
         w = p.window,
         s = p.start_episode,
         r = input.resamples,
@@ -179,6 +207,26 @@ pub fn render_markdown(experiment: &str, input: &TableInput<'_>) -> String {
             md,
             "The paper's published values were not available: the paper columns read n/a until \
              they are filled in (experiments/paper_results.toml).\n"
+        );
+    }
+
+    if let Some(source) = input.paper.and_then(|p| p.source.as_deref()) {
+        let _ = writeln!(md, "Published values: {source}.\n");
+    }
+    if experiment == "table5" {
+        let _ = writeln!(
+            md,
+            "The paper's rows \"MADDPG-3PC (w/ps)\" and \"MADDPG-3PC (wo/ps)\" are our \
+             MADDPG-3PC (with target policy smoothing) and MADDPG-3PC wo/ps. The paper's Table 5 \
+             prints only the two STDs: its mean cells read n/a.\n"
+        );
+    }
+    if experiment == "table4" {
+        let _ = writeln!(
+            md,
+            "Agents: the size of each scenario's main team (simple_spread N, simple_tag predators, \
+             simple_adversary good agents), matched to the paper's printed count; the paper does \
+             not say which team it counts.\n"
         );
     }
 
@@ -212,6 +260,7 @@ pub fn render_markdown(experiment: &str, input: &TableInput<'_>) -> String {
                     input.paper,
                     &key(experiment, scenario, *agents, l),
                     metric,
+                    cfg,
                 ));
             }
             let _ = writeln!(md, "| {} |", cells.join(" | "));
@@ -275,7 +324,8 @@ pub fn render_markdown(experiment: &str, input: &TableInput<'_>) -> String {
 }
 
 /// The CSV table of one experiment: a row per scenario (and agents) and metric; per label the
-/// mean, interval ends, number of seeds and published value. Rates are fractions.
+/// mean, interval ends, number of seeds, published value and whether it lies inside our interval
+/// (`inside` / `outside`, empty without both). Rates are fractions.
 pub fn render_csv(experiment: &str, input: &TableInput<'_>) -> Result<String, csv::Error> {
     let lay = layout(experiment, input.configs);
     let mut w = csv::Writer::from_writer(Vec::new());
@@ -285,7 +335,7 @@ pub fn render_csv(experiment: &str, input: &TableInput<'_>) -> Result<String, cs
         "metric (all-agent summed return)".to_string(),
     ];
     for l in &lay.labels {
-        for part in ["mean", "lo", "hi", "seeds", "paper"] {
+        for part in ["mean", "lo", "hi", "seeds", "paper", "paper_inside"] {
             header.push(format!("{l} {part}"));
         }
     }
@@ -306,7 +356,13 @@ pub fn render_csv(experiment: &str, input: &TableInput<'_>) -> Result<String, cs
                 row.push(num(est.map(|e| e.hi)));
                 row.push(est.map(|e| e.n.to_string()).unwrap_or_default());
                 let k = key(experiment, scenario, *agents, l);
-                row.push(num(input.paper.and_then(|p| p.value(&k, metric))));
+                let published = input.paper.and_then(|p| p.value(&k, metric));
+                row.push(num(published));
+                row.push(match (published, est) {
+                    (Some(v), Some(e)) if inside(v, &e) => "inside".to_string(),
+                    (Some(_), Some(_)) => "outside".to_string(),
+                    _ => String::new(),
+                });
             }
             w.write_record(&row)?;
         }
@@ -362,6 +418,35 @@ mod tests {
     }
 
     #[test]
+    fn paper_values_are_marked_inside_or_outside() {
+        let configs = vec![config("MADDPG", 10.0), config("MADDPG-3PC", 20.0)];
+        let paper = crate::paper::parse_paper_results(
+            "[[table5]]\nscenario = \"simple_tag\"\nlabel = \"MADDPG\"\nmean = 10.5\n\
+             [[table5]]\nscenario = \"simple_tag\"\nlabel = \"MADDPG-3PC (w/ps)\"\nmean = 25\n",
+        )
+        .unwrap();
+        let params = MetricsParams::default();
+        let input = TableInput {
+            configs: &configs,
+            claims: &[],
+            paper: Some(&paper),
+            params: &params,
+            resamples: 100,
+        };
+        let md = render_markdown("table5", &input);
+        assert!(md.contains(
+            "| simple_tag | mean reward | 10.00 [9.00, 11.00] | 10.50 ✓ | 20.00 [19.00, 21.00] | \
+             25.00 ✗ |"
+        ));
+        let csv = render_csv("table5", &input).unwrap();
+        let first = csv.lines().nth(1).unwrap();
+        assert_eq!(
+            first,
+            "simple_tag,,mean,10,9,11,2,10.5,inside,20,19,21,2,25,outside"
+        );
+    }
+
+    #[test]
     fn stems_and_metrics() {
         assert_eq!(file_stem("table3"), "table3");
         assert_eq!(file_stem("my exp/1"), "my_exp_1");
@@ -395,6 +480,6 @@ mod tests {
         assert!(md.contains("were not available"));
         let csv = render_csv("table5", &input).unwrap();
         let first = csv.lines().nth(1).unwrap();
-        assert_eq!(first, "simple_tag,,mean,10,9,11,2,,20,19,21,2,");
+        assert_eq!(first, "simple_tag,,mean,10,9,11,2,,,20,19,21,2,,");
     }
 }

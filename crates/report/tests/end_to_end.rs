@@ -189,6 +189,11 @@ fn end_to_end_report() {
         "fig_curves_table3_simple_spread.svg",
         "fig_indicators_table3_simple_spread.png",
         "fig_indicators_table3_simple_spread.svg",
+        "windows.csv",
+        "stats.md",
+        "stats.csv",
+        "fig_stats_table3.png",
+        "fig_stats_table3.svg",
     ];
     for name in names {
         let path = out.join(name);
@@ -285,6 +290,20 @@ fn end_to_end_report() {
         "an all-zero indicator was drawn"
     );
 
+    let stats = fs::read_to_string(out.join("stats.md")).unwrap();
+    assert!(
+        stats.contains("| simple_spread |  | MADDPG-3PC | 2 | "),
+        "{stats}"
+    );
+    assert_eq!(
+        finite_numbers_in_csv(&out.join("stats.csv"), &["runs", "iqm", "iqm_lo", "iqm_hi"]),
+        2
+    );
+    check_png(&out.join("fig_stats_table3.png"));
+    assert!(fs::read_to_string(out.join("fig_stats_table3.svg"))
+        .unwrap()
+        .contains("probability of improvement"));
+
     // Reproducible: a second build gives byte-identical tables.
     let again = root.join("again");
     build(&runs, &again).unwrap();
@@ -316,11 +335,11 @@ fn published_numbers_appear_beside_ours() {
     };
     build_with(&runs, &root.join("out"), &options).unwrap();
     let md = fs::read_to_string(root.join("out/table3.md")).unwrap();
-    assert!(md.contains("| -123.45 |"));
-    assert!(md.contains("| +25.0% |"));
+    assert!(md.contains("| -123.45 ✓ |") || md.contains("| -123.45 ✗ |"));
+    assert!(md.contains("| +25.0% ✓ |") || md.contains("| +25.0% ✗ |"));
     assert!(!md.contains("were not available"));
     let csv = fs::read_to_string(root.join("out/table3.csv")).unwrap();
-    assert!(csv.contains(",-123.45,"));
+    assert!(csv.contains(",-123.45,inside,") || csv.contains(",-123.45,outside,"));
 
     let shipped =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments/paper_results.toml");
@@ -331,7 +350,8 @@ fn published_numbers_appear_beside_ours() {
     };
     build_with(&runs, &root.join("shipped"), &options).unwrap();
     let md = fs::read_to_string(root.join("shipped/table3.md")).unwrap();
-    assert!(md.contains("n/a"));
+    assert!(md.contains("| -431.13 ✗ |"), "{md}");
+    assert!(md.contains("Published values: Y. Sun"));
 }
 
 #[test]
@@ -539,5 +559,101 @@ fn table4_and_table5_layouts() {
             &["MADDPG mean", "MADDPG-3PC wo/ps lo", "MADDPG-3PC hi"]
         ),
         3
+    );
+}
+
+/// The report of a previous report directory: from its windows.csv the same files, from its
+/// metrics_runs.csv the same files but for the windows and the curve and indicator figures.
+#[test]
+fn a_report_rebuilds_from_its_own_windows_and_run_metrics() {
+    let root = scratch("rebuild");
+    let runs = root.join("runs");
+    synthetic_runs(&runs);
+    // A run that never reaches a window boundary at its region start, and one with no episodes.
+    write_run(&runs.join("odd"), "MADDPG-2PC", 0, 357, 400, -110.0);
+    write_run(&runs.join("empty"), "MADDPG-2PC", 1, 0, 400, -110.0);
+    let options = Options {
+        resamples: 500,
+        paper: Some(
+            report::load_paper_results(
+                &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments/paper_results.toml"),
+            )
+            .unwrap(),
+        ),
+        ..Options::default()
+    };
+    let first = root.join("first");
+    let a = build_with(&runs, &first, &options).unwrap();
+    assert_eq!(a.input, report::Input::RunDirs);
+    let second = root.join("second");
+    let b = build_with(&first, &second, &options).unwrap();
+    assert_eq!(b.input, report::Input::Windows);
+    assert!(b.to_string().contains("from windows.csv"), "{b}");
+    assert_eq!(
+        (a.runs, a.unfinished_runs, a.configurations),
+        (b.runs, b.unfinished_runs, b.configurations)
+    );
+    assert_eq!(a.verdicts, b.verdicts);
+    let name = |p: &PathBuf| p.file_name().unwrap().to_owned();
+    assert_eq!(
+        a.files.iter().map(name).collect::<Vec<_>>(),
+        b.files.iter().map(name).collect::<Vec<_>>()
+    );
+    for file in &a.files {
+        let n = file.file_name().unwrap();
+        if n.to_string_lossy().ends_with(".png") {
+            continue;
+        }
+        assert!(
+            fs::read(file).unwrap() == fs::read(second.join(n)).unwrap(),
+            "{} differs when rebuilt from windows.csv",
+            n.to_string_lossy()
+        );
+    }
+
+    // From metrics_runs.csv alone: no windows, no curves, the rest the same.
+    let only = root.join("only_runs");
+    fs::create_dir_all(&only).unwrap();
+    fs::copy(
+        first.join("metrics_runs.csv"),
+        only.join("metrics_runs.csv"),
+    )
+    .unwrap();
+    let third = root.join("third");
+    let c = build_with(&only, &third, &options).unwrap();
+    assert_eq!(c.input, report::Input::RunMetrics);
+    for n in [
+        "metrics_runs.csv",
+        "metrics_configs.csv",
+        "metrics_configs.json",
+        "claims.csv",
+        "table3.md",
+        "table3.csv",
+        "stats.md",
+        "stats.csv",
+        "fig_stats_table3.svg",
+    ] {
+        assert!(
+            fs::read(first.join(n)).unwrap() == fs::read(third.join(n)).unwrap(),
+            "{n} differs when rebuilt from metrics_runs.csv"
+        );
+    }
+    assert!(!third.join("windows.csv").exists());
+    assert!(!third.join("fig_curves_table3_simple_spread.png").exists());
+
+    // A window file cut for other parameters is refused.
+    let other = Options {
+        params: report::MetricsParams {
+            window: 50,
+            ..Default::default()
+        },
+        ..options.clone()
+    };
+    let msg = build_with(&first, &root.join("bad"), &other)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("windows.csv") && msg.contains("windows of 100"),
+        "{msg}"
     );
 }
