@@ -88,9 +88,12 @@ enum Command {
         dry_run: bool,
     },
     /// Read the run directories under DIR and write the paper's metrics, tables (Markdown, CSV)
-    /// and figures (PNG, SVG) into --out.
+    /// and figures (PNG, SVG) into --out. DIR may instead be a previous report directory: from
+    /// its windows.csv the whole report is rebuilt; from its metrics_runs.csv all but the curve
+    /// and indicator figures.
     Report {
-        /// Directory holding run directories (searched recursively).
+        /// Directory holding run directories (searched recursively), or a previous report
+        /// directory (windows.csv, else metrics_runs.csv).
         dir: PathBuf,
         /// Output directory.
         #[arg(long)]

@@ -173,26 +173,6 @@ pub fn build_with(
         )?);
     }
 
-    let input_tables = tables::TableInput {
-        configs: &configs,
-        claims: &claims,
-        paper: options.paper.as_ref(),
-        params: &options.params,
-        resamples: options.resamples,
-    };
-    for experiment in tables::experiments(&configs) {
-        let stem = tables::file_stem(&experiment);
-        let md = out_dir.join(format!("{stem}.md"));
-        output::write_file(
-            &md,
-            tables::render_markdown(&experiment, &input_tables).as_bytes(),
-        )?;
-        let csv_path = out_dir.join(format!("{stem}.csv"));
-        let csv = tables::render_csv(&experiment, &input_tables)
-            .map_err(|e| ReportError::io(&csv_path, std::io::Error::other(e.to_string())))?;
-        output::write_file(&csv_path, csv.as_bytes())?;
-        files.extend([md, csv_path]);
-    }
     let stats_md = out_dir.join("stats.md");
     output::write_file(
         &stats_md,
@@ -213,6 +193,32 @@ pub fn build_with(
     }
     files.extend(plots::write_robust_figures(&robust, out_dir)?);
 
+    let figures: Vec<String> = files
+        .iter()
+        .filter_map(|f| Some(f.file_name()?.to_string_lossy().into_owned()))
+        .filter(|f| f.starts_with("fig_"))
+        .collect();
+    let input_tables = tables::TableInput {
+        configs: &configs,
+        claims: &claims,
+        paper: options.paper.as_ref(),
+        params: &options.params,
+        resamples: options.resamples,
+        figures: &figures,
+    };
+    for experiment in tables::experiments(&configs) {
+        let stem = tables::file_stem(&experiment);
+        let md = out_dir.join(format!("{stem}.md"));
+        output::write_file(
+            &md,
+            tables::render_markdown(&experiment, &input_tables).as_bytes(),
+        )?;
+        let csv_path = out_dir.join(format!("{stem}.csv"));
+        let csv = tables::render_csv(&experiment, &input_tables)
+            .map_err(|e| ReportError::io(&csv_path, std::io::Error::other(e.to_string())))?;
+        output::write_file(&csv_path, csv.as_bytes())?;
+        files.extend([md, csv_path]);
+    }
     let count = |v: Verdict| claims.iter().filter(|c| c.verdict == v).count();
     Ok(Summary {
         input,

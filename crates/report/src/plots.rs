@@ -409,8 +409,8 @@ impl Figure for IndicatorFigure {
     }
 }
 
-/// One row of an interval figure: a name, the estimate and its 95% interval.
-type IntervalRow = (String, f64, f64, f64);
+/// One row of an interval figure: a name, the estimate, its 95% interval and a colour index.
+type IntervalRow = (String, f64, f64, f64, usize);
 
 fn draw_intervals<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
@@ -422,7 +422,8 @@ fn draw_intervals<DB: DrawingBackend>(
 ) -> Result<(), String> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     let n = rows.len().max(1) as i32;
-    let names: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
+    // The first row on top.
+    let names: Vec<String> = rows.iter().rev().map(|r| r.0.clone()).collect();
     let mut chart = ChartBuilder::on(area)
         .caption(caption, ("sans-serif", 16))
         .margin(12)
@@ -450,9 +451,9 @@ fn draw_intervals<DB: DrawingBackend>(
             )))
             .map_err(err)?;
     }
-    for (i, (_, value, lo, hi)) in rows.iter().enumerate() {
-        let y = SegmentValue::CenterOf(i as i32);
-        let c = color(i);
+    for (i, (_, value, lo, hi, colour)) in rows.iter().enumerate() {
+        let y = SegmentValue::CenterOf(n - 1 - i as i32);
+        let c = color(*colour);
         chart
             .draw_series(std::iter::once(PathElement::new(
                 vec![(*lo, y.clone()), (*hi, y.clone())],
@@ -549,6 +550,14 @@ pub fn write_robust_figures(
         }
     }
     for exp in experiments {
+        let mut labels: Vec<&str> = Vec::new();
+        for r in rows.iter().filter(|r| r.key.experiment == exp) {
+            if !labels.contains(&r.key.label.as_str()) {
+                labels.push(&r.key.label);
+            }
+        }
+        labels.sort_by(|a, b| compare_labels(a, b));
+        let colour = |label: &str| labels.iter().position(|l| *l == label).unwrap_or(0);
         let mut groups: Vec<(String, Vec<IntervalRow>)> = Vec::new();
         let mut improvement = Vec::new();
         for r in rows.iter().filter(|r| r.key.experiment == exp) {
@@ -556,13 +565,15 @@ pub fn write_robust_figures(
             if let Some(a) = r.key.agents {
                 group.push_str(&format!(", {a} agents"));
             }
-            let iqm_row = (r.key.label.clone(), r.iqm.value, r.iqm.lo, r.iqm.hi);
+            let c = colour(&r.key.label);
+            let iqm_row = (r.key.label.clone(), r.iqm.value, r.iqm.lo, r.iqm.hi, c);
             match groups.iter_mut().find(|(g, _)| *g == group) {
                 Some((_, list)) => list.push(iqm_row),
                 None => groups.push((group.clone(), vec![iqm_row])),
             }
             if let Some(p) = r.improvement {
-                improvement.push((format!("{group}: {}", r.key.label), p.value, p.lo, p.hi));
+                let name = format!("{group}: {}", r.key.label);
+                improvement.push((name, p.value, p.lo, p.hi, c));
             }
         }
         let name = if exp.is_empty() { "runs" } else { exp };

@@ -21,6 +21,9 @@ pub struct TableInput<'a> {
     pub params: &'a MetricsParams,
     /// Bootstrap resamples behind each interval.
     pub resamples: usize,
+    /// File names of the figures written beside the table (any experiment; each table links
+    /// the PNGs of its own).
+    pub figures: &'a [String],
 }
 
 /// The metrics (rows) a table shows, after the paper's Tables 3, 4 and 5.
@@ -288,6 +291,30 @@ pub fn render_markdown(experiment: &str, input: &TableInput<'_>) -> String {
         );
     }
 
+    let stem = file_stem(experiment);
+    let own: Vec<&String> = input
+        .figures
+        .iter()
+        .filter(|f| f.ends_with(".png"))
+        .filter(|f| {
+            ["curves", "indicators"]
+                .iter()
+                .any(|k| f.starts_with(&format!("fig_{k}_{stem}_")))
+                || **f == format!("fig_stats_{stem}.png")
+        })
+        .collect();
+    if !own.is_empty() {
+        let _ = writeln!(
+            md,
+            "\n## Figures\n\nReward curves (`fig_curves_*`, the paper's Figures 5, 7 and 8), task \
+             indicators normalised to [0, 1] (`fig_indicators_*`, the paper's Figure 6) and the \
+             robust statistics of stats.md (`fig_stats_*`); each also as SVG.\n"
+        );
+        for f in own {
+            let _ = writeln!(md, "![{f}]({f})\n");
+        }
+    }
+
     let _ = writeln!(
         md,
         "\n## The paper's claims\n\n\"supported\": every interval of the difference or rate \
@@ -432,6 +459,7 @@ mod tests {
             paper: Some(&paper),
             params: &params,
             resamples: 100,
+            figures: &[],
         };
         let md = render_markdown("table5", &input);
         assert!(md.contains(
@@ -464,6 +492,7 @@ mod tests {
             paper: None,
             params: &params,
             resamples: 100,
+            figures: &[],
         };
         let md = render_markdown("table5", &input);
         assert!(md.starts_with("# Table 5"));

@@ -627,7 +627,6 @@ fn a_report_rebuilds_from_its_own_windows_and_run_metrics() {
         "metrics_configs.csv",
         "metrics_configs.json",
         "claims.csv",
-        "table3.md",
         "table3.csv",
         "stats.md",
         "stats.csv",
@@ -638,6 +637,26 @@ fn a_report_rebuilds_from_its_own_windows_and_run_metrics() {
             "{n} differs when rebuilt from metrics_runs.csv"
         );
     }
+    // The tables differ only by the links to the figures that need windows.
+    let without_window_figures = |dir: &Path| -> Vec<String> {
+        fs::read_to_string(dir.join("table3.md"))
+            .unwrap()
+            .lines()
+            .filter(|l| {
+                !l.is_empty() && !l.contains("fig_curves_") && !l.contains("fig_indicators_")
+            })
+            .map(String::from)
+            .collect()
+    };
+    assert_eq!(
+        without_window_figures(&first),
+        without_window_figures(&third)
+    );
+    let md = fs::read_to_string(first.join("table3.md")).unwrap();
+    assert!(md.contains(
+        "![fig_indicators_table3_simple_spread.png](fig_indicators_table3_simple_spread.png)"
+    ));
+    assert!(md.contains("![fig_stats_table3.png](fig_stats_table3.png)"));
     assert!(!third.join("windows.csv").exists());
     assert!(!third.join("fig_curves_table3_simple_spread.png").exists());
 
