@@ -10,8 +10,8 @@
 //!
 //! The input may also be a previous report directory: with its `windows.csv` the report is
 //! rebuilt in full (the same CSV, JSON and Markdown files, byte for byte, and the same figures);
-//! with only its `metrics_runs.csv`, everything but the window file and the curve and indicator
-//! figures.
+//! with only its `metrics_runs.csv`, everything but the window file, the indicator table
+//! ([`indicators`]) and the curve and indicator figures.
 //!
 //! All STDs are population STDs. With the paper's numbers:
 //!
@@ -31,6 +31,7 @@
 pub mod claims;
 pub mod configs;
 mod error;
+pub mod indicators;
 pub mod metrics;
 mod output;
 pub mod paper;
@@ -184,6 +185,19 @@ pub fn build_with(
         .map_err(|e| ReportError::io(&stats_csv, std::io::Error::other(e.to_string())))?;
     output::write_file(&stats_csv, csv.as_bytes())?;
     files.extend([stats_md, stats_csv]);
+    if let Some(windows) = &windows {
+        let rows = indicators::indicator_rows(windows, options.resamples);
+        let md = out_dir.join("indicators.md");
+        output::write_file(
+            &md,
+            indicators::render_markdown(&rows, options.params.start_episode).as_bytes(),
+        )?;
+        let csv_path = out_dir.join("indicators.csv");
+        let csv = indicators::render_csv(&rows)
+            .map_err(|e| ReportError::io(&csv_path, std::io::Error::other(e.to_string())))?;
+        output::write_file(&csv_path, csv.as_bytes())?;
+        files.extend([md, csv_path]);
+    }
     if let Some(windows) = &windows {
         files.extend(plots::write_figures(
             windows,

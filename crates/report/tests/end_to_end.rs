@@ -192,6 +192,8 @@ fn end_to_end_report() {
         "windows.csv",
         "stats.md",
         "stats.csv",
+        "indicators.md",
+        "indicators.csv",
         "fig_stats_table3.png",
         "fig_stats_table3.svg",
     ];
@@ -300,6 +302,12 @@ fn end_to_end_report() {
         2
     );
     check_png(&out.join("fig_stats_table3.png"));
+    let ind = fs::read_to_string(out.join("indicators.md")).unwrap();
+    assert!(
+        ind.contains("| table3 | simple_spread |  | MADDPG-3PC | collisions (lower is claimed) |"),
+        "{ind}"
+    );
+    assert!(!ind.contains("| captures ("), "{ind}");
     assert!(fs::read_to_string(out.join("fig_stats_table3.svg"))
         .unwrap()
         .contains("probability of improvement"));
