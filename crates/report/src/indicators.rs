@@ -9,6 +9,7 @@ use std::fmt::Write as _;
 
 use crate::claims::{format_estimate, verdict, Verdict};
 use crate::configs::{interval_seed, ConfigKey, BASELINE};
+use crate::metrics::MetricsParams;
 use crate::runs::Indicator;
 use crate::stats::{self, Estimate};
 use crate::windows::RunWindows;
@@ -145,14 +146,15 @@ pub fn render_csv(rows: &[IndicatorRow]) -> Result<String, csv::Error> {
 }
 
 /// `indicators.md`: the rows as a table, with how they are computed.
-pub fn render_markdown(rows: &[IndicatorRow], start_episode: u64) -> String {
+pub fn render_markdown(rows: &[IndicatorRow], params: &MetricsParams) -> String {
+    let (window, start_episode) = (params.window, params.start_episode);
     let mut md = String::new();
     let _ = writeln!(
         md,
         "# Task indicators after episode {start_episode}\n\n\
          The paper's claim of effectiveness (its Figure 6): PC lowers the collisions and the \
          minimal distance to the target and raises the occupied landmarks and the captures. Per \
-         configuration: the across-seed mean of each run's mean indicator over its 100-episode \
+         configuration: the across-seed mean of each run's mean indicator over its {window}-episode \
          windows from episode {start_episode} (collisions and captures: per episode, summed over \
          steps; occupied landmarks and minimal distance: per step, averaged over the episode), \
          with a 95% percentile-bootstrap interval over seeds; the difference from {BASELINE} of \
@@ -194,7 +196,6 @@ pub fn render_markdown(rows: &[IndicatorRow], start_episode: u64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metrics::MetricsParams;
     use crate::runs::{EpisodeLog, Run, RunConfig};
     use std::path::PathBuf;
 
@@ -244,7 +245,13 @@ mod tests {
         let pc = &rows[1];
         assert!((pc.difference.unwrap().value + 2.0).abs() < 1e-12);
         assert_eq!(pc.verdict, Some(Verdict::Supported));
-        let md = render_markdown(&rows, 10);
+        let md = render_markdown(
+            &rows,
+            &MetricsParams {
+                window: 5,
+                start_episode: 10,
+            },
+        );
         assert!(md.contains("collisions (lower is claimed)"));
         assert!(render_csv(&rows).unwrap().contains(",supported\n"));
     }

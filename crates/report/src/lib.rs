@@ -177,8 +177,7 @@ pub fn build_with(
     let stats_md = out_dir.join("stats.md");
     output::write_file(
         &stats_md,
-        robust::render_markdown(&robust, options.resamples, options.params.start_episode)
-            .as_bytes(),
+        robust::render_markdown(&robust, options.resamples, &options.params).as_bytes(),
     )?;
     let stats_csv = out_dir.join("stats.csv");
     let csv = robust::render_csv(&robust)
@@ -190,7 +189,7 @@ pub fn build_with(
         let md = out_dir.join("indicators.md");
         output::write_file(
             &md,
-            indicators::render_markdown(&rows, options.params.start_episode).as_bytes(),
+            indicators::render_markdown(&rows, &options.params).as_bytes(),
         )?;
         let csv_path = out_dir.join("indicators.csv");
         let csv = indicators::render_csv(&rows)

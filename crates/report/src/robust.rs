@@ -16,6 +16,7 @@ use serde::Serialize;
 
 use crate::claims::format_estimate;
 use crate::configs::{interval_seed, ConfigKey, RunRecord, BASELINE};
+use crate::metrics::MetricsParams;
 use crate::stats::{self, Estimate, SplitMix64};
 
 /// Interquartile mean: the mean of the values left after cutting `floor(n / 4)` from each end of
@@ -206,14 +207,15 @@ pub fn render_csv(rows: &[RobustRow]) -> Result<String, csv::Error> {
 }
 
 /// `stats.md`: one table per experiment, with how the numbers are computed.
-pub fn render_markdown(rows: &[RobustRow], resamples: usize, start_episode: u64) -> String {
+pub fn render_markdown(rows: &[RobustRow], resamples: usize, params: &MetricsParams) -> String {
+    let (window, start_episode) = (params.window, params.start_episode);
     let mut md = String::new();
     let _ = writeln!(
         md,
         "# Robust statistics: IQM and probability of improvement\n\n\
          After Agarwal et al., \"Deep Reinforcement Learning at the Edge of the Statistical \
          Precipice\" (NeurIPS 2021). A run's score is its mean all-agent summed return over the \
-         100-episode windows from episode {start_episode} (the `mean` of metrics_runs.csv). IQM: \
+         {window}-episode windows from episode {start_episode} (the `mean` of metrics_runs.csv). IQM: \
          the mean of the scores left after cutting a quarter of the runs (rounded down) from each \
          end (with fewer than 4 runs it is the plain mean). P(X > {BASELINE}): the fraction of \
          run pairs (x, y) with x > y, ties counting one half; above 0.5 favours X. Intervals: \
@@ -342,7 +344,7 @@ mod tests {
         assert!(rows[0].improvement.is_none());
         assert_eq!(rows[1].improvement.unwrap().value, 0.75);
         assert_eq!(rows[1].iqm.value, 2.25);
-        let md = render_markdown(&rows, 500, 40_000);
+        let md = render_markdown(&rows, 500, &MetricsParams::default());
         assert!(
             md.contains("| simple_tag |  | MADDPG-2PC | 2 | 2.25 ["),
             "{md}"
