@@ -40,7 +40,9 @@ pub enum Command {
     /// parallel; re-running skips finished runs and resumes interrupted ones.
     Reproduce(ReproduceArgs),
     /// Read the run directories under DIR and write the paper's metrics, tables (Markdown, CSV)
-    /// and figures (PNG, SVG) into --out.
+    /// and figures (PNG, SVG) into --out. DIR may instead be a previous report directory: from
+    /// its windows.csv the whole report is rebuilt; from its metrics_runs.csv all but the curve
+    /// and indicator figures.
     Report(ReportArgs),
     /// Environment tools: fixture verification, scenario facts, episode rendering.
     #[command(subcommand)]
@@ -121,7 +123,8 @@ pub struct ReproduceArgs {
 /// `pcmarl report`.
 #[derive(clap::Args, Debug)]
 pub struct ReportArgs {
-    /// Directory holding run directories (searched recursively).
+    /// Directory holding run directories (searched recursively), or a previous report
+    /// directory (windows.csv, else metrics_runs.csv).
     pub dir: PathBuf,
     /// Output directory.
     #[arg(long)]
