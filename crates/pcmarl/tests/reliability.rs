@@ -358,3 +358,30 @@ fn a_full_disk_stops_the_run_with_a_message_and_keeps_the_previous_checkpoint() 
     assert_eq!(code, 0, "the kept checkpoint does not load: {err}");
     std::fs::remove_dir_all(&root).unwrap();
 }
+
+#[test]
+fn a_report_refuses_non_finite_returns_with_the_file_and_line() {
+    let root = scratch("report-nan");
+    let run = root.join("runs/r1");
+    std::fs::create_dir_all(&run).unwrap();
+    std::fs::write(
+        run.join("config.toml"),
+        "scenario = \"simple_spread\"\nlabel = \"MADDPG\"\nseed = 1\nepisodes = 3\n",
+    )
+    .unwrap();
+    std::fs::write(
+        run.join("episodes.csv"),
+        "episode,return_all,collisions,occupied_landmarks,captures,min_dist\n0,-1,0,0,0,0\n1,NaN,0,0,0,0\n2,-2,0,0,0,0\n",
+    )
+    .unwrap();
+    let (code, _, err) = pcmarl(&[
+        "report",
+        root.join("runs").to_str().unwrap(),
+        "--out",
+        root.join("out").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("episodes.csv, line 3"), "{err}");
+    assert!(err.contains("not a finite number"), "{err}");
+    std::fs::remove_dir_all(&root).unwrap();
+}

@@ -357,13 +357,32 @@ fn parse_episode(text: &str) -> Result<u64, String> {
 }
 
 fn parse_number(column: &str, text: &str) -> Result<f64, String> {
-    text.parse::<f64>()
-        .map_err(|_| format!("column `{column}`: `{text}` is not a number"))
+    let v = text
+        .parse::<f64>()
+        .map_err(|_| format!("column `{column}`: `{text}` is not a number"))?;
+    if !v.is_finite() {
+        return Err(format!(
+            "column `{column}`: `{text}` is not a finite number; a diverged run cannot be reported (retrain it, or move it out of the directory)"
+        ));
+    }
+    Ok(v)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn non_finite_values_are_refused_with_the_column() {
+        for bad in ["NaN", "inf", "-inf"] {
+            let e = parse_number("return_all", bad).unwrap_err();
+            assert!(
+                e.contains("return_all") && e.contains("not a finite number"),
+                "{e}"
+            );
+        }
+        assert_eq!(parse_number("x", "-1.5").unwrap(), -1.5);
+    }
 
     #[test]
     fn config_keys_and_defaults() {
