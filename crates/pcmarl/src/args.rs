@@ -115,9 +115,54 @@ pub struct ReproduceArgs {
     /// Episodes per run instead of the experiment's budget (for a quick look).
     #[arg(long, value_parser = at_least_one())]
     pub episodes: Option<usize>,
-    /// Only print the planned runs.
+    /// Only print the planned runs (with --slurm: write the sbatch script and print it, but
+    /// do not submit it).
     #[arg(long)]
     pub dry_run: bool,
+    /// Print where every run stands (finished, partial with its episodes, not started; with
+    /// the Slurm state of its task where squeue is present) and a summary line.
+    #[arg(long, conflicts_with_all = ["slurm", "only"])]
+    pub status: bool,
+    /// Train only the run with this index in the grid's order (what each Slurm array task
+    /// runs); it resumes the run's checkpoint when there is one.
+    #[arg(long, value_name = "N", conflicts_with = "slurm")]
+    pub only: Option<usize>,
+    /// Submit the unfinished runs to Slurm as one job array instead of training them here.
+    #[arg(long)]
+    pub slurm: bool,
+    /// Slurm partition (sbatch --partition).
+    #[arg(long, requires = "slurm")]
+    pub partition: Option<String>,
+    /// Time limit of each task (sbatch --time, e.g. 2:00:00).
+    #[arg(long, requires = "slurm")]
+    pub time: Option<String>,
+    /// Memory of each task (sbatch --mem, e.g. 4G).
+    #[arg(long, requires = "slurm")]
+    pub mem: Option<String>,
+    /// Slurm account (sbatch --account).
+    #[arg(long, requires = "slurm")]
+    pub account: Option<String>,
+    /// Cores of each task (sbatch --cpus-per-task).
+    #[arg(long, default_value_t = 1, value_parser = at_least_one(), requires = "slurm")]
+    pub cpus_per_task: usize,
+    /// At most K tasks at once (the array's %K throttle).
+    #[arg(long, value_name = "K", value_parser = at_least_one(), requires = "slurm")]
+    pub max_parallel: Option<usize>,
+    /// Seconds before the time limit at which Slurm sends SIGTERM (the task checkpoints and
+    /// exits; resubmitting continues it).
+    #[arg(long, default_value_t = 120, requires = "slurm")]
+    pub signal_before: u32,
+    /// Let Slurm requeue a task after a node failure or preemption (sbatch --requeue).
+    #[arg(long, requires = "slurm")]
+    pub requeue: bool,
+    /// A further sbatch argument (repeatable), e.g. --sbatch-arg=--qos=low.
+    #[arg(
+        long = "sbatch-arg",
+        value_name = "ARG",
+        allow_hyphen_values = true,
+        requires = "slurm"
+    )]
+    pub sbatch_args: Vec<String>,
 }
 
 /// `pcmarl report`.

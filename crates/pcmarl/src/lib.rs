@@ -3,7 +3,8 @@
 //!
 //! - [`config`]: the one typed training configuration and its validator.
 //! - [`run`]: a run directory — start, resume, the CSV log, checkpoints, the summary, the lock.
-//! - [`grid`]: experiment files and grids of runs (`pcmarl reproduce`).
+//! - [`grid`]: experiment files and grids of runs (`pcmarl reproduce`); [`slurm`]: the same
+//!   grids as Slurm job arrays.
 //! - [`evaluate`]: trained policies played again (`pcmarl eval`, `pcmarl render`).
 //! - [`args`] and [`commands`]: the command line and one function per subcommand.
 
@@ -17,4 +18,5 @@ pub mod grid;
 pub mod memory;
 pub mod run;
 pub mod signals;
+pub mod slurm;
 pub mod tracked_env;
