@@ -3,8 +3,9 @@
 
 use std::time::Instant;
 
+use crate::kernels::gemm::matmul;
 use crate::learner::Learner;
-use crate::linalg::{matmul, Mat, MatMut};
+use crate::linalg::{MatMut, MatRef};
 use crate::replay::Replay;
 use crate::rng::Rng;
 use crate::settings::{AgentSettings, Combine, CriticInput, Settings};
@@ -104,18 +105,18 @@ pub fn gemm_peak_gflops(n: usize, reps: usize) -> f64 {
     let b: Vec<f32> = (0..n * n).map(|_| rng.uniform(-1.0, 1.0) as f32).collect();
     let mut c = vec![0.0f32; n * n];
     matmul(
-        MatMut::rows(&mut c, n, n, n),
-        Mat::rows(&a, n, n, n),
-        Mat::rows(&b, n, n, n),
+        MatMut::new(&mut c, n, n, n),
+        MatRef::new(&a, n, n, n),
+        MatRef::new(&b, n, n, n),
         false,
     );
     let mut best = f64::MAX;
     for _ in 0..reps.max(1) {
         let t = Instant::now();
         matmul(
-            MatMut::rows(&mut c, n, n, n),
-            Mat::rows(&a, n, n, n),
-            Mat::rows(&b, n, n, n),
+            MatMut::new(&mut c, n, n, n),
+            MatRef::new(&a, n, n, n),
+            MatRef::new(&b, n, n, n),
             true,
         );
         best = best.min(t.elapsed().as_secs_f64());
@@ -148,18 +149,23 @@ pub fn first_layer_stacking(u: usize, reps: usize) -> (f64, f64) {
         }
         best
     };
-    let xm = Mat::rows(&x, b, d, d);
+    let xm = MatRef::new(&x, b, d, d);
     let one_by_one = time(&mut || {
         for j in 0..u {
             let wj = &w[j * d * h..(j + 1) * d * h];
             let yj = &mut y[j * b * h..(j + 1) * b * h];
-            matmul(MatMut::rows(yj, b, h, h), xm, Mat::rows(wj, d, h, h), false);
+            matmul(
+                MatMut::new(yj, b, h, h),
+                xm,
+                MatRef::new(wj, d, h, h),
+                false,
+            );
             let dj = &delta[j * b * h..(j + 1) * b * h];
             let gj = &mut gw[j * d * h..(j + 1) * d * h];
             matmul(
-                MatMut::rows(gj, d, h, h),
+                MatMut::new(gj, d, h, h),
                 xm.t(),
-                Mat::rows(dj, b, h, h),
+                MatRef::new(dj, b, h, h),
                 false,
             );
         }
@@ -167,15 +173,15 @@ pub fn first_layer_stacking(u: usize, reps: usize) -> (f64, f64) {
     let stacked = time(&mut || {
         let wide = u * h;
         matmul(
-            MatMut::rows(&mut y, b, wide, wide),
+            MatMut::new(&mut y, b, wide, wide),
             xm,
-            Mat::rows(&w, d, wide, wide),
+            MatRef::new(&w, d, wide, wide),
             false,
         );
         matmul(
-            MatMut::rows(&mut gw, d, wide, wide),
+            MatMut::new(&mut gw, d, wide, wide),
             xm.t(),
-            Mat::rows(&delta, b, wide, wide),
+            MatRef::new(&delta, b, wide, wide),
             false,
         );
     });

@@ -4,6 +4,7 @@
 use std::ops::Range;
 
 use crate::adam::{clip_tensor, soft_update, Adam};
+use crate::linalg::{MatMut, MatRef};
 use crate::mlp::{InputGrad, Mlp, MlpWork};
 use crate::real::Real;
 use crate::rng::Rng;
@@ -112,27 +113,28 @@ impl<T: Real> CriticSet<T> {
         )
     }
 
-    /// `y = r + disc·Q'_comb(x')` and `y_j = r + disc·Q'_j(x')` where `disc = γ·(1 − done)`.
+    /// Targets on the next inputs `x′ = (o′, a′)`: the shared `y = r + disc·Q′_comb(x′)` and
+    /// the private `y_j = r + disc·Q′_j(x′)`, with `disc = γ·(1 − done)` per row and `Q′_comb`
+    /// the mean (MADDPG-PC) or the minimum (MATD3) of the U target critics.
     pub(crate) fn compute_targets(
         &mut self,
-        x_next: &[T],
-        ld: usize,
-        rows: usize,
-        r: &[T],
-        disc: &[T],
+        next_inputs: MatRef<'_, T>,
+        reward: &[T],
+        discount: &[T],
     ) {
+        let rows = next_inputs.rows();
         let u = self.len();
         for j in 0..u {
-            let q = self.target[j].forward(x_next, ld, rows, &mut self.target_works[j]);
-            self.y_private[j][..rows].copy_from_slice(&q[..rows]);
+            let q_next = self.target[j].forward(next_inputs, &mut self.target_works[j]);
+            self.y_private[j][..rows].copy_from_slice(q_next.as_slice());
         }
         let inv_u = T::from_f64(1.0 / u as f64);
         for b in 0..rows {
-            let comb = match self.combine {
+            let q_next_combined = match self.combine {
                 Combine::Mean if u == 1 => self.y_private[0][b],
                 Combine::Mean => {
-                    let s = self.y_private.iter().fold(T::ZERO, |s, q| s + q[b]);
-                    s * inv_u
+                    let sum = self.y_private.iter().fold(T::ZERO, |s, q| s + q[b]);
+                    sum * inv_u
                 }
                 Combine::Min => self
                     .y_private
@@ -140,67 +142,65 @@ impl<T: Real> CriticSet<T> {
                     .skip(1)
                     .fold(self.y_private[0][b], |m, q| m.min(q[b])),
             };
-            self.y[b] = r[b] + disc[b] * comb;
-            for yj in &mut self.y_private {
-                yj[b] = r[b] + disc[b] * yj[b];
+            self.y[b] = reward[b] + discount[b] * q_next_combined;
+            for y_j in &mut self.y_private {
+                y_j[b] = reward[b] + discount[b] * y_j[b];
             }
         }
     }
 
-    /// The critic objective on input `x` and its gradient (into the per-critic gradient
-    /// buffers). Mean: `φ·L_PC + (1−φ)·Σ_j L_j`; Min: `Σ_j mean (Q_j − y)²`; with U = 1 both
-    /// are `mean (Q − y)²`.
-    pub(crate) fn loss_and_grad(&mut self, x: &[T], ld: usize, rows: usize) -> f64 {
+    /// The critic objective on `inputs` (`x = (o, a)`) and its gradient (into the per-critic
+    /// gradient buffers). Mean: `φ·L_PC + (1−φ)·Σ_j L_j` with `L_PC = mean (Q_mean − y)²` and
+    /// `L_j = mean (Q_j − y_j)²`; Min: `Σ_j mean (Q_j − y)²`; with U = 1 both are
+    /// `mean (Q − y)²`.
+    pub(crate) fn loss_and_grad(&mut self, inputs: MatRef<'_, T>) -> f64 {
+        let rows = inputs.rows();
         let u = self.len();
         for j in 0..u {
-            self.online[j].forward(x, ld, rows, &mut self.works[j]);
+            self.online[j].forward(inputs, &mut self.works[j]);
         }
         let inv_b = 1.0 / rows as f64;
-        let two_b = T::from_f64(2.0 * inv_b);
+        let two_over_b = T::from_f64(2.0 * inv_b);
         let mut loss = 0.0;
         if u == 1 || self.combine == Combine::Min {
-            for w in &mut self.works {
-                let (q, delta) = w.output_and_out_grad(rows);
+            for work in &mut self.works {
+                let (q, dq) = work.output_and_out_grad(rows);
+                let (q, dq) = (q.as_slice(), dq.into_slice());
                 for b in 0..rows {
-                    let e = q[b] - self.y[b];
-                    loss += e.to_f64() * e.to_f64() * inv_b;
-                    delta[b] = two_b * e;
+                    let error = q[b] - self.y[b];
+                    loss += error.to_f64() * error.to_f64() * inv_b;
+                    dq[b] = two_over_b * error;
                 }
             }
         } else {
             let inv_u = T::from_f64(1.0 / u as f64);
             for b in 0..rows {
-                let s = self
+                let sum = self
                     .works
                     .iter()
-                    .fold(T::ZERO, |s, w| s + w.output(rows)[b]);
-                self.q_mean[b] = s * inv_u;
+                    .fold(T::ZERO, |s, w| s + w.output(rows).as_slice()[b]);
+                self.q_mean[b] = sum * inv_u;
             }
             let phi = self.phi;
-            let g_pc = T::from_f64(phi * 2.0 * inv_b / u as f64);
-            let g_own = T::from_f64((1.0 - phi) * 2.0 * inv_b);
+            // d L_PC / d Q_j = 2/(B·U)·(Q_mean − y); d L_j / d Q_j = 2/B·(Q_j − y_j).
+            let pc_weight = T::from_f64(phi * 2.0 * inv_b / u as f64);
+            let own_weight = T::from_f64((1.0 - phi) * 2.0 * inv_b);
             for b in 0..rows {
-                let e = (self.q_mean[b] - self.y[b]).to_f64();
-                loss += phi * e * e * inv_b;
+                let error = (self.q_mean[b] - self.y[b]).to_f64();
+                loss += phi * error * error * inv_b;
             }
-            for (w, yj) in self.works.iter_mut().zip(&self.y_private) {
-                let (q, delta) = w.output_and_out_grad(rows);
+            for (work, y_j) in self.works.iter_mut().zip(&self.y_private) {
+                let (q, dq) = work.output_and_out_grad(rows);
+                let (q, dq) = (q.as_slice(), dq.into_slice());
                 for b in 0..rows {
-                    let e = q[b] - yj[b];
-                    loss += (1.0 - phi) * e.to_f64() * e.to_f64() * inv_b;
-                    delta[b] = g_pc * (self.q_mean[b] - self.y[b]) + g_own * e;
+                    let error = q[b] - y_j[b];
+                    loss += (1.0 - phi) * error.to_f64() * error.to_f64() * inv_b;
+                    dq[b] = pc_weight * (self.q_mean[b] - self.y[b]) + own_weight * error;
                 }
             }
         }
         for j in 0..u {
-            self.online[j].backward(
-                x,
-                ld,
-                rows,
-                &mut self.works[j],
-                Some(&mut self.grads[j]),
-                None,
-            );
+            self.online[j].backward(inputs, &mut self.works[j], Some(&mut self.grads[j]), None);
         }
         loss
     }
@@ -208,43 +208,38 @@ impl<T: Real> CriticSet<T> {
 
 impl<T: Real> CriticSet<T> {
     /// For the actor loss: evaluates the critics the actor ascends (all U for Mean, `Q_1` for
-    /// Min) on `x`, and writes d(−mean_b Q)/d(x[:, cols]) into `dx` (`rows × cols.len()`, dense).
-    /// Returns `mean_b Q` of the combination.
+    /// Min) on `inputs`, and writes `∇ₐ(−mean_b Q)` for the input columns `action` into `da`
+    /// (`rows × action.len()`). Returns `mean_b Q` of the combination.
     pub(crate) fn actor_grad(
         &mut self,
-        x: &[T],
-        ld: usize,
-        rows: usize,
-        cols: Range<usize>,
-        dx: &mut [T],
+        inputs: MatRef<'_, T>,
+        action: Range<usize>,
+        mut da: MatMut<'_, T>,
     ) -> f64 {
-        let n = match self.combine {
+        let rows = inputs.rows();
+        let ascended = match self.combine {
             Combine::Mean => self.len(),
             Combine::Min => 1,
         };
-        let g = T::from_f64(-1.0 / (rows as f64 * n as f64));
+        let dq = T::from_f64(-1.0 / (rows as f64 * ascended as f64));
         let mut q_sum = 0.0;
-        let width = cols.len();
-        for j in 0..n {
-            self.online[j].forward(x, ld, rows, &mut self.works[j]);
-            let (q, delta) = self.works[j].output_and_out_grad(rows);
-            q_sum += q.iter().map(|v| v.to_f64()).sum::<f64>();
-            delta.fill(g);
+        for j in 0..ascended {
+            self.online[j].forward(inputs, &mut self.works[j]);
+            let (q, out_grad) = self.works[j].output_and_out_grad(rows);
+            q_sum += q.as_slice().iter().map(|v| v.to_f64()).sum::<f64>();
+            out_grad.into_slice().fill(dq);
             self.online[j].backward(
-                x,
-                ld,
-                rows,
+                inputs,
                 &mut self.works[j],
                 None,
                 Some(InputGrad {
-                    out: &mut dx[..rows * width],
-                    ld: width,
-                    cols: cols.clone(),
+                    out: da.rb_mut(),
+                    cols: action.clone(),
                     accumulate: j > 0,
                 }),
             );
         }
-        q_sum / (rows as f64 * n as f64)
+        q_sum / (rows as f64 * ascended as f64)
     }
 
     /// Clips each gradient tensor to L2 norm `clip` and takes one Adam step per critic.

@@ -5,6 +5,7 @@ use crate::adam::{clip_tensor, soft_update, Adam};
 use crate::critics::{AdamConfig, CriticSet};
 use crate::error::{invalid, Error};
 use crate::gumbel;
+use crate::linalg::{MatMut, MatRef};
 use crate::mlp::{Mlp, MlpWork};
 use crate::noise;
 use crate::real::Real;
@@ -27,20 +28,27 @@ pub(crate) struct Agent<T> {
     act_work: MlpWork<T>,
 }
 
-/// The minibatch of the agent being updated, in the layout of its critic input.
+/// The minibatch of the agent being updated, in the layout of its critic input, and the
+/// buffers of acting.
 #[derive(Clone, Debug)]
 pub(crate) struct Batch<T> {
-    pub idx: Vec<usize>,
+    /// The B transitions drawn.
+    pub indices: Vec<usize>,
     /// `B × D`: observations then actions (all agents, or the agent's own for a local critic).
-    pub x: Vec<T>,
+    pub inputs: Vec<T>,
     /// `B × D`: next observations then (smoothed) target actions.
-    pub x_next: Vec<T>,
-    pub r: Vec<T>,
-    pub disc: Vec<T>,
-    da: Vec<T>,
-    dz: Vec<T>,
-    obs1: Vec<T>,
-    act1: Vec<T>,
+    pub next_inputs: Vec<T>,
+    /// `B`: the updated agent's rewards.
+    pub reward: Vec<T>,
+    /// `B`: `γ·(1 − done)`.
+    pub discount: Vec<T>,
+    /// `B × A_i`: gradient of the actor loss with respect to the agent's own action.
+    action_grad: Vec<T>,
+    /// `B × A_i`: the same with respect to the logits.
+    logits_grad: Vec<T>,
+    /// One agent's observation and action when acting.
+    one_obs: Vec<T>,
+    one_action: Vec<T>,
     scratch: Vec<T>,
     noise: noise::NoiseWork,
 }
@@ -169,15 +177,15 @@ impl<T: Real> Learner<T> {
         let max_a = *action_dims.iter().max().unwrap();
         let max_o = *obs_dims.iter().max().unwrap();
         let batch = Batch {
-            idx: vec![0; b],
-            x: vec![T::ZERO; b * max_d],
-            x_next: vec![T::ZERO; b * max_d],
-            r: vec![T::ZERO; b],
-            disc: vec![T::ZERO; b],
-            da: vec![T::ZERO; b * max_a],
-            dz: vec![T::ZERO; b * max_a],
-            obs1: vec![T::ZERO; max_o],
-            act1: vec![T::ZERO; max_a],
+            indices: vec![0; b],
+            inputs: vec![T::ZERO; b * max_d],
+            next_inputs: vec![T::ZERO; b * max_d],
+            reward: vec![T::ZERO; b],
+            discount: vec![T::ZERO; b],
+            action_grad: vec![T::ZERO; b * max_a],
+            logits_grad: vec![T::ZERO; b * max_a],
+            one_obs: vec![T::ZERO; max_o],
+            one_action: vec![T::ZERO; max_a],
             scratch: vec![T::ZERO; b * max_a],
             noise: noise::NoiseWork::new(b * max_a),
         };
@@ -259,25 +267,23 @@ impl<T: Real> Learner<T> {
 
     fn act_with(&mut self, obs: &[f32], actions: &mut [f32], sample: bool) {
         assert!(obs.len() == self.obs_width && actions.len() == self.act_width);
-        for (i, ag) in self.agents.iter_mut().enumerate() {
-            let (od, ad) = (self.obs_dims[i], self.act_dims[i]);
-            let o = &mut self.batch.obs1[..od];
-            for (dst, &v) in o
-                .iter_mut()
-                .zip(&obs[self.obs_off[i]..self.obs_off[i] + od])
-            {
-                *dst = T::from_f32(v);
-            }
-            let logits = ag.actor.forward(o, od, 1, &mut ag.act_work);
-            let a = &mut self.batch.act1[..ad];
+        for (i, agent) in self.agents.iter_mut().enumerate() {
+            let (obs_dim, act_dim) = (self.obs_dims[i], self.act_dims[i]);
+            let (obs_start, act_start) = (self.obs_off[i], self.act_off[i]);
+            let own_obs = &mut self.batch.one_obs[..obs_dim];
+            copy_into(own_obs, &obs[obs_start..obs_start + obs_dim]);
+            let logits = agent
+                .actor
+                .forward(MatRef::dense(own_obs, 1, obs_dim), &mut agent.act_work);
+            let action = MatMut::dense(&mut self.batch.one_action[..act_dim], 1, act_dim);
             if sample {
-                gumbel::soft_sample(logits, 1, ad, &mut self.rng, a, ad, &mut self.batch.scratch);
+                gumbel::soft_sample(logits, &mut self.rng, action, &mut self.batch.scratch);
             } else {
-                gumbel::softmax(logits, 1, ad, a, ad, &mut self.batch.scratch);
+                gumbel::softmax(logits, action, &mut self.batch.scratch);
             }
-            for (dst, &v) in actions[self.act_off[i]..self.act_off[i] + ad]
+            for (dst, &v) in actions[act_start..act_start + act_dim]
                 .iter_mut()
-                .zip(a.iter())
+                .zip(&self.batch.one_action[..act_dim])
             {
                 *dst = v.to_f32();
             }
@@ -311,23 +317,39 @@ impl<T: Real> Learner<T> {
 
     /// Agent `i`'s update: critic step; then, every `policy_delay`-th time, actor step and
     /// soft updates of its target actor and target critics.
+    ///
+    /// The same update, one row at a time, without matrix products: `hand_critic` and
+    /// `a_hand_computed_update_round_matches` in `learner_tests.rs`, which check this one
+    /// against it.
     pub(crate) fn update_agent(&mut self, i: usize, replay: &Replay) {
+        // 1. minibatch, 2. target actions on o′ (+ smoothing), 3. y, y_j
         self.prepare(i, replay);
+        // 4. critic loss φ·L_PC + (1 − φ)·Σ_j L_j and its gradient
         let critic = self.critic_loss_grad(i);
+        // 5. critic step: clip each tensor's gradient, Adam
         let clip = self.settings.grad_clip;
-        let ag = &mut self.agents[i];
-        ag.critics.apply_grads(clip);
-        ag.critic_updates += 1;
+        let agent = &mut self.agents[i];
+        agent.critics.apply_grads(clip);
+        agent.critic_updates += 1;
         let mut actor = None;
-        if ag.critic_updates.is_multiple_of(ag.cfg.policy_delay as u64) {
+        if agent
+            .critic_updates
+            .is_multiple_of(agent.cfg.policy_delay as u64)
+        {
+            // 6. actor loss −mean Q(o, a_i = μ_i(o_i) + g, a_−i) and its gradient
             actor = Some(self.actor_loss_grad(i));
+            // 7. actor step: clip each tensor's gradient, Adam
             let tau = self.settings.tau;
-            let ag = &mut self.agents[i];
-            ag.actor
-                .for_each_range(|r| clip_tensor(&mut ag.actor_grad, r, clip));
-            ag.actor_adam.step(ag.actor.params_mut(), &ag.actor_grad);
-            soft_update(ag.actor_target.params_mut(), ag.actor.params(), tau);
-            ag.critics.soft_update(tau);
+            let agent = &mut self.agents[i];
+            agent
+                .actor
+                .for_each_range(|r| clip_tensor(&mut agent.actor_grad, r, clip));
+            agent
+                .actor_adam
+                .step(agent.actor.params_mut(), &agent.actor_grad);
+            // 8. soft updates θ′ ← (1 − τ)·θ′ + τ·θ of the target actor and target critics
+            soft_update(agent.actor_target.params_mut(), agent.actor.params(), tau);
+            agent.critics.soft_update(tau);
         }
         self.losses[i] = AgentLosses { critic, actor };
     }
@@ -347,128 +369,150 @@ impl<T: Real> Learner<T> {
         }
     }
 
-    /// Draws agent `i`'s indices, gathers its minibatch, computes every needed target action
-    /// (fresh soft samples of the target actors on o', then smoothing) and the targets y, y_j.
+    /// Steps 1–3 of agent `i`'s update: draws its indices, gathers its minibatch, computes
+    /// every needed target action (fresh soft samples of the target actors on o′, then
+    /// smoothing) and the targets y, y_j.
     pub(crate) fn prepare(&mut self, i: usize, replay: &Replay) {
-        let b = self.settings.batch_size;
-        let (d, _) = self.layout(i, i);
-        replay.sample_indices(&mut self.rng, &mut self.batch.idx);
+        let batch_size = self.settings.batch_size;
+        let (width, _) = self.layout(i, i);
+        // 1. minibatch: B indices, uniform with replacement; rows of x = (o, a) and of the
+        //    observation columns of x′ = (o′, a′), agent i's reward and γ·(1 − done)
+        replay.sample_indices(&mut self.rng, &mut self.batch.indices);
         let gamma = self.settings.gamma;
-        let (ow, aw) = (self.obs_width, self.act_width);
+        let (obs_width, act_width) = (self.obs_width, self.act_width);
         let local = self.agents[i].cfg.critic_input == CriticInput::Local;
-        let (oi, ai) = (self.obs_off[i], self.act_off[i]);
-        let (od, ad) = (self.obs_dims[i], self.act_dims[i]);
-        let bt = &mut self.batch;
+        let (obs_start, act_start) = (self.obs_off[i], self.act_off[i]);
+        let (obs_dim, act_dim) = (self.obs_dims[i], self.act_dims[i]);
+        let batch = &mut self.batch;
         const AHEAD: usize = 8;
-        for &t in bt.idx.iter().take(AHEAD) {
+        for &t in batch.indices.iter().take(AHEAD) {
             replay.prefetch(t);
         }
-        for (row, &t) in bt.idx.iter().enumerate() {
-            if let Some(&ahead) = bt.idx.get(row + AHEAD) {
+        for (row, &t) in batch.indices.iter().enumerate() {
+            if let Some(&ahead) = batch.indices.get(row + AHEAD) {
                 replay.prefetch(ahead);
             }
-            let x = &mut bt.x[row * d..(row + 1) * d];
-            let xn = &mut bt.x_next[row * d..(row + 1) * d];
-            let (o, a, o2) = (replay.obs(t), replay.actions(t), replay.next_obs(t));
+            let x = &mut batch.inputs[row * width..(row + 1) * width];
+            let x_next = &mut batch.next_inputs[row * width..(row + 1) * width];
+            let (obs, action, next_obs) = (replay.obs(t), replay.actions(t), replay.next_obs(t));
             if local {
-                copy_into(&mut x[..od], &o[oi..oi + od]);
-                copy_into(&mut x[od..], &a[ai..ai + ad]);
-                copy_into(&mut xn[..od], &o2[oi..oi + od]);
+                copy_into(&mut x[..obs_dim], &obs[obs_start..obs_start + obs_dim]);
+                copy_into(&mut x[obs_dim..], &action[act_start..act_start + act_dim]);
+                copy_into(
+                    &mut x_next[..obs_dim],
+                    &next_obs[obs_start..obs_start + obs_dim],
+                );
             } else {
-                copy_into(&mut x[..ow], o);
-                copy_into(&mut x[ow..ow + aw], a);
-                copy_into(&mut xn[..ow], o2);
+                copy_into(&mut x[..obs_width], obs);
+                copy_into(&mut x[obs_width..obs_width + act_width], action);
+                copy_into(&mut x_next[..obs_width], next_obs);
             }
-            bt.r[row] = T::from_f32(replay.rewards(t)[i]);
+            batch.reward[row] = T::from_f32(replay.rewards(t)[i]);
             let done = replay.dones(t)[i] != 0;
-            bt.disc[row] = T::from_f64(if done { 0.0 } else { gamma });
+            batch.discount[row] = T::from_f64(if done { 0.0 } else { gamma });
         }
+        // 2. target actions on o′ (+ smoothing): a′_k = softmax(μ′_k(o′_k) + g) for every
+        //    agent k the critic sees, then a′_k + clip(N(0, ς), −λ, λ)
         let smoothing = self.agents[i].cfg.smoothing;
         for k in 0..self.agents.len() {
-            let Some((oc, ac)) = self.layout(i, k).1 else {
+            let Some((obs_col, act_col)) = self.layout(i, k).1 else {
                 continue;
             };
-            let adk = self.act_dims[k];
-            let ag = &mut self.agents[k];
-            let logits =
-                ag.actor_target
-                    .forward(&self.batch.x_next[oc..], d, b, &mut ag.target_work);
-            let bt = &mut self.batch;
+            let (obs_dim_k, act_dim_k) = (self.obs_dims[k], self.act_dims[k]);
+            let agent_k = &mut self.agents[k];
+            let batch = &mut self.batch;
+            let next_inputs = MatMut::dense(
+                &mut batch.next_inputs[..batch_size * width],
+                batch_size,
+                width,
+            );
+            let logits = agent_k.actor_target.forward(
+                next_inputs.as_ref().columns(obs_col..obs_col + obs_dim_k),
+                &mut agent_k.target_work,
+            );
+            let mut target_action = next_inputs.columns(act_col..act_col + act_dim_k);
             gumbel::soft_sample(
                 logits,
-                b,
-                adk,
                 &mut self.rng,
-                &mut bt.x_next[ac..],
-                d,
-                &mut bt.scratch,
+                target_action.rb_mut(),
+                &mut batch.scratch,
             );
             if let Some(s) = smoothing {
-                let bt = &mut self.batch;
-                noise::smooth(
-                    &mut bt.x_next[ac..],
-                    b,
-                    adk,
-                    d,
-                    &s,
-                    &mut self.rng,
-                    &mut bt.noise,
-                );
+                noise::smooth(target_action, &s, &mut self.rng, &mut batch.noise);
             }
         }
-        let bt = &self.batch;
+        // 3. y = r + γ(1 − done)·Q′_comb(x′) and y_j = r + γ(1 − done)·Q′_j(x′)
+        let batch = &self.batch;
+        let next_inputs =
+            MatRef::dense(&batch.next_inputs[..batch_size * width], batch_size, width);
         self.agents[i]
             .critics
-            .compute_targets(&bt.x_next, d, b, &bt.r, &bt.disc);
+            .compute_targets(next_inputs, &batch.reward, &batch.discount);
     }
 
-    /// Agent `i`'s critic objective and gradient on the prepared minibatch.
+    /// Step 4: agent `i`'s critic objective and gradient on the prepared minibatch.
     pub(crate) fn critic_loss_grad(&mut self, i: usize) -> f64 {
-        let (d, _) = self.layout(i, i);
-        let b = self.settings.batch_size;
-        self.agents[i].critics.loss_and_grad(&self.batch.x, d, b)
+        let (width, _) = self.layout(i, i);
+        let batch_size = self.settings.batch_size;
+        let inputs = MatRef::dense(&self.batch.inputs[..batch_size * width], batch_size, width);
+        self.agents[i].critics.loss_and_grad(inputs)
     }
 
-    /// Agent `i`'s actor loss and gradient on the prepared minibatch: its own action a fresh
-    /// soft sample of its actor on o (written over its buffer action), the others' from the
-    /// buffer, through the critic(s) it ascends; plus the logits regulariser.
+    /// Step 6: agent `i`'s actor loss and gradient on the prepared minibatch: its own action
+    /// a fresh soft sample of its actor on o (written over its buffer action), the others'
+    /// from the buffer, through the critic(s) it ascends; plus the logits regulariser.
     pub(crate) fn actor_loss_grad(&mut self, i: usize) -> f64 {
-        let (d, Some((oc, ac))) = self.layout(i, i) else {
+        let (width, Some((obs_col, act_col))) = self.layout(i, i) else {
             unreachable!()
         };
-        let b = self.settings.batch_size;
-        let ad = self.act_dims[i];
+        let batch_size = self.settings.batch_size;
+        let (obs_dim, act_dim) = (self.obs_dims[i], self.act_dims[i]);
+        let (own_obs, own_action) = (obs_col..obs_col + obs_dim, act_col..act_col + act_dim);
         let reg = self.settings.logits_reg;
-        let ag = &mut self.agents[i];
-        let bt = &mut self.batch;
-        let logits = ag.actor.forward(&bt.x[oc..], d, b, &mut ag.actor_work);
+        let agent = &mut self.agents[i];
+        let batch = &mut self.batch;
+        let mut inputs = MatMut::dense(&mut batch.inputs[..batch_size * width], batch_size, width);
+        // a_i = softmax(z + g) with z = μ_i(o_i), over agent i's buffer action
+        let logits = agent.actor.forward(
+            inputs.as_ref().columns(own_obs.clone()),
+            &mut agent.actor_work,
+        );
         gumbel::soft_sample(
             logits,
-            b,
-            ad,
             &mut self.rng,
-            &mut bt.x[ac..],
-            d,
-            &mut bt.scratch,
+            inputs.rb_mut().columns(own_action.clone()),
+            &mut batch.scratch,
         );
-        let q_mean = ag.critics.actor_grad(&bt.x, d, b, ac..ac + ad, &mut bt.da);
-        gumbel::softmax_backward(&bt.x[ac..], d, &bt.da, ad, b, ad, &mut bt.dz[..b * ad]);
-        let (logits, dlogits) = ag.actor_work.output_and_out_grad(b);
-        let scale = T::from_f64(2.0 * reg / (b * ad) as f64);
-        let mut sq = 0.0;
-        for ((g, &dz), &z) in dlogits.iter_mut().zip(&bt.dz[..b * ad]).zip(logits) {
+        // ∇_{a_i} of −mean Q over the critics ascended (Q_mean, or Q_1 for MATD3)
+        let action_grad = &mut batch.action_grad[..batch_size * act_dim];
+        let q_mean = agent.critics.actor_grad(
+            inputs.as_ref(),
+            own_action.clone(),
+            MatMut::dense(&mut *action_grad, batch_size, act_dim),
+        );
+        // back through the soft sample to the logits, plus the regulariser reg·mean(z²)
+        let logits_grad = &mut batch.logits_grad[..batch_size * act_dim];
+        gumbel::softmax_backward(
+            inputs.as_ref().columns(own_action),
+            MatRef::dense(action_grad, batch_size, act_dim),
+            MatMut::dense(&mut *logits_grad, batch_size, act_dim),
+        );
+        let (logits, out_grad) = agent.actor_work.output_and_out_grad(batch_size);
+        let (logits, out_grad) = (logits.as_slice(), out_grad.into_slice());
+        let scale = T::from_f64(2.0 * reg / (batch_size * act_dim) as f64);
+        let mut sum_sq = 0.0;
+        for ((g, &dz), &z) in out_grad.iter_mut().zip(&*logits_grad).zip(logits) {
             *g = dz + scale * z;
-            sq += z.to_f64() * z.to_f64();
+            sum_sq += z.to_f64() * z.to_f64();
         }
-        ag.actor.backward(
-            &bt.x[oc..],
-            d,
-            b,
-            &mut ag.actor_work,
-            Some(&mut ag.actor_grad),
+        // back through the actor to its parameters
+        agent.actor.backward(
+            inputs.as_ref().columns(own_obs),
+            &mut agent.actor_work,
+            Some(&mut agent.actor_grad),
             None,
         );
-        -q_mean + reg * sq / (b * ad) as f64
+        -q_mean + reg * sum_sq / (batch_size * act_dim) as f64
     }
 
     /// Calls `f(name, tensor)` for every parameter and optimiser tensor, in a fixed order.

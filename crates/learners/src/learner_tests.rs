@@ -460,7 +460,7 @@ fn a_hand_computed_update_round_matches() {
         "local critic input is own obs + own action"
     );
     check_critic(2, &h2.y, h2.loss);
-    assert_eq!(learner.batch.idx, h2.idx);
+    assert_eq!(learner.batch.indices, h2.idx);
 }
 
 fn tensors(l: &Learner<f32>) -> Vec<(String, Vec<u32>)> {
@@ -534,9 +534,9 @@ fn baseline_and_avx512_element_wise_kernels_give_identical_results() {
         ..small_settings(vec![AgentSettings::maddpg_pc(2)], 32)
     };
     let wide = run_rounds(&s, 10);
-    crate::simd::FORCE_BASELINE.store(true, Ordering::Relaxed);
+    crate::kernels::simd::FORCE_BASELINE.store(true, Ordering::Relaxed);
     let baseline = run_rounds(&s, 10);
-    crate::simd::FORCE_BASELINE.store(false, Ordering::Relaxed);
+    crate::kernels::simd::FORCE_BASELINE.store(false, Ordering::Relaxed);
     assert_eq!(tensors(&wide), tensors(&baseline));
 }
 

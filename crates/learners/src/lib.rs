@@ -30,30 +30,29 @@
 //! assert_eq!(returns.len(), 3);
 //! ```
 
-pub mod adam;
+mod adam;
 pub mod bench;
-pub mod critics;
-pub mod env;
-pub mod error;
-mod fastmath;
-pub mod gumbel;
-pub mod learner;
+mod critics;
+mod env;
+mod error;
+mod gumbel;
+mod kernels;
+mod learner;
 mod linalg;
-pub mod mlp;
+mod mlp;
 mod mpe_env;
-pub mod noise;
-pub mod real;
-pub mod replay;
-pub mod rng;
-pub mod settings;
-mod simd;
-pub mod train;
+mod noise;
+mod real;
+mod replay;
+mod rng;
+mod settings;
+mod train;
 
-pub use adam::Adam;
 pub use critics::CriticSet;
 pub use env::{EnvError, MultiAgentEnv};
 pub use error::Error;
 pub use learner::{AgentLosses, Learner, LearnerState};
+pub use linalg::{MatMut, MatRef};
 pub use mlp::{InputGrad, Mlp, MlpWork};
 pub use real::Real;
 pub use replay::{Replay, ReplayArrays};

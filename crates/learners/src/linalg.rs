@@ -1,152 +1,228 @@
-//! Strided matrix views and the one matrix product everything uses (the `gemm` crate,
-//! single-threaded).
+//! Strided matrix views: every batch buffer travels with its shape.
+//!
+//! A minibatch is a `B × D` row-major buffer, and most of the update works on a band of its
+//! columns (agent k's observation, agent k's action): [`MatRef::columns`] and
+//! [`MatMut::columns`] give that band as a `B × width` view whose rows stay `D` apart, without
+//! copying.
 
-use crate::real::Real;
+use std::ops::Range;
 
-/// A read-only strided matrix view: element (r, c) is `data[r * rs + c * cs]`.
-#[derive(Clone, Copy)]
-pub(crate) struct Mat<'a, T> {
-    pub data: &'a [T],
-    pub rows: usize,
-    pub cols: usize,
-    pub rs: usize,
-    pub cs: usize,
+/// A read-only `rows × cols` matrix inside a slice: element (r, c) is
+/// `data[r * row_stride + c * col_stride]`. Views made with [`MatRef::new`] or
+/// [`MatRef::dense`] are row-major (`col_stride = 1`).
+#[derive(Clone, Copy, Debug)]
+pub struct MatRef<'a, T> {
+    pub(crate) data: &'a [T],
+    pub(crate) rows: usize,
+    pub(crate) cols: usize,
+    pub(crate) row_stride: usize,
+    pub(crate) col_stride: usize,
 }
 
-/// A writable strided matrix view.
-pub(crate) struct MatMut<'a, T> {
-    pub data: &'a mut [T],
-    pub rows: usize,
-    pub cols: usize,
-    pub rs: usize,
-    pub cs: usize,
+/// A writable `rows × cols` matrix inside a slice, laid out like [`MatRef`].
+#[derive(Debug)]
+pub struct MatMut<'a, T> {
+    pub(crate) data: &'a mut [T],
+    pub(crate) rows: usize,
+    pub(crate) cols: usize,
+    pub(crate) row_stride: usize,
+    pub(crate) col_stride: usize,
 }
 
-fn extent(rows: usize, cols: usize, rs: usize, cs: usize) -> usize {
+/// Number of elements from the first to the last one a view touches.
+pub(crate) fn extent(rows: usize, cols: usize, row_stride: usize, col_stride: usize) -> usize {
     if rows == 0 || cols == 0 {
         0
     } else {
-        (rows - 1) * rs + (cols - 1) * cs + 1
+        (rows - 1) * row_stride + (cols - 1) * col_stride + 1
     }
 }
 
-impl<'a, T> Mat<'a, T> {
-    /// Row-major `rows × cols` matrix with leading dimension `ld`.
-    pub fn rows(data: &'a [T], rows: usize, cols: usize, ld: usize) -> Self {
-        Mat {
+fn check_shape(len: usize, rows: usize, cols: usize, row_stride: usize) {
+    assert!(
+        rows <= 1 || cols <= row_stride,
+        "matrix view: {cols} columns do not fit in a row stride of {row_stride}"
+    );
+    assert!(
+        extent(rows, cols, row_stride, 1) <= len,
+        "matrix view: {rows} × {cols} with row stride {row_stride} needs more than {len} elements"
+    );
+}
+
+impl<'a, T> MatRef<'a, T> {
+    /// Row-major `rows × cols`, row `r` starting at `data[r * row_stride]`.
+    ///
+    /// # Panics
+    /// If `cols > row_stride` (with more than one row) or `data` is too short.
+    pub fn new(data: &'a [T], rows: usize, cols: usize, row_stride: usize) -> Self {
+        check_shape(data.len(), rows, cols, row_stride);
+        MatRef {
             data,
             rows,
             cols,
-            rs: ld,
-            cs: 1,
+            row_stride,
+            col_stride: 1,
         }
     }
 
+    /// Dense row-major `rows × cols` (row stride `cols`).
+    pub fn dense(data: &'a [T], rows: usize, cols: usize) -> Self {
+        Self::new(data, rows, cols, cols)
+    }
+
+    /// Number of rows.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Number of columns.
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    /// Distance between the starts of consecutive rows.
+    pub fn row_stride(&self) -> usize {
+        self.row_stride
+    }
+
+    /// Row `r`.
+    pub fn row(&self, r: usize) -> &'a [T] {
+        debug_assert_eq!(self.col_stride, 1);
+        assert!(r < self.rows, "row {r} of {}", self.rows);
+        let start = r * self.row_stride;
+        &self.data[start..start + self.cols]
+    }
+
+    /// The band of columns `range` (same rows, same row stride).
+    pub fn columns(self, range: Range<usize>) -> Self {
+        assert!(range.start <= range.end && range.end <= self.cols);
+        let start = (range.start * self.col_stride).min(self.data.len());
+        MatRef {
+            data: &self.data[start..],
+            cols: range.len(),
+            ..self
+        }
+    }
+
+    /// The elements of a dense view, row after row.
+    ///
+    /// # Panics
+    /// If rows are not contiguous (`row_stride ≠ cols`, with more than one row).
+    pub fn as_slice(&self) -> &'a [T] {
+        assert!(self.col_stride == 1 && (self.rows <= 1 || self.row_stride == self.cols));
+        &self.data[..self.rows * self.cols]
+    }
+
     /// The transpose (no copy).
-    pub fn t(self) -> Self {
-        Mat {
+    pub(crate) fn t(self) -> Self {
+        MatRef {
             data: self.data,
             rows: self.cols,
             cols: self.rows,
-            rs: self.cs,
-            cs: self.rs,
+            row_stride: self.col_stride,
+            col_stride: self.row_stride,
         }
     }
 }
 
 impl<'a, T> MatMut<'a, T> {
-    /// Row-major `rows × cols` matrix with leading dimension `ld`.
-    pub fn rows(data: &'a mut [T], rows: usize, cols: usize, ld: usize) -> Self {
+    /// Row-major `rows × cols`, row `r` starting at `data[r * row_stride]`.
+    ///
+    /// # Panics
+    /// If `cols > row_stride` (with more than one row) or `data` is too short.
+    pub fn new(data: &'a mut [T], rows: usize, cols: usize, row_stride: usize) -> Self {
+        check_shape(data.len(), rows, cols, row_stride);
         MatMut {
             data,
             rows,
             cols,
-            rs: ld,
-            cs: 1,
+            row_stride,
+            col_stride: 1,
         }
     }
-}
 
-/// `dst = lhs · rhs`, or `dst += lhs · rhs` when `accumulate`.
-pub(crate) fn matmul<T: Real>(
-    dst: MatMut<'_, T>,
-    lhs: Mat<'_, T>,
-    rhs: Mat<'_, T>,
-    accumulate: bool,
-) {
-    assert_eq!(dst.rows, lhs.rows, "matmul: row mismatch");
-    assert_eq!(dst.cols, rhs.cols, "matmul: column mismatch");
-    assert_eq!(lhs.cols, rhs.rows, "matmul: inner mismatch");
-    assert!(extent(dst.rows, dst.cols, dst.rs, dst.cs) <= dst.data.len());
-    assert!(extent(lhs.rows, lhs.cols, lhs.rs, lhs.cs) <= lhs.data.len());
-    assert!(extent(rhs.rows, rhs.cols, rhs.rs, rhs.cs) <= rhs.data.len());
-    if dst.rows == 0 || dst.cols == 0 {
-        return;
+    /// Dense row-major `rows × cols` (row stride `cols`).
+    pub fn dense(data: &'a mut [T], rows: usize, cols: usize) -> Self {
+        Self::new(data, rows, cols, cols)
     }
-    // SAFETY: the assertions above keep every strided access inside the three slices, and
-    // `dst` is borrowed mutably, so it cannot alias `lhs` or `rhs`.
-    unsafe {
-        gemm::gemm(
-            dst.rows,
-            dst.cols,
-            lhs.cols,
-            dst.data.as_mut_ptr(),
-            dst.cs as isize,
-            dst.rs as isize,
-            accumulate,
-            lhs.data.as_ptr(),
-            lhs.cs as isize,
-            lhs.rs as isize,
-            rhs.data.as_ptr(),
-            rhs.cs as isize,
-            rhs.rs as isize,
-            T::ONE,
-            T::ONE,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
-}
 
-/// Widths below this are computed column-major (see [`matmul_rows`]).
-pub(crate) const NARROW: usize = 16;
-
-/// Like [`matmul`] for a row-major `dst` (`rs = ld`, `cs = 1`). gemm computes a row-major
-/// product as its transpose, whose `dst.cols` rows fill its 16-lane kernels poorly when there
-/// are only a few; for `1 < dst.cols < NARROW` the product goes column-major into `tmp`
-/// (at least `rows × cols` long) and is then transposed into `dst`.
-pub(crate) fn matmul_rows<T: Real>(
-    dst: MatMut<'_, T>,
-    lhs: Mat<'_, T>,
-    rhs: Mat<'_, T>,
-    accumulate: bool,
-    tmp: &mut [T],
-) {
-    let (rows, cols, ld) = (dst.rows, dst.cols, dst.rs);
-    if cols <= 1 || cols >= NARROW || dst.cs != 1 {
-        return matmul(dst, lhs, rhs, accumulate);
-    }
-    let t = &mut tmp[..rows * cols];
-    matmul(
+    /// Column-major `rows × cols` (column `c` starting at `data[c * rows]`).
+    pub(crate) fn column_major(data: &'a mut [T], rows: usize, cols: usize) -> Self {
+        assert!(rows * cols <= data.len());
         MatMut {
-            data: t,
+            data,
             rows,
             cols,
-            rs: 1,
-            cs: rows,
-        },
-        lhs,
-        rhs,
-        false,
-    );
-    for r in 0..rows {
-        let d = &mut dst.data[r * ld..r * ld + cols];
-        for (c, v) in d.iter_mut().enumerate() {
-            let x = t[c * rows + r];
-            *v = if accumulate { *v + x } else { x };
+            row_stride: 1,
+            col_stride: rows,
         }
+    }
+
+    /// Number of rows.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Number of columns.
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    /// Distance between the starts of consecutive rows.
+    pub fn row_stride(&self) -> usize {
+        self.row_stride
+    }
+
+    /// Row `r`, writable.
+    pub fn row_mut(&mut self, r: usize) -> &mut [T] {
+        debug_assert_eq!(self.col_stride, 1);
+        assert!(r < self.rows, "row {r} of {}", self.rows);
+        let start = r * self.row_stride;
+        &mut self.data[start..start + self.cols]
+    }
+
+    /// The band of columns `range` (same rows, same row stride).
+    pub fn columns(self, range: Range<usize>) -> MatMut<'a, T> {
+        assert!(range.start <= range.end && range.end <= self.cols);
+        let start = (range.start * self.col_stride).min(self.data.len());
+        MatMut {
+            data: &mut self.data[start..],
+            rows: self.rows,
+            cols: range.len(),
+            row_stride: self.row_stride,
+            col_stride: self.col_stride,
+        }
+    }
+
+    /// A read-only view of the same matrix.
+    pub fn as_ref(&self) -> MatRef<'_, T> {
+        MatRef {
+            data: self.data,
+            rows: self.rows,
+            cols: self.cols,
+            row_stride: self.row_stride,
+            col_stride: self.col_stride,
+        }
+    }
+
+    /// The same view for a shorter borrow, so that `self` stays usable afterwards.
+    pub fn rb_mut(&mut self) -> MatMut<'_, T> {
+        MatMut {
+            data: self.data,
+            rows: self.rows,
+            cols: self.cols,
+            row_stride: self.row_stride,
+            col_stride: self.col_stride,
+        }
+    }
+
+    /// The elements of a dense view, row after row, writable.
+    ///
+    /// # Panics
+    /// If rows are not contiguous (`row_stride ≠ cols`, with more than one row).
+    pub fn into_slice(self) -> &'a mut [T] {
+        assert!(self.col_stride == 1 && (self.rows <= 1 || self.row_stride == self.cols));
+        &mut self.data[..self.rows * self.cols]
     }
 }
 
@@ -155,56 +231,26 @@ mod tests {
     use super::*;
 
     #[test]
-    fn narrow_products_match_the_plain_path() {
-        let a: Vec<f64> = (0..40 * 7).map(|x| ((x * 37) % 11) as f64 - 5.0).collect(); // 40×7
-        let b: Vec<f64> = (0..7 * 5).map(|x| ((x * 13) % 7) as f64 * 0.5).collect(); // 7×5
-        let mut want = vec![1.0f64; 40 * 6];
-        let mut got = want.clone();
-        let mut tmp = vec![0.0; 40 * 5];
-        for acc in [false, true] {
-            matmul(
-                MatMut::rows(&mut want, 40, 5, 6),
-                Mat::rows(&a, 40, 7, 7),
-                Mat::rows(&b, 7, 5, 5),
-                acc,
-            );
-            matmul_rows(
-                MatMut::rows(&mut got, 40, 5, 6),
-                Mat::rows(&a, 40, 7, 7),
-                Mat::rows(&b, 7, 5, 5),
-                acc,
-                &mut tmp,
-            );
-            assert_eq!(want, got);
-        }
+    fn a_column_band_keeps_the_row_stride() {
+        let data: Vec<u32> = (0..12).collect(); // 3 × 4
+        let m = MatRef::dense(&data, 3, 4);
+        let band = m.columns(1..3);
+        assert_eq!((band.rows(), band.cols(), band.row_stride()), (3, 2, 4));
+        assert_eq!(band.row(0), &[1, 2]);
+        assert_eq!(band.row(2), &[9, 10]);
+        let t = m.t();
+        assert_eq!((t.rows, t.cols, t.row_stride, t.col_stride), (4, 3, 1, 4));
+        let mut out = vec![0u32; 12];
+        let mut w = MatMut::dense(&mut out, 3, 4).columns(2..4);
+        w.row_mut(1).copy_from_slice(&[7, 8]);
+        assert_eq!(w.as_ref().row(1), &[7, 8]);
+        assert_eq!(&out[4..8], &[0, 0, 7, 8]);
     }
 
     #[test]
-    fn strided_products_match_naive_loops() {
-        let a: Vec<f64> = (0..12).map(|x| x as f64 * 0.5 - 2.0).collect(); // 3×4
-        let b: Vec<f64> = (0..8).map(|x| 1.0 - x as f64 * 0.25).collect(); // 4×2
-        let mut c = vec![1.0f64; 6];
-        matmul(
-            MatMut::rows(&mut c, 3, 2, 2),
-            Mat::rows(&a, 3, 4, 4),
-            Mat::rows(&b, 4, 2, 2),
-            true,
-        );
-        for i in 0..3 {
-            for j in 0..2 {
-                let want: f64 = 1.0 + (0..4).map(|k| a[i * 4 + k] * b[k * 2 + j]).sum::<f64>();
-                assert!((c[i * 2 + j] - want).abs() < 1e-12);
-            }
-        }
-        // aᵀ · a through a transposed view: 4×4.
-        let mut g = vec![0.0f64; 16];
-        let av = Mat::rows(&a, 3, 4, 4);
-        matmul(MatMut::rows(&mut g, 4, 4, 4), av.t(), av, false);
-        for i in 0..4 {
-            for j in 0..4 {
-                let want: f64 = (0..3).map(|k| a[k * 4 + i] * a[k * 4 + j]).sum();
-                assert!((g[i * 4 + j] - want).abs() < 1e-12);
-            }
-        }
+    #[should_panic(expected = "needs more than")]
+    fn a_view_longer_than_its_slice_is_refused() {
+        let data = [0.0f32; 10];
+        MatRef::new(&data, 3, 4, 4);
     }
 }

@@ -3,10 +3,11 @@
 
 use std::ops::Range;
 
-use crate::linalg::{matmul, matmul_rows, Mat, MatMut, NARROW};
+use crate::kernels::gemm::{matmul, matmul_rows, NARROW};
+use crate::kernels::simd;
+use crate::linalg::{MatMut, MatRef};
 use crate::real::Real;
 use crate::rng::Rng;
-use crate::simd;
 
 /// A multilayer perceptron `Linear → ReLU → … → Linear` (no activation after the last layer).
 ///
@@ -30,11 +31,10 @@ pub struct MlpWork<T> {
 
 /// Where [`Mlp::backward`] writes the gradient with respect to (some columns of) the input.
 pub struct InputGrad<'a, T> {
-    /// Row-major destination, `rows × ld`.
-    pub out: &'a mut [T],
-    /// Leading dimension of `out`.
-    pub ld: usize,
-    /// Input columns whose gradient is wanted; they are written to columns `0..cols.len()`.
+    /// Destination, `rows × cols.len()`.
+    pub out: MatMut<'a, T>,
+    /// Input columns whose gradient is wanted; column `cols.start + c` goes to column `c` of
+    /// `out`.
     pub cols: Range<usize>,
     /// Add to `out` instead of overwriting it.
     pub accumulate: bool,
@@ -42,16 +42,21 @@ pub struct InputGrad<'a, T> {
 
 impl<T> MlpWork<T> {
     /// The output of the last forward pass, `rows × out_dim`.
-    pub fn output(&self, rows: usize) -> &[T] {
-        &self.outs.last().unwrap()[..rows * self.out_dim]
+    pub fn output(&self, rows: usize) -> MatRef<'_, T> {
+        let n = rows * self.out_dim;
+        MatRef::dense(&self.outs.last().unwrap()[..n], rows, self.out_dim)
     }
 
     /// The last output and the output-gradient buffer (see [`Mlp::out_grad`]) together.
-    pub fn output_and_out_grad(&mut self, rows: usize) -> (&[T], &mut [T]) {
+    pub fn output_and_out_grad(&mut self, rows: usize) -> (MatRef<'_, T>, MatMut<'_, T>) {
         let n = rows * self.out_dim;
         (
-            &self.outs.last().unwrap()[..n],
-            &mut self.deltas.last_mut().unwrap()[..n],
+            MatRef::dense(&self.outs.last().unwrap()[..n], rows, self.out_dim),
+            MatMut::dense(
+                &mut self.deltas.last_mut().unwrap()[..n],
+                rows,
+                self.out_dim,
+            ),
         )
     }
 }
@@ -156,15 +161,11 @@ impl<T: Real> Mlp<T> {
         }
     }
 
-    /// Forward pass of `rows` inputs (row `r` at `x[r * ld ..][.. in_dim]`); returns the
-    /// `rows × out_dim` output, which stays in `work` for [`Mlp::backward`].
-    pub fn forward<'w>(
-        &self,
-        x: &[T],
-        ld: usize,
-        rows: usize,
-        work: &'w mut MlpWork<T>,
-    ) -> &'w [T] {
+    /// Forward pass of the rows of `x` (`rows × in_dim`); returns the `rows × out_dim`
+    /// output, which stays in `work` for [`Mlp::backward`].
+    pub fn forward<'w>(&self, x: MatRef<'_, T>, work: &'w mut MlpWork<T>) -> MatRef<'w, T> {
+        let rows = x.rows();
+        assert_eq!(x.cols(), self.in_dim(), "input width");
         assert!(rows <= work.capacity && work.outs.len() == self.layers());
         let last = self.layers() - 1;
         for l in 0..=last {
@@ -173,40 +174,41 @@ impl<T: Real> Mlp<T> {
             let (before, rest) = work.outs.split_at_mut(l);
             let out = &mut rest[0][..rows * o];
             let input = if l == 0 {
-                Mat::rows(x, rows, i, ld)
+                x
             } else {
-                Mat::rows(&before[l - 1][..], rows, i, i)
+                MatRef::dense(&before[l - 1][..rows * i], rows, i)
             };
             matmul_rows(
-                MatMut::rows(out, rows, o, o),
+                MatMut::dense(&mut *out, rows, o),
                 input,
-                Mat::rows(&self.params[wr], i, o, o),
+                MatRef::dense(&self.params[wr], i, o),
                 false,
                 &mut work.tmp,
             );
             simd::bias_act(out, &self.params[br], l < last);
         }
-        &work.outs[last][..rows * self.out_dim()]
+        let o = self.out_dim();
+        MatRef::dense(&work.outs[last][..rows * o], rows, o)
     }
 
     /// Where the caller writes d(loss)/d(output), `rows × out_dim`, before [`Mlp::backward`].
-    pub fn out_grad<'w>(&self, rows: usize, work: &'w mut MlpWork<T>) -> &'w mut [T] {
+    pub fn out_grad<'w>(&self, rows: usize, work: &'w mut MlpWork<T>) -> MatMut<'w, T> {
         let o = self.out_dim();
-        &mut work.deltas[self.layers() - 1][..rows * o]
+        MatMut::dense(&mut work.deltas[self.layers() - 1][..rows * o], rows, o)
     }
 
-    /// Backward pass after [`Mlp::forward`] on the same `x`, `ld` and `rows`, from the output
-    /// gradient in [`Mlp::out_grad`]. Writes parameter gradients (overwriting) into `grad`
-    /// when given and the input gradient of the requested columns into `dx` when given.
+    /// Backward pass after [`Mlp::forward`] on the same `x`, from the output gradient in
+    /// [`Mlp::out_grad`]. Writes parameter gradients (overwriting) into `grad` when given and
+    /// the input gradient of the requested columns into `dx` when given.
     pub fn backward(
         &self,
-        x: &[T],
-        ld: usize,
-        rows: usize,
+        x: MatRef<'_, T>,
         work: &mut MlpWork<T>,
         mut grad: Option<&mut [T]>,
         mut dx: Option<InputGrad<'_, T>>,
     ) {
+        let rows = x.rows();
+        assert_eq!(x.cols(), self.in_dim(), "input width");
         assert!(rows <= work.capacity);
         if let Some(g) = grad.as_deref() {
             assert_eq!(g.len(), self.params.len());
@@ -216,37 +218,28 @@ impl<T: Real> Mlp<T> {
             let (wr, br) = self.layer_ranges(l);
             let (dbefore, drest) = work.deltas.split_at_mut(l);
             let delta = &drest[0][..rows * o];
-            let delta_m = Mat::rows(delta, rows, o, o);
+            let delta_m = MatRef::dense(delta, rows, o);
             let input = if l == 0 {
-                Mat::rows(x, rows, i, ld)
+                x
             } else {
-                Mat::rows(&work.outs[l - 1][..], rows, i, i)
+                MatRef::dense(&work.outs[l - 1][..rows * i], rows, i)
             };
             if let Some(g) = grad.as_deref_mut() {
                 let (gw, gb) = g[wr.start..br.end].split_at_mut(i * o);
-                matmul(MatMut::rows(gw, i, o, o), input.t(), delta_m, false);
+                matmul(MatMut::dense(gw, i, o), input.t(), delta_m, false);
                 simd::column_sums(delta, gb);
             }
-            let w = Mat::rows(&self.params[wr.clone()], i, o, o);
+            let w = MatRef::dense(&self.params[wr.clone()], i, o);
             if l > 0 {
                 let prev = &mut dbefore[l - 1][..rows * i];
-                matmul(MatMut::rows(prev, rows, i, i), delta_m, w.t(), false);
+                matmul(MatMut::dense(&mut *prev, rows, i), delta_m, w.t(), false);
                 simd::relu_mask(prev, &work.outs[l - 1][..rows * i]);
-            } else if let Some(d) = dx.as_mut() {
-                let n = d.cols.len();
-                let sub = Mat::rows(
-                    &self.params[wr.start + d.cols.start * o..wr.start + d.cols.end * o],
-                    n,
-                    o,
-                    o,
-                );
-                matmul_rows(
-                    MatMut::rows(&mut d.out[..], rows, n, d.ld),
-                    delta_m,
-                    sub.t(),
-                    d.accumulate,
-                    &mut work.tmp,
-                );
+            } else if let Some(d) = dx.take() {
+                assert!(d.out.rows() == rows && d.out.cols() == d.cols.len());
+                // The rows of W that the requested input columns multiply.
+                let (first, n) = (wr.start + d.cols.start * o, d.cols.len());
+                let sub = MatRef::dense(&self.params[first..first + n * o], n, o);
+                matmul_rows(d.out, delta_m, sub.t(), d.accumulate, &mut work.tmp);
             }
         }
     }
@@ -271,25 +264,25 @@ mod tests {
         let c: Vec<f64> = (0..rows * 3).map(|_| rng.uniform(-1.0, 1.0)).collect();
         let mut work = net.work(10);
         let loss = |net: &Mlp<f64>, x: &[f64], work: &mut MlpWork<f64>| -> f64 {
-            net.forward(x, ld, rows, work)
+            net.forward(MatRef::new(x, rows, 4, ld), work)
+                .as_slice()
                 .iter()
                 .zip(&c)
                 .map(|(a, b)| a * b)
                 .sum()
         };
         loss(&net, &x, &mut work);
-        net.out_grad(rows, &mut work).copy_from_slice(&c);
+        net.out_grad(rows, &mut work)
+            .into_slice()
+            .copy_from_slice(&c);
         let mut grad = vec![0.0; net.params().len()];
         let mut dx = vec![7.0; rows * 3];
         net.backward(
-            &x,
-            ld,
-            rows,
+            MatRef::new(&x, rows, 4, ld),
             &mut work,
             Some(&mut grad),
             Some(InputGrad {
-                out: &mut dx,
-                ld: 3,
+                out: MatMut::dense(&mut dx, rows, 3),
                 cols: 1..4,
                 accumulate: false,
             }),

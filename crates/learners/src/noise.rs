@@ -1,16 +1,16 @@
 //! Clipped Gaussian target policy smoothing.
 
-use crate::fastmath::{cos_sin_f32, ln_f32};
+use crate::kernels::simd::{add_clipped_noise, box_muller};
+use crate::linalg::MatMut;
 use crate::real::Real;
 use crate::rng::Rng;
 use crate::settings::Smoothing;
-use crate::simd::multiversion;
 
 /// Writes `z.len()` standard normal samples into `z` (f32 Box–Muller: pair `p` takes uniforms
 /// `u₁ = U[2p]`, `u₂ = U[2p+1]` of the stream and gives `z[2p] = r·cos θ`, `z[2p+1] = r·sin θ`
 /// with `r = √(−2 ln u₁)`, `θ = 2π(u₂ − ½)`; an odd last entry uses the cosine only).
 /// `scratch` holds at least `z.len() + 1` values.
-pub fn normals(rng: &mut Rng, z: &mut [f32], scratch: &mut [f32]) {
+pub(crate) fn normals(rng: &mut Rng, z: &mut [f32], scratch: &mut [f32]) {
     let pairs = z.len().div_ceil(2);
     let u = &mut scratch[..2 * pairs];
     for v in u.iter_mut() {
@@ -19,29 +19,16 @@ pub fn normals(rng: &mut Rng, z: &mut [f32], scratch: &mut [f32]) {
     box_muller(u, z);
 }
 
-multiversion! {
-    fn box_muller(u: &mut [f32], z: &mut [f32]) {
-        for p in u.chunks_exact_mut(2) {
-            let r = (-2.0 * ln_f32(p[0])).sqrt();
-            let (c, s) = cos_sin_f32(std::f32::consts::TAU * (p[1] - 0.5));
-            p[0] = r * c;
-            p[1] = r * s;
-        }
-        let n = z.len();
-        z.copy_from_slice(&u[..n]);
-    }
-}
-
 /// Preallocated buffers of [`smooth`] for up to `n` entries.
 #[derive(Clone, Debug)]
-pub struct NoiseWork {
+pub(crate) struct NoiseWork {
     z: Vec<f32>,
     u: Vec<f32>,
 }
 
 impl NoiseWork {
     /// Buffers for up to `n` noisy entries.
-    pub fn new(n: usize) -> Self {
+    pub(crate) fn new(n: usize) -> Self {
         NoiseWork {
             z: vec![0.0; n + 1],
             u: vec![0.0; n + 1],
@@ -49,33 +36,18 @@ impl NoiseWork {
     }
 }
 
-/// Adds `clip(σ·z, −λ, λ)` to each of `rows × dim` entries of `a` (leading dimension `ld`),
-/// with `z` from [`normals`] over the row-major sequence of entries; clamps the result to
-/// [0, 1] when the settings ask for it.
-pub fn smooth<T: Real>(
-    a: &mut [T],
-    rows: usize,
-    dim: usize,
-    ld: usize,
+/// Target policy smoothing: `a ← a + clip(σ·z, −λ, λ)` with `z ~ N(0, 1)` from [`normals`],
+/// drawn over the entries of `a` row after row; clamps the result to [0, 1] when the settings
+/// ask for it.
+pub(crate) fn smooth<T: Real>(
+    a: MatMut<'_, T>,
     s: &Smoothing,
     rng: &mut Rng,
     work: &mut NoiseWork,
 ) {
-    let z = &mut work.z[..rows * dim];
+    let z = &mut work.z[..a.rows() * a.cols()];
     normals(rng, z, &mut work.u);
-    add_clipped(a, dim, ld, z, s.sigma as f32, s.clip as f32, s.clamp_unit);
-}
-
-multiversion! {
-    fn add_clipped<T: Real>(a: &mut [T], dim: usize, ld: usize, z: &[f32], sigma: f32, clip: f32, unit: bool) {
-        for (r, zr) in z.chunks_exact(dim).enumerate() {
-            for (x, &zz) in a[r * ld..r * ld + dim].iter_mut().zip(zr) {
-                let e = (sigma * zz).clamp(-clip, clip);
-                let v = *x + T::from_f32(e);
-                *x = if unit { v.max(T::ZERO).min(T::ONE) } else { v };
-            }
-        }
-    }
+    add_clipped_noise(a, z, s.sigma as f32, s.clip as f32, s.clamp_unit);
 }
 
 #[cfg(test)]
@@ -92,7 +64,7 @@ mod tests {
         };
         let mut a = vec![0.5f64; 3 * 10_000];
         let mut work = NoiseWork::new(20_000);
-        smooth(&mut a, 10_000, 2, 3, &s, &mut rng, &mut work);
+        smooth(MatMut::new(&mut a, 10_000, 2, 3), &s, &mut rng, &mut work);
         let noise: Vec<f64> = a.chunks(3).flat_map(|r| [r[0] - 0.5, r[1] - 0.5]).collect();
         assert!(
             a.chunks(3).all(|r| r[2] == 0.5),
@@ -115,7 +87,7 @@ mod tests {
             clamp_unit: true,
             ..s
         };
-        smooth(&mut b, 1000, 1, 1, &unit, &mut rng, &mut work);
+        smooth(MatMut::dense(&mut b, 1000, 1), &unit, &mut rng, &mut work);
         assert!(b.iter().all(|&x| (0.0..=1.0).contains(&x)) && b.contains(&1.0));
     }
 }

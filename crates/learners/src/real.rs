@@ -114,7 +114,12 @@ macro_rules! impl_real {
     };
 }
 
-impl_real!(f32, 23, crate::fastmath::ln_f32, crate::fastmath::exp_f32);
+impl_real!(
+    f32,
+    23,
+    crate::kernels::fastmath::ln_f32,
+    crate::kernels::fastmath::exp_f32
+);
 impl_real!(f64, 52, f64::ln, f64::exp);
 
 #[cfg(test)]

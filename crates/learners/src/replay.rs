@@ -1,6 +1,7 @@
 //! Replay buffer of joint transitions in flat f32 arrays.
 
 use crate::error::{invalid, Error};
+use crate::kernels::prefetch::prefetch;
 use crate::rng::Rng;
 
 /// A FIFO buffer of joint transitions `(o, a, r, o', done)` for all agents at once.
@@ -124,28 +125,11 @@ impl Replay {
     /// hundreds of megabytes, so gathering a minibatch is bound by memory latency).
     #[inline]
     pub fn prefetch(&self, i: usize) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-            let lines = |v: &[f32], start: usize, len: usize| {
-                let row = &v[start..start + len];
-                let mut k = 0;
-                while k < len {
-                    // SAFETY: prefetching is a hint with no effect on memory; the address is
-                    // inside `row`.
-                    unsafe { _mm_prefetch::<_MM_HINT_T0>(row[k..].as_ptr() as *const i8) };
-                    k += 16;
-                }
-                // SAFETY: as above; `len ≥ 1`.
-                unsafe { _mm_prefetch::<_MM_HINT_T0>(row[len - 1..].as_ptr() as *const i8) };
-            };
-            lines(&self.obs, i * self.obs_width, self.obs_width);
-            lines(&self.next_obs, i * self.obs_width, self.obs_width);
-            lines(&self.actions, i * self.act_width, self.act_width);
-            lines(&self.rewards, i * self.agents, self.agents);
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = i;
+        let (ow, aw, n) = (self.obs_width, self.act_width, self.agents);
+        prefetch(&self.obs[i * ow..(i + 1) * ow]);
+        prefetch(&self.next_obs[i * ow..(i + 1) * ow]);
+        prefetch(&self.actions[i * aw..(i + 1) * aw]);
+        prefetch(&self.rewards[i * n..(i + 1) * n]);
     }
 
     /// Number of stored transitions.

@@ -806,6 +806,7 @@ impl Env {
     }
 
     /// What the renderer draws: every entity as a circle, in world order.
+    #[cfg(feature = "render")]
     pub fn render_circles(&self) -> Vec<crate::render::Circle> {
         self.world
             .entities
@@ -825,6 +826,7 @@ impl Env {
     }
 
     /// The current state drawn as mpe2 draws it.
+    #[cfg(feature = "render")]
     pub fn render(&self, opts: &crate::render::RenderOptions) -> crate::render::Frame {
         crate::render::render_frame(&self.render_circles(), opts)
     }

@@ -18,10 +18,17 @@
 //! let out = env.step(&actions).unwrap();
 //! assert_eq!(out.rewards.len(), 3);
 //! ```
+//!
+//! Two Cargo features, both on by default, add weight the environment itself does not need:
+//! `render` (the `render` module and `Env::render`, on tiny-skia, png and gif) and
+//! `conformance` (the `conformance` module, which replays recorded JSON fixtures, on
+//! serde_json). With `default-features = false` the crate depends on `thiserror` alone.
 
+#[cfg(feature = "conformance")]
 pub mod conformance;
 mod env;
 mod error;
+#[cfg(feature = "render")]
 pub mod render;
 pub mod rng;
 pub mod scenarios;

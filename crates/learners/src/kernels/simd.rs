@@ -2,6 +2,8 @@
 //! run time. Both versions perform the same operations in the same order (no fused
 //! multiply-add contraction, no reassociation), so results are bit-identical either way.
 
+use super::fastmath::{cos_sin_f32, ln_f32};
+use crate::linalg::MatMut;
 use crate::real::Real;
 
 /// Tests set this to run the baseline versions and compare.
@@ -36,7 +38,7 @@ macro_rules! multiversion {
                 unsafe fn wide<$t: Real>($($arg: $ty),*) {
                     imp($($arg),*)
                 }
-                if $crate::simd::wide_available() {
+                if $crate::kernels::simd::wide_available() {
                     // SAFETY: the processor supports the enabled features (checked above).
                     return unsafe { wide($($arg),*) };
                 }
@@ -55,7 +57,7 @@ macro_rules! multiversion {
                 unsafe fn wide($($arg: $ty),*) {
                     imp($($arg),*)
                 }
-                if $crate::simd::wide_available() {
+                if $crate::kernels::simd::wide_available() {
                     // SAFETY: the processor supports the enabled features (checked above).
                     return unsafe { wide($($arg),*) };
                 }
@@ -64,8 +66,6 @@ macro_rules! multiversion {
         }
     };
 }
-
-pub(crate) use multiversion;
 
 multiversion! {
     /// `y ← max(y + b, 0)` (or `y + b` without `relu`) for every row of `out` (`b.len()` wide).
@@ -105,6 +105,69 @@ multiversion! {
     fn relu_mask<T: Real>(d: &mut [T], a: &[T]) {
         for (d, &a) in d.iter_mut().zip(a) {
             *d = if a > T::ZERO { *d } else { T::ZERO };
+        }
+    }
+}
+
+multiversion! {
+    /// Row-wise softmax of the dense `rows × dim` values in `v` (overwritten), written to the
+    /// `rows × dim` view `out`.
+    fn softmax_rows<T: Real>(v: &mut [T], out: MatMut<'_, T>) {
+        let mut out = out;
+        let dim = out.cols();
+        for row in v.chunks_exact_mut(dim) {
+            let m = row.iter().fold(row[0], |m, &x| if x > m { x } else { m });
+            row.iter_mut().for_each(|x| *x -= m);
+        }
+        T::exp_in_place(v);
+        for (r, row) in v.chunks_exact(dim).enumerate() {
+            let inv = T::ONE / row.iter().fold(T::ZERO, |s, &x| s + x);
+            for (o, &x) in out.row_mut(r).iter_mut().zip(row) {
+                *o = x * inv;
+            }
+        }
+    }
+}
+
+multiversion! {
+    /// `v ← z − ln(−ln v)`: turns uniforms into Gumbel-perturbed logits.
+    fn gumbel_perturb<T: Real>(v: &mut [T], z: &[T]) {
+        T::neg_ln_in_place(v);
+        T::neg_ln_in_place(v);
+        for (v, &z) in v.iter_mut().zip(z) {
+            *v += z;
+        }
+    }
+}
+
+multiversion! {
+    /// Box–Muller on pairs of uniforms `(u₁, u₂)` in `u`, in place:
+    /// `(r·cos θ, r·sin θ)` with `r = √(−2 ln u₁)`, `θ = 2π(u₂ − ½)`; then the first
+    /// `z.len()` results are copied to `z`.
+    fn box_muller(u: &mut [f32], z: &mut [f32]) {
+        for p in u.chunks_exact_mut(2) {
+            let r = (-2.0 * ln_f32(p[0])).sqrt();
+            let (c, s) = cos_sin_f32(std::f32::consts::TAU * (p[1] - 0.5));
+            p[0] = r * c;
+            p[1] = r * s;
+        }
+        let n = z.len();
+        z.copy_from_slice(&u[..n]);
+    }
+}
+
+multiversion! {
+    /// `a ← a + clip(σ·z, −clip, clip)` for the `rows × cols` view `a` and dense `z`; then
+    /// clamped to [0, 1] when `unit`.
+    fn add_clipped_noise<T: Real>(a: MatMut<'_, T>, z: &[f32], sigma: f32, clip: f32, unit: bool) {
+        let mut a = a;
+        let dim = a.cols();
+        for (r, zr) in z.chunks_exact(dim).enumerate() {
+            for (x, &zz) in a.row_mut(r).iter_mut().zip(zr) {
+                let e = (sigma * zz).clamp(-clip, clip);
+                let v = *x + T::from_f32(e);
+                *x = if unit { v.max(T::ZERO).min(T::ONE) } else { v };
+            }
         }
     }
 }

@@ -1,0 +1,140 @@
+//! The one matrix product everything uses: the `gemm` crate, single-threaded, on strided
+//! views.
+
+use crate::linalg::{extent, MatMut, MatRef};
+use crate::real::Real;
+
+/// `dst = lhs · rhs`, or `dst += lhs · rhs` when `accumulate`.
+pub(crate) fn matmul<T: Real>(
+    dst: MatMut<'_, T>,
+    lhs: MatRef<'_, T>,
+    rhs: MatRef<'_, T>,
+    accumulate: bool,
+) {
+    assert_eq!(dst.rows, lhs.rows, "matmul: row mismatch");
+    assert_eq!(dst.cols, rhs.cols, "matmul: column mismatch");
+    assert_eq!(lhs.cols, rhs.rows, "matmul: inner mismatch");
+    assert!(extent(dst.rows, dst.cols, dst.row_stride, dst.col_stride) <= dst.data.len());
+    assert!(extent(lhs.rows, lhs.cols, lhs.row_stride, lhs.col_stride) <= lhs.data.len());
+    assert!(extent(rhs.rows, rhs.cols, rhs.row_stride, rhs.col_stride) <= rhs.data.len());
+    if dst.rows == 0 || dst.cols == 0 {
+        return;
+    }
+    // SAFETY: the assertions above keep every strided access inside the three slices, and
+    // `dst` is borrowed mutably, so it cannot alias `lhs` or `rhs`.
+    unsafe {
+        gemm::gemm(
+            dst.rows,
+            dst.cols,
+            lhs.cols,
+            dst.data.as_mut_ptr(),
+            dst.col_stride as isize,
+            dst.row_stride as isize,
+            accumulate,
+            lhs.data.as_ptr(),
+            lhs.col_stride as isize,
+            lhs.row_stride as isize,
+            rhs.data.as_ptr(),
+            rhs.col_stride as isize,
+            rhs.row_stride as isize,
+            T::ONE,
+            T::ONE,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+/// Widths below this are computed column-major (see [`matmul_rows`]).
+pub(crate) const NARROW: usize = 16;
+
+/// Like [`matmul`] for a row-major `dst`. gemm computes a row-major product as its
+/// transpose, whose `dst.cols` rows fill its 16-lane kernels poorly when there are only a few;
+/// for `1 < dst.cols < NARROW` the product goes column-major into `tmp` (at least
+/// `rows × cols` long) and is then transposed into `dst`.
+pub(crate) fn matmul_rows<T: Real>(
+    mut dst: MatMut<'_, T>,
+    lhs: MatRef<'_, T>,
+    rhs: MatRef<'_, T>,
+    accumulate: bool,
+    tmp: &mut [T],
+) {
+    let (rows, cols) = (dst.rows, dst.cols);
+    if cols <= 1 || cols >= NARROW || dst.col_stride != 1 {
+        return matmul(dst, lhs, rhs, accumulate);
+    }
+    let column_major = &mut tmp[..rows * cols];
+    matmul(
+        MatMut::column_major(column_major, rows, cols),
+        lhs,
+        rhs,
+        false,
+    );
+    for r in 0..rows {
+        for (c, v) in dst.row_mut(r).iter_mut().enumerate() {
+            let x = column_major[c * rows + r];
+            *v = if accumulate { *v + x } else { x };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn narrow_products_match_the_plain_path() {
+        let a: Vec<f64> = (0..40 * 7).map(|x| ((x * 37) % 11) as f64 - 5.0).collect(); // 40×7
+        let b: Vec<f64> = (0..7 * 5).map(|x| ((x * 13) % 7) as f64 * 0.5).collect(); // 7×5
+        let mut want = vec![1.0f64; 40 * 6];
+        let mut got = want.clone();
+        let mut tmp = vec![0.0; 40 * 5];
+        for acc in [false, true] {
+            matmul(
+                MatMut::new(&mut want, 40, 5, 6),
+                MatRef::new(&a, 40, 7, 7),
+                MatRef::new(&b, 7, 5, 5),
+                acc,
+            );
+            matmul_rows(
+                MatMut::new(&mut got, 40, 5, 6),
+                MatRef::new(&a, 40, 7, 7),
+                MatRef::new(&b, 7, 5, 5),
+                acc,
+                &mut tmp,
+            );
+            assert_eq!(want, got);
+        }
+    }
+
+    #[test]
+    fn strided_products_match_naive_loops() {
+        let a: Vec<f64> = (0..12).map(|x| x as f64 * 0.5 - 2.0).collect(); // 3×4
+        let b: Vec<f64> = (0..8).map(|x| 1.0 - x as f64 * 0.25).collect(); // 4×2
+        let mut c = vec![1.0f64; 6];
+        matmul(
+            MatMut::new(&mut c, 3, 2, 2),
+            MatRef::new(&a, 3, 4, 4),
+            MatRef::new(&b, 4, 2, 2),
+            true,
+        );
+        for i in 0..3 {
+            for j in 0..2 {
+                let want: f64 = 1.0 + (0..4).map(|k| a[i * 4 + k] * b[k * 2 + j]).sum::<f64>();
+                assert!((c[i * 2 + j] - want).abs() < 1e-12);
+            }
+        }
+        // aᵀ · a through a transposed view: 4×4.
+        let mut g = vec![0.0f64; 16];
+        let av = MatRef::new(&a, 3, 4, 4);
+        matmul(MatMut::new(&mut g, 4, 4, 4), av.t(), av, false);
+        for i in 0..4 {
+            for j in 0..4 {
+                let want: f64 = (0..3).map(|k| a[k * 4 + i] * a[k * 4 + j]).sum();
+                assert!((g[i * 4 + j] - want).abs() < 1e-12);
+            }
+        }
+    }
+}

@@ -1,0 +1,15 @@
+//! The machine-level half of the crate, kept apart from the mathematics: the rest of the
+//! crate calls these functions and never shows SIMD, target features or prefetch hints.
+//!
+//! - [`simd`]: element-wise loops compiled twice, for the baseline target and for AVX-512,
+//!   chosen at run time (bias and ReLU, column sums, the softmax, Gumbel and Box–Muller
+//!   transforms, clipped noise);
+//! - [`fastmath`]: branch-free `ln`, `exp` and `cos`/`sin` for `f32` that vectorise;
+//! - [`gemm`]: the one matrix product everything uses (the `gemm` crate, single-threaded),
+//!   with a column-major path for narrow outputs;
+//! - [`prefetch`]: cache hints for gathering scattered replay rows.
+
+pub(crate) mod fastmath;
+pub(crate) mod gemm;
+pub(crate) mod prefetch;
+pub(crate) mod simd;
