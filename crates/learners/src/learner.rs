@@ -336,7 +336,7 @@ impl<T: Real> Learner<T> {
             .critic_updates
             .is_multiple_of(agent.cfg.policy_delay as u64)
         {
-            // 6. actor loss −mean Q(o, a_i = μ_i(o_i) + g, a_−i) and its gradient
+            // 6. actor loss −mean Q(o, a_i = softmax(μ_i(o_i) + g), a_−i) and its gradient
             actor = Some(self.actor_loss_grad(i));
             // 7. actor step: clip each tensor's gradient, Adam
             let tau = self.settings.tau;

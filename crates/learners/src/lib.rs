@@ -29,6 +29,11 @@
 //! trainer.run(3, |ep| returns.push(ep.total_return)).unwrap();
 //! assert_eq!(returns.len(), 3);
 //! ```
+//!
+//! The mathematics (`learner`, `critics`, `gumbel`, `noise`, `mlp`, `adam`) is written on
+//! [`MatRef`] / [`MatMut`] views of the batch buffers; the machine-level code (SIMD loops,
+//! fast `ln`/`exp`, the matrix product, prefetching) lives apart in one `kernels` module.
+//! `docs/update-round.md` walks through one update round, equation by equation.
 
 mod adam;
 pub mod bench;
