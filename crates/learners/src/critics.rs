@@ -105,7 +105,7 @@ impl<T: Real> CriticSet<T> {
         self.online.is_empty()
     }
 
-    /// Shared target `y` and private targets `y_j` of the last [`CriticSet::compute_targets`].
+    /// Shared target `y` and private targets `y_j` of the last update (its step 3).
     pub fn targets(&self, rows: usize) -> (&[T], Vec<&[T]>) {
         (
             &self.y[..rows],
