@@ -173,13 +173,17 @@ impl<T: Real> CriticSet<T> {
                 }
             }
         } else {
+            // Q_mean = (Q_1 + … + Q_U) · (1/U), summed in critic order.
             let inv_u = T::from_f64(1.0 / u as f64);
-            for b in 0..rows {
-                let sum = self
-                    .works
-                    .iter()
-                    .fold(T::ZERO, |s, w| s + w.output(rows).as_slice()[b]);
-                self.q_mean[b] = sum * inv_u;
+            let q_mean = &mut self.q_mean[..rows];
+            q_mean.fill(T::ZERO);
+            for work in &self.works {
+                for (m, &q) in q_mean.iter_mut().zip(work.output(rows).as_slice()) {
+                    *m += q;
+                }
+            }
+            for m in q_mean.iter_mut() {
+                *m *= inv_u;
             }
             let phi = self.phi;
             // d L_PC / d Q_j = 2/(B·U)·(Q_mean − y); d L_j / d Q_j = 2/B·(Q_j − y_j).

@@ -55,7 +55,7 @@ pub(crate) const NARROW: usize = 16;
 /// for `1 < dst.cols < NARROW` the product goes column-major into `tmp` (at least
 /// `rows × cols` long) and is then transposed into `dst`.
 pub(crate) fn matmul_rows<T: Real>(
-    mut dst: MatMut<'_, T>,
+    dst: MatMut<'_, T>,
     lhs: MatRef<'_, T>,
     rhs: MatRef<'_, T>,
     accumulate: bool,
@@ -72,8 +72,10 @@ pub(crate) fn matmul_rows<T: Real>(
         rhs,
         false,
     );
+    let row_stride = dst.row_stride;
     for r in 0..rows {
-        for (c, v) in dst.row_mut(r).iter_mut().enumerate() {
+        let row = &mut dst.data[r * row_stride..r * row_stride + cols];
+        for (c, v) in row.iter_mut().enumerate() {
             let x = column_major[c * rows + r];
             *v = if accumulate { *v + x } else { x };
         }

@@ -113,8 +113,7 @@ multiversion! {
     /// Row-wise softmax of the dense `rows × dim` values in `v` (overwritten), written to the
     /// `rows × dim` view `out`.
     fn softmax_rows<T: Real>(v: &mut [T], out: MatMut<'_, T>) {
-        let mut out = out;
-        let dim = out.cols();
+        let (dim, stride) = (out.cols, out.row_stride);
         for row in v.chunks_exact_mut(dim) {
             let m = row.iter().fold(row[0], |m, &x| if x > m { x } else { m });
             row.iter_mut().for_each(|x| *x -= m);
@@ -122,7 +121,7 @@ multiversion! {
         T::exp_in_place(v);
         for (r, row) in v.chunks_exact(dim).enumerate() {
             let inv = T::ONE / row.iter().fold(T::ZERO, |s, &x| s + x);
-            for (o, &x) in out.row_mut(r).iter_mut().zip(row) {
+            for (o, &x) in out.data[r * stride..r * stride + dim].iter_mut().zip(row) {
                 *o = x * inv;
             }
         }
@@ -160,10 +159,9 @@ multiversion! {
     /// `a ← a + clip(σ·z, −clip, clip)` for the `rows × cols` view `a` and dense `z`; then
     /// clamped to [0, 1] when `unit`.
     fn add_clipped_noise<T: Real>(a: MatMut<'_, T>, z: &[f32], sigma: f32, clip: f32, unit: bool) {
-        let mut a = a;
-        let dim = a.cols();
+        let (dim, stride) = (a.cols, a.row_stride);
         for (r, zr) in z.chunks_exact(dim).enumerate() {
-            for (x, &zz) in a.row_mut(r).iter_mut().zip(zr) {
+            for (x, &zz) in a.data[r * stride..r * stride + dim].iter_mut().zip(zr) {
                 let e = (sigma * zz).clamp(-clip, clip);
                 let v = *x + T::from_f32(e);
                 *x = if unit { v.max(T::ZERO).min(T::ONE) } else { v };
