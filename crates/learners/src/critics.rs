@@ -20,6 +20,8 @@ pub struct CriticSet<T> {
     pub(crate) grads: Vec<Vec<T>>,
     combine: Combine,
     phi: f64,
+    /// `U` for [`CriticLoss::Sum`], 1 for [`CriticLoss::PerCritic`]: the factor on `φ·L_PC`.
+    shared_scale: f64,
     works: Vec<MlpWork<T>>,
     target_works: Vec<MlpWork<T>>,
     y: Vec<T>,
@@ -79,6 +81,10 @@ impl<T: Real> CriticSet<T> {
             target,
             combine,
             phi,
+            shared_scale: match cfg.critic_loss {
+                crate::settings::CriticLoss::PerCritic => 1.0,
+                crate::settings::CriticLoss::Sum => u as f64,
+            },
             y: vec![T::ZERO; batch],
             y_private: vec![vec![T::ZERO; batch]; u],
             q_mean: vec![T::ZERO; batch],
@@ -186,12 +192,14 @@ impl<T: Real> CriticSet<T> {
                 *m *= inv_u;
             }
             let phi = self.phi;
-            // d L_PC / d Q_j = 2/(B·U)·(Q_mean − y); d L_j / d Q_j = 2/B·(Q_j − y_j).
-            let pc_weight = T::from_f64(phi * 2.0 * inv_b / u as f64);
+            let shared = phi * self.shared_scale;
+            // d L_PC / d Q_j = 2/(B·U)·(Q_mean − y); d L_j / d Q_j = 2/B·(Q_j − y_j); the shared
+            // term carries φ (per critic) or φ·U (one summed objective).
+            let pc_weight = T::from_f64(shared * 2.0 * inv_b / u as f64);
             let own_weight = T::from_f64((1.0 - phi) * 2.0 * inv_b);
             for b in 0..rows {
                 let error = (self.q_mean[b] - self.y[b]).to_f64();
-                loss += phi * error * error * inv_b;
+                loss += shared * error * error * inv_b;
             }
             for (work, y_j) in self.works.iter_mut().zip(&self.y_private) {
                 let (q, dq) = work.output_and_out_grad(rows);

@@ -411,9 +411,28 @@ impl<T: Real> Learner<T> {
             let done = replay.dones(t)[i] != 0;
             batch.discount[row] = T::from_f64(if done { 0.0 } else { gamma });
         }
+        let smoothing = self.agents[i].cfg.smoothing;
+        // 1b. only with `on_replay_actions`: the same kind of noise on the replay actions a_k
+        //     the critic is trained on, for every agent k it sees
+        if let Some(s) = smoothing.filter(|s| s.on_replay_actions) {
+            for k in 0..self.agents.len() {
+                let Some((_, act_col)) = self.layout(i, k).1 else {
+                    continue;
+                };
+                let act_dim_k = self.act_dims[k];
+                let batch = &mut self.batch;
+                let inputs =
+                    MatMut::dense(&mut batch.inputs[..batch_size * width], batch_size, width);
+                noise::smooth(
+                    inputs.columns(act_col..act_col + act_dim_k),
+                    &s,
+                    &mut self.rng,
+                    &mut batch.noise,
+                );
+            }
+        }
         // 2. target actions on o′ (+ smoothing): a′_k = softmax(μ′_k(o′_k) + g) for every
         //    agent k the critic sees, then a′_k + clip(N(0, ς), −λ, λ)
-        let smoothing = self.agents[i].cfg.smoothing;
         for k in 0..self.agents.len() {
             let Some((obs_col, act_col)) = self.layout(i, k).1 else {
                 continue;

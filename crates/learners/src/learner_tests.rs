@@ -3,7 +3,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::*;
-use crate::settings::{Algorithm, Combine, Smoothing};
+use crate::settings::{Algorithm, Combine, CriticLoss, NoiseGeometry, Smoothing};
 
 const OBS: [usize; 3] = [3, 2, 4];
 const ACT: [usize; 3] = [2, 3, 2];
@@ -98,6 +98,10 @@ fn critic_loss_gradients_match_finite_differences() {
             });
         }
     }
+    configs.push(AgentSettings {
+        critic_loss: CriticLoss::Sum,
+        ..AgentSettings::maddpg_pc(4)
+    });
     configs.push(AgentSettings::matd3());
     configs.push(AgentSettings {
         critics: 3,
@@ -346,6 +350,7 @@ fn a_hand_computed_update_round_matches() {
             sigma: 0.2,
             noise_clip: 0.1,
             clamp_noisy_actions: false,
+            ..Smoothing::default()
         }),
         ..AgentSettings::maddpg_pc(2)
     };
@@ -687,4 +692,82 @@ fn bad_dimensions_and_replay_mismatch_are_errors() {
     let mut l: Learner<f32> = Learner::new(&s, &OBS, &ACT).unwrap();
     let wrong = random_replay(5, 1, &[3, 2], &[2, 3]);
     assert!(l.update_round(&wrong).is_err());
+}
+
+/// The summed critic objective weighs the shared term U times more per critic: with φ = 1 its
+/// gradients are exactly U times those of the per-critic objective, and its loss U times.
+#[test]
+fn the_summed_critic_loss_weighs_the_shared_term_u_times() {
+    let replay = random_replay(20, 2, &OBS, &ACT);
+    let u = 3;
+    let per_critic = AgentSettings {
+        phi: 1.0,
+        ..AgentSettings::maddpg_pc(u)
+    };
+    let sum = AgentSettings {
+        critic_loss: CriticLoss::Sum,
+        ..per_critic
+    };
+    let mut a: Learner<f64> =
+        Learner::new(&small_settings(vec![per_critic], 6), &OBS, &ACT).unwrap();
+    let mut b: Learner<f64> = Learner::new(&small_settings(vec![sum], 6), &OBS, &ACT).unwrap();
+    a.prepare(0, &replay);
+    b.prepare(0, &replay);
+    let (la, lb) = (a.critic_loss_grad(0), b.critic_loss_grad(0));
+    close(lb, u as f64 * la, "summed loss");
+    for j in 0..u {
+        for (ga, gb) in a.agents[0].critics.grads[j]
+            .iter()
+            .zip(&b.agents[0].critics.grads[j])
+        {
+            close(*gb, u as f64 * ga, "summed gradient");
+        }
+    }
+}
+
+/// `on_replay_actions` moves the replay actions the critic is trained on (each entry by at
+/// most λ, the observations not at all); without it the minibatch holds the replay's actions.
+#[test]
+fn smoothing_on_replay_actions_perturbs_the_training_actions_only() {
+    let replay = random_replay(20, 3, &OBS, &ACT);
+    let smoothing = Smoothing {
+        sigma: 0.2,
+        noise_clip: 0.3,
+        geometry: NoiseGeometry::Simplex,
+        on_replay_actions: true,
+        ..Smoothing::default()
+    };
+    for on in [false, true] {
+        let cfg = AgentSettings {
+            smoothing: Some(Smoothing {
+                on_replay_actions: on,
+                ..smoothing
+            }),
+            ..AgentSettings::maddpg_pc(2)
+        };
+        let mut l: Learner<f64> = Learner::new(&small_settings(vec![cfg], 8), &OBS, &ACT).unwrap();
+        l.prepare(1, &replay);
+        let (ow, aw) = (l.obs_width, l.act_width);
+        let width = ow + aw;
+        let mut moved = 0.0;
+        for (row, &t) in l.batch.indices.iter().enumerate() {
+            let x = &l.batch.inputs[row * width..(row + 1) * width];
+            for (got, want) in x[..ow].iter().zip(replay.obs(t)) {
+                assert_eq!(*got, *want as f64);
+            }
+            for k in 0..3 {
+                let cols = l.act_off[k]..l.act_off[k] + ACT[k];
+                let got = &x[ow + cols.start..ow + cols.end];
+                let want = &replay.actions(t)[cols];
+                let (gs, ws): (f64, f64) = (got.iter().sum(), want.iter().map(|&w| w as f64).sum());
+                assert!((gs - ws).abs() < 1e-5, "simplex noise keeps the sum");
+                for (g, w) in got.iter().zip(want) {
+                    let d = (g - *w as f64).abs();
+                    assert!(d <= 2.0 * 0.3 + 1e-6);
+                    moved += d;
+                }
+            }
+        }
+        assert_eq!(moved > 0.0, on, "on_replay_actions = {on}");
+    }
 }

@@ -63,6 +63,7 @@ pub use real::Real;
 pub use replay::{Replay, ReplayArrays};
 pub use rng::Rng;
 pub use settings::{
-    AgentSettings, Algorithm, Combine, CriticInput, Settings, Smoothing, TargetInit,
+    AgentSettings, Algorithm, Combine, CriticInput, CriticLoss, NoiseGeometry, Settings, Smoothing,
+    TargetInit,
 };
 pub use train::{train, EpisodeReport, Trainer};

@@ -4,7 +4,7 @@ use crate::kernels::simd::{add_clipped_noise, box_muller};
 use crate::linalg::MatMut;
 use crate::real::Real;
 use crate::rng::Rng;
-use crate::settings::Smoothing;
+use crate::settings::{NoiseGeometry, Smoothing};
 
 /// Writes `z.len()` standard normal samples into `z` (f32 Box–Muller: pair `p` takes uniforms
 /// `u₁ = U[2p]`, `u₂ = U[2p+1]` of the stream and gives `z[2p] = r·cos θ`, `z[2p+1] = r·sin θ`
@@ -36,23 +36,91 @@ impl NoiseWork {
     }
 }
 
-/// Target policy smoothing: `a ← a + clip(σ·z, −λ, λ)` with `z ~ N(0, 1)` from [`normals`],
-/// drawn over the entries of `a` row after row; clamps the result to [0, 1] when the settings
-/// ask for it.
+/// Target policy smoothing: `a ← a + e` with `e = clip(σ·z, −λ, λ)`, `z ~ N(0, 1)` from
+/// [`normals`] drawn over the entries of `a` row after row — or, for
+/// [`NoiseGeometry::Simplex`], `e − mean(e)` over each row, so that every row keeps its sum;
+/// clamps the result to [0, 1] when the settings ask for it.
 pub(crate) fn smooth<T: Real>(
-    a: MatMut<'_, T>,
+    mut a: MatMut<'_, T>,
     s: &Smoothing,
     rng: &mut Rng,
     work: &mut NoiseWork,
 ) {
-    let z = &mut work.z[..a.rows() * a.cols()];
+    let cols = a.cols();
+    let z = &mut work.z[..a.rows() * cols];
     normals(rng, z, &mut work.u);
-    add_clipped_noise(a, z, s.sigma as f32, s.noise_clip as f32, s.clamp_noisy_actions);
+    let (sigma, clip) = (s.sigma as f32, s.noise_clip as f32);
+    match s.geometry {
+        NoiseGeometry::Elementwise => add_clipped_noise(a, z, sigma, clip, s.clamp_noisy_actions),
+        NoiseGeometry::Simplex => {
+            for (r, noise) in z.chunks_exact_mut(cols).enumerate() {
+                let mut mean = 0.0f32;
+                for e in noise.iter_mut() {
+                    *e = (sigma * *e).clamp(-clip, clip);
+                    mean += *e;
+                }
+                mean /= cols as f32;
+                for (x, &e) in a.row_mut(r).iter_mut().zip(noise.iter()) {
+                    let v = *x + T::from_f32(e - mean);
+                    *x = if s.clamp_noisy_actions {
+                        v.max(T::ZERO).min(T::ONE)
+                    } else {
+                        v
+                    };
+                }
+            }
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn simplex_noise_keeps_every_rows_sum_and_stays_within_twice_the_clip() {
+        let mut rng = Rng::new(3);
+        let s = Smoothing {
+            sigma: 0.2,
+            noise_clip: 0.5,
+            geometry: NoiseGeometry::Simplex,
+            ..Smoothing::default()
+        };
+        let (rows, cols) = (256, 5);
+        let before: Vec<f32> = (0..rows * cols)
+            .map(|k| ((k % cols) as f32 + 1.0) / 15.0)
+            .collect();
+        let mut a = before.clone();
+        let mut work = NoiseWork::new(rows * cols);
+        smooth(MatMut::dense(&mut a, rows, cols), &s, &mut rng, &mut work);
+        let mut moved = 0.0f32;
+        for r in 0..rows {
+            let row = &a[r * cols..(r + 1) * cols];
+            let sum: f32 = row.iter().sum();
+            assert!((sum - 1.0).abs() < 1e-5, "row {r} sums to {sum}");
+            for (x, b) in row.iter().zip(&before[r * cols..]) {
+                assert!((x - b).abs() <= 2.0 * 0.5 + 1e-6);
+                moved += (x - b).abs();
+            }
+        }
+        assert!(moved / (rows * cols) as f32 > 0.05, "the noise did nothing");
+        // The element-wise noise moves the sums.
+        let mut b = before.clone();
+        let elementwise = Smoothing {
+            geometry: NoiseGeometry::Elementwise,
+            ..s
+        };
+        smooth(
+            MatMut::dense(&mut b, rows, cols),
+            &elementwise,
+            &mut rng,
+            &mut work,
+        );
+        let off = (0..rows)
+            .filter(|r| (b[r * cols..(r + 1) * cols].iter().sum::<f32>() - 1.0).abs() > 1e-3)
+            .count();
+        assert!(off > rows / 2, "{off}");
+    }
 
     #[test]
     fn noise_is_clipped_centred_and_optionally_clamped() {
@@ -61,6 +129,7 @@ mod tests {
             sigma: 0.2,
             noise_clip: 0.3,
             clamp_noisy_actions: false,
+            ..Smoothing::default()
         };
         let mut a = vec![0.5f64; 3 * 10_000];
         let mut work = NoiseWork::new(20_000);

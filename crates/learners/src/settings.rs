@@ -55,8 +55,43 @@ pub enum Combine {
     Min,
 }
 
-/// Target policy smoothing: `ã' = a' + clip(N(0, σ), −clip, clip)` on every agent's target
-/// action, element-wise, drawn once per update and shared by the target critics.
+/// The shape of the smoothing noise on one agent's action vector.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum NoiseGeometry {
+    /// `e_j = clip(σ·z_j, −λ, λ)`, independently per entry (the paper's eq. 13 read literally).
+    #[default]
+    Elementwise,
+    /// The element-wise noise minus its mean over the vector: `e_j − mean(e)`, so that a
+    /// probability vector keeps its sum of 1 (the direction replay actions never move in).
+    Simplex,
+}
+
+impl fmt::Display for NoiseGeometry {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            NoiseGeometry::Elementwise => "elementwise",
+            NoiseGeometry::Simplex => "simplex",
+        })
+    }
+}
+
+impl FromStr for NoiseGeometry {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "elementwise" => Ok(NoiseGeometry::Elementwise),
+            "simplex" => Ok(NoiseGeometry::Simplex),
+            other => Err(format!(
+                "{other:?} is not valid; valid: elementwise, simplex"
+            )),
+        }
+    }
+}
+
+/// Target policy smoothing: `ã' = a' + clip(N(0, σ), −clip, clip)` on the target actions the
+/// updating agent's critics see, element-wise (or sum-preserving, see [`NoiseGeometry`]), drawn
+/// once per update and shared by the target critics.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Smoothing {
     /// Standard deviation σ (ς in the paper), ≥ 0.
@@ -65,15 +100,56 @@ pub struct Smoothing {
     pub noise_clip: f64,
     /// Clamp the noisy action to [0, 1] afterwards.
     pub clamp_noisy_actions: bool,
+    /// Element-wise or sum-preserving noise.
+    pub geometry: NoiseGeometry,
+    /// Also add fresh noise of the same kind to the replay actions the critics are trained on
+    /// (the paper's Algorithm 1 writes `Q_j(s, a₁ + φ, …)`), so that online and target critics
+    /// see actions from the same distribution.
+    pub on_replay_actions: bool,
 }
 
 impl Default for Smoothing {
-    /// σ = 0.2, λ = 0.5, no clamp (TD3/MATD3 values).
+    /// σ = 0.2, λ = 0.5, no clamp, element-wise, target actions only (TD3/MATD3 values).
     fn default() -> Self {
         Smoothing {
             sigma: 0.2,
             noise_clip: 0.5,
             clamp_noisy_actions: false,
+            geometry: NoiseGeometry::Elementwise,
+            on_replay_actions: false,
+        }
+    }
+}
+
+/// How the U critics of a MADDPG-PC agent weigh the shared loss `L_PC = mean (Q_mean − y)²`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CriticLoss {
+    /// Each critic j minimises `φ·L_PC + (1−φ)·L_j`: through `Q_mean`, the shared term's
+    /// gradient reaches each critic with weight `φ/U` next to `(1−φ)` for its own.
+    #[default]
+    PerCritic,
+    /// One objective `φ·U·L_PC + (1−φ)·Σ_j L_j`: the shared term reaches each critic with
+    /// weight `φ`, 1:1 with `(1−φ)` for its own.
+    Sum,
+}
+
+impl fmt::Display for CriticLoss {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            CriticLoss::PerCritic => "per-critic",
+            CriticLoss::Sum => "sum",
+        })
+    }
+}
+
+impl FromStr for CriticLoss {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "per-critic" => Ok(CriticLoss::PerCritic),
+            "sum" => Ok(CriticLoss::Sum),
+            other => Err(format!("{other:?} is not valid; valid: per-critic, sum")),
         }
     }
 }
@@ -89,6 +165,8 @@ pub struct AgentSettings {
     pub combine: Combine,
     /// φ ∈ [0, 1]: weight of the shared loss `L_PC` (used by [`Combine::Mean`] with U > 1).
     pub phi: f64,
+    /// How the shared loss is weighed per critic (used by [`Combine::Mean`] with U > 1).
+    pub critic_loss: CriticLoss,
     /// Target policy smoothing, or `None`.
     pub smoothing: Option<Smoothing>,
     /// The actor and all targets update every `policy_delay`-th critic update (≥ 1).
@@ -103,6 +181,7 @@ impl AgentSettings {
             critics: 1,
             combine: Combine::Mean,
             phi: 0.5,
+            critic_loss: CriticLoss::PerCritic,
             smoothing: None,
             policy_delay: 1,
         }
@@ -504,7 +583,9 @@ mod tests {
             Some(Smoothing {
                 sigma: 0.2,
                 noise_clip: 0.5,
-                clamp_noisy_actions: false
+                clamp_noisy_actions: false,
+                geometry: NoiseGeometry::Elementwise,
+                on_replay_actions: false,
             })
         );
     }

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use clap::builder::RangedU64ValueParser;
 use clap::{Parser, Subcommand};
-use learners::TargetInit;
+use learners::{CriticLoss, NoiseGeometry, TargetInit};
 use mpe::{Action, EnvConfig, Flavour, ScenarioKind, Space};
 
 use crate::bench_env::ActionMode;
@@ -384,6 +384,15 @@ pub struct TrainArgs {
     /// Clamp noisy target actions to [0, 1] (true/false).
     #[arg(long, value_name = "BOOL")]
     pub clamp_noisy_actions: Option<bool>,
+    /// Smoothing noise geometry: elementwise or simplex (sum-preserving).
+    #[arg(long)]
+    pub noise_geometry: Option<NoiseGeometry>,
+    /// Also smooth the replay actions the critics are trained on (true/false).
+    #[arg(long, value_name = "BOOL")]
+    pub smooth_replay_actions: Option<bool>,
+    /// Critic loss convention of maddpg-pc: per-critic or sum.
+    #[arg(long)]
+    pub critic_loss: Option<CriticLoss>,
     /// Target initialisation: independent or copy.
     #[arg(long)]
     pub target_init: Option<TargetInit>,
@@ -452,7 +461,7 @@ impl TrainArgs {
         let mut given = BTreeSet::new();
         overrides!(self, c, given;
             scenario, flavour, algorithm, critics, phi, smoothing, sigma, noise_clip,
-            clamp_noisy_actions, target_init, lr, gamma, tau, batch, hidden, update_every, buffer,
+            clamp_noisy_actions, noise_geometry, smooth_replay_actions, critic_loss, target_init, lr, gamma, tau, batch, hidden, update_every, buffer,
             episodes, episode_len, seed, checkpoint_every, label, experiment;
             agents, adversaries, good);
         for kv in &self.args {

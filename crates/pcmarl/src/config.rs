@@ -8,7 +8,9 @@ use std::fmt;
 use std::path::Path;
 use std::str::FromStr;
 
-use learners::{AgentSettings, Algorithm, Settings, Smoothing, TargetInit};
+use learners::{
+    AgentSettings, Algorithm, CriticLoss, NoiseGeometry, Settings, Smoothing, TargetInit,
+};
 use mpe::{EnvConfig, Flavour, ScenarioKind};
 use serde::{Deserialize, Serialize};
 
@@ -184,6 +186,17 @@ pub struct TrainConfig {
     pub noise_clip: f64,
     /// Clamp noisy target actions to [0, 1].
     pub clamp_noisy_actions: bool,
+    /// `elementwise` (the paper's eq. 13 read literally) or `simplex` (each action vector's
+    /// noise minus its mean, so the vector keeps its sum of 1).
+    #[serde(with = "as_text")]
+    pub noise_geometry: NoiseGeometry,
+    /// Also smooth the replay actions the critics are trained on (Algorithm 1's
+    /// `Q_j(s, a₁ + φ, …)`), not only the target actions.
+    pub smooth_replay_actions: bool,
+    /// `per-critic` (each critic minimises φ·L_PC + (1−φ)·L_j) or `sum` (one objective
+    /// φ·U·L_PC + (1−φ)·Σ_j L_j: the shared term weighs 1:1 per critic).
+    #[serde(with = "as_text")]
+    pub critic_loss: CriticLoss,
     /// `independent` (as the original) or `copy`.
     #[serde(with = "as_text")]
     pub target_init: TargetInit,
@@ -232,6 +245,9 @@ impl Default for TrainConfig {
             sigma: smoothing.sigma,
             noise_clip: smoothing.noise_clip,
             clamp_noisy_actions: smoothing.clamp_noisy_actions,
+            noise_geometry: smoothing.geometry,
+            smooth_replay_actions: smoothing.on_replay_actions,
+            critic_loss: pc.critic_loss,
             target_init: s.target_init,
             lr: s.lr,
             gamma: s.gamma,
@@ -347,6 +363,8 @@ impl TrainConfig {
             sigma: self.sigma,
             noise_clip: self.noise_clip,
             clamp_noisy_actions: self.clamp_noisy_actions,
+            geometry: self.noise_geometry,
+            on_replay_actions: self.smooth_replay_actions,
         };
         let mut s = match choice {
             AlgorithmChoice::MaddpgPc => AgentSettings {
@@ -362,6 +380,7 @@ impl TrainConfig {
             }
         };
         s.phi = self.phi;
+        s.critic_loss = self.critic_loss;
         s
     }
 
