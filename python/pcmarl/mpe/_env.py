@@ -1,0 +1,376 @@
+"""PettingZoo environments backed by the Rust MPE.
+
+:class:`MPEParallelEnv` is a :class:`pettingzoo.ParallelEnv` and :class:`MPEAECEnv` a
+:class:`pettingzoo.AECEnv`; both reproduce mpe2 1.1.1 (``flavour="mpe2"``, the default) or the
+original openai code (``flavour="openai"``). The scenario modules (``simple_spread_v3`` …) build
+them with mpe2's constructor arguments.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import AECEnv, ParallelEnv
+from pettingzoo.utils import wrappers
+from pettingzoo.utils.agent_selector import AgentSelector
+
+from pcmarl import _native
+
+__all__ = ["MPEParallelEnv", "MPEAECEnv", "make_env", "native_args"]
+
+FLAVOURS = ("mpe2", "openai")
+
+# mpe2 1.1.1 arguments that select features this package does not implement; they are accepted
+# at their defaults only.
+_UNSUPPORTED_DEFAULTS = {
+    "benchmark_data": False,
+    "curriculum": False,
+    "terminate_on_success": False,
+    "num_agent_neighbors": None,
+    "num_landmark_neighbors": None,
+}
+
+_COUNT_ARGS = ("N", "num_good", "num_adversaries", "num_obstacles", "num_food", "num_forests")
+
+
+def check_unsupported(extra: dict[str, Any]) -> None:
+    """Refuse mpe2 options this package does not implement (at their defaults they are fine)."""
+    for key, value in extra.items():
+        default = _UNSUPPORTED_DEFAULTS[key]
+        if value != default or type(value) is not type(default):
+            raise ValueError(
+                f"{key}={value!r} is not supported by pcmarl.mpe (only the default "
+                f"{key}={default!r}); the Rust MPE reproduces mpe2's standard scenarios"
+            )
+
+
+def native_args(
+    scenario: str, flavour: str, kwargs: dict[str, Any]
+) -> list[tuple[str, str]]:
+    """Scenario keyword arguments as the ``(name, text)`` pairs the native classes take.
+
+    ``continuous_actions=None`` means the flavour's default (mpe2: discrete, openai: vectors);
+    ``local_ratio`` is dropped for the openai flavour when left at mpe2's default 0.5.
+    """
+    if flavour not in FLAVOURS:
+        raise ValueError(f"unknown flavour `{flavour}`; valid flavours: mpe2, openai")
+    out: list[tuple[str, str]] = []
+    for key, value in kwargs.items():
+        if key in _COUNT_ARGS:
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise TypeError(f"{key} must be an int, got {type(value).__name__}")
+            out.append((key, str(int(value))))
+        elif key == "local_ratio":
+            if value is None or (flavour == "openai" and value == 0.5):
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+                raise TypeError(f"local_ratio must be a float, got {type(value).__name__}")
+            if not np.isfinite(value):
+                raise ValueError(f"bad value for `local_ratio`: {value} is not finite; use a value in [0, 1]")
+            out.append((key, repr(float(value))))
+        elif key == "max_cycles":
+            if value is None:
+                if flavour == "mpe2":
+                    raise ValueError("max_cycles=None needs flavour='openai'; mpe2 always has a step limit")
+                out.append((key, "none"))
+            else:
+                if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                    raise TypeError(f"max_cycles must be an int, got {type(value).__name__}")
+                if value < 1:
+                    raise ValueError(f"bad value for `max_cycles`: {value} is out of range; valid: 1 or more")
+                out.append((key, str(int(value))))
+        elif key == "continuous_actions":
+            if value is None:
+                continue
+            if not isinstance(value, (bool, np.bool_)):
+                raise TypeError(f"continuous_actions must be a bool, got {type(value).__name__}")
+            if flavour == "openai":
+                if not value:
+                    raise ValueError(
+                        "the openai flavour always takes action vectors (the original's soft "
+                        "one-hot input); leave continuous_actions unset or True"
+                    )
+                continue
+            out.append((key, "true" if value else "false"))
+        else:
+            valid = ", ".join(_native.scenario_args(scenario, flavour))
+            raise TypeError(f"{scenario} takes no argument `{key}`; valid arguments: {valid}")
+    return out
+
+
+def _spaces(native: _native.Env) -> tuple[dict, dict, spaces.Box]:
+    names = native.agents
+    obs = {
+        a: spaces.Box(
+            low=-np.float32(np.inf), high=+np.float32(np.inf), shape=(d,), dtype=np.float32
+        )
+        for a, d in zip(names, native.obs_dims)
+    }
+    act: dict[str, spaces.Space] = {}
+    for a, (kind, n) in zip(names, native.action_spaces):
+        act[a] = spaces.Box(low=0, high=1, shape=(n,)) if kind == "box" else spaces.Discrete(n)
+    state = spaces.Box(
+        low=-np.float32(np.inf),
+        high=+np.float32(np.inf),
+        shape=(sum(native.obs_dims),),
+        dtype=np.float32,
+    )
+    return obs, act, state
+
+
+class _Window:
+    """A pygame window for ``render_mode="human"`` (needs the ``human`` extra: pygame-ce)."""
+
+    def __init__(self, fps: int) -> None:
+        try:
+            import pygame
+        except ImportError as e:  # pragma: no cover - depends on the installation
+            raise ImportError(
+                "render_mode='human' needs pygame: pip install 'pcmarl[human]'"
+            ) from e
+        self.pygame = pygame
+        self.fps = fps
+        self.screen = None
+        self.clock = None
+
+    def show(self, frame: np.ndarray) -> None:
+        pg = self.pygame
+        if self.screen is None:
+            pg.display.init()
+            self.screen = pg.display.set_mode((frame.shape[1], frame.shape[0]))
+            self.clock = pg.time.Clock()
+        pg.surfarray.blit_array(self.screen, np.ascontiguousarray(frame.transpose(1, 0, 2)))
+        pg.event.pump()
+        pg.display.flip()
+        self.clock.tick(self.fps)
+
+    def close(self) -> None:
+        if self.screen is not None:
+            self.pygame.display.quit()
+            self.screen = None
+
+
+class _Common:
+    """What the parallel and AEC classes share: the native env, spaces, rendering."""
+
+    metadata = {
+        "render_modes": ["human", "rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": 10,
+    }
+
+    def _setup(
+        self,
+        scenario: str,
+        name: str,
+        flavour: str,
+        render_mode: str | None,
+        dynamic_rescaling: bool,
+        kwargs: dict[str, Any],
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"unknown render_mode {render_mode!r}; valid: None, 'human', 'rgb_array'"
+            )
+        self.metadata = dict(_Common.metadata, name=name)
+        self._native = _native.Env(scenario, flavour, native_args(scenario, flavour, kwargs))
+        self.scenario_name = scenario
+        self.flavour = flavour
+        self.render_mode = render_mode
+        self.dynamic_rescaling = bool(dynamic_rescaling)
+        self.max_cycles = self._native.max_cycles
+        self.continuous_actions = self._native.continuous
+        self.possible_agents = list(self._native.agents)
+        self.agents = self.possible_agents[:]
+        self._index_map = {a: i for i, a in enumerate(self.possible_agents)}
+        self.observation_spaces, self.action_spaces, self.state_space = _spaces(self._native)
+        self._window: _Window | None = None
+        self.width = 700
+        self.height = 700
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        """Agent's observation space: ``Box(-inf, inf, (dim,), float32)``."""
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        """Agent's action space: ``Discrete(n)`` or ``Box(0, 1, (dim,), float32)``."""
+        return self.action_spaces[agent]
+
+    def state(self) -> np.ndarray:
+        """All agents' observations concatenated (float32), as mpe2's ``state()``."""
+        return self._native.state()
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: draws into a window, returns None."""
+        if self.render_mode is None:
+            gymnasium.logger.warn(
+                "You are calling render method without specifying any render mode."
+            )
+            return None
+        frame = self._native.render(self.width, self.height, self.dynamic_rescaling)
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._window is None:
+            self._window = _Window(self.metadata["render_fps"])
+        self._window.show(frame)
+        return None
+
+    def close(self) -> None:
+        """Closes the window of ``render_mode="human"`` if one is open."""
+        if getattr(self, "_window", None) is not None:
+            self._window.close()
+            self._window = None
+
+    def __str__(self) -> str:
+        return self.metadata["name"]
+
+
+class MPEParallelEnv(_Common, ParallelEnv):
+    """A PettingZoo parallel environment: the drop-in for mpe2's ``parallel_env(...)``.
+
+    ``step(actions)`` takes a dict with every agent's action (a ``Discrete`` index, or a float
+    vector in ``[0, 1]`` that mpe2's flavour clips) and returns dicts of observations (float32),
+    rewards (float), terminations, truncations and infos. When the episode ends, ``agents``
+    becomes empty; stepping again raises ``ValueError``. Continuous actions are read as float32,
+    the dtype of the action spaces.
+    """
+
+    def __init__(
+        self,
+        scenario: str,
+        name: str,
+        flavour: str = "mpe2",
+        render_mode: str | None = None,
+        dynamic_rescaling: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        self._setup(scenario, name, flavour, render_mode, dynamic_rescaling, kwargs)
+
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
+        """Starts an episode; ``seed`` draws the same world as mpe2's ``reset(seed=seed)``."""
+        self._native.reset(_seed(seed))
+        self.agents = self.possible_agents[:]
+        return self._native.observations(), {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]):
+        """Steps every agent; see the class docstring."""
+        out = self._native.step(actions)
+        if self._native.done:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return out
+
+    @property
+    def unwrapped(self) -> "MPEParallelEnv":
+        return self
+
+
+class MPEAECEnv(_Common, AECEnv):
+    """A PettingZoo AEC environment that steps as mpe2's ``raw_env`` does: agents act in turn and
+    the world moves once every agent has acted; rewards are assigned then."""
+
+    def __init__(
+        self,
+        scenario: str,
+        name: str,
+        flavour: str = "mpe2",
+        render_mode: str | None = None,
+        dynamic_rescaling: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        AECEnv.__init__(self)
+        self._setup(scenario, name, flavour, render_mode, dynamic_rescaling, kwargs)
+        self._agent_selector = AgentSelector(self.agents)
+        self.agent_selection = self._agent_selector.reset()
+        self.steps = 0
+        self.rewards = {a: 0.0 for a in self.agents}
+        self._cumulative_rewards = {a: 0.0 for a in self.agents}
+        self.terminations = {a: False for a in self.agents}
+        self.truncations = {a: False for a in self.agents}
+        self.infos = {a: {} for a in self.agents}
+
+    def observe(self, agent: str) -> np.ndarray:
+        """Agent's current observation (float32)."""
+        return self._native.observe(self._index_map[agent])
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> None:
+        """Starts an episode; ``seed`` draws the same world as mpe2's ``reset(seed=seed)``."""
+        self._native.reset(_seed(seed))
+        self.agents = self.possible_agents[:]
+        self.rewards = {a: 0.0 for a in self.agents}
+        self._cumulative_rewards = {a: 0.0 for a in self.agents}
+        self.terminations = {a: False for a in self.agents}
+        self.truncations = {a: False for a in self.agents}
+        self.infos = {a: {} for a in self.agents}
+        self.agent_selection = self._agent_selector.reset()
+        self.steps = 0
+
+    def step(self, action: Any) -> None:
+        """Takes the selected agent's action; the last agent of a cycle moves the world."""
+        if not self.agents:
+            # Raises the Rust "the episode has ended" error.
+            self._native.step_pending()
+        if self.terminations[self.agent_selection] or self.truncations[self.agent_selection]:
+            self._was_dead_step(action)
+            return
+        cur_agent = self.agent_selection
+        current_idx = self._index_map[cur_agent]
+        self._native.set_action(current_idx, action)
+        next_idx = (current_idx + 1) % self.num_agents
+        self.agent_selection = self._agent_selector.next()
+        if next_idx == 0:
+            terminated, truncated = self._native.step_pending()
+            for a, r in zip(self.possible_agents, self._native.last_rewards()):
+                self.rewards[a] = r
+            self.steps += 1
+            if truncated:
+                for a in self.agents:
+                    self.truncations[a] = True
+            elif terminated:
+                for a in self.agents:
+                    self.terminations[a] = True
+        else:
+            self._clear_rewards()
+        self._cumulative_rewards[cur_agent] = 0
+        self._accumulate_rewards()
+        if self.render_mode == "human":
+            self.render()
+
+
+def _seed(seed: Any) -> int | None:
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
+    if seed < 0:
+        raise ValueError(f"seed must be non-negative, got {seed}")
+    return int(seed)
+
+
+def make_env(
+    scenario: str,
+    name: str,
+    flavour: str,
+    render_mode: str | None,
+    dynamic_rescaling: bool,
+    kwargs: dict[str, Any],
+    extra: dict[str, Any],
+    parallel: bool,
+    wrap: bool = True,
+):
+    """Builds the parallel or (wrapped, like mpe2's ``env()``) AEC environment of a module."""
+    check_unsupported(extra)
+    if parallel:
+        return MPEParallelEnv(
+            scenario, name, flavour, render_mode, dynamic_rescaling, **kwargs
+        )
+    env = MPEAECEnv(scenario, name, flavour, render_mode, dynamic_rescaling, **kwargs)
+    if wrap:
+        env = wrappers.OrderEnforcingWrapper(env)
+    return env

@@ -1,0 +1,169 @@
+"""A vectorised batch of MPE environments, stepped in Rust from numpy arrays."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from pcmarl import _native
+from pcmarl.mpe._env import FLAVOURS, native_args
+
+__all__ = ["VecEnv"]
+
+
+class VecEnv:
+    """``num_envs`` copies of one scenario, stepped together with the interpreter released.
+
+    ``VecEnv(scenario, num_envs, flavour="mpe2", seed=None, threads=1, layout="padded",
+    **scenario_args)``; ``scenario`` is a scenario name (``"simple_spread"``) or mpe2's module
+    name (``"simple_spread_v3"``); ``scenario_args`` are the module's arguments (``N``,
+    ``local_ratio``, ``max_cycles``, ``continuous_actions``, …).
+
+    Arrays (B = ``num_envs``, A = agents):
+
+    - observations: float32 ``(B, A, D)`` with ``D`` the largest observation length; agents
+      with shorter observations (simple_adversary, simple_crypto, simple_push, simple_reference,
+      simple_speaker_listener, simple_tag, simple_world_comm) are zero-padded at the end, and
+      ``obs_dims[i]`` gives each agent's true length. With ``layout="flat"``: ``(B, sum(obs_dims))``,
+      every agent's observation concatenated in agent order (what ``state()`` returns).
+    - actions: ``Discrete`` scenarios take integer indices ``(B, A)``; continuous ones take float32
+      (or float64, converted) ``(B, A, K)``, ``K`` the largest action length (padding ignored), or
+      ``(B, sum(action_dims))`` with ``layout="flat"``.
+    - rewards float64 ``(B, A)``; terminations and truncations bool ``(B, A)``.
+
+    ``step`` returns ``(obs, rewards, terminations, truncations, infos)``. An environment whose
+    episode ended restarts at once (gymnasium's same-step auto-reset): its row of ``obs`` is the
+    new episode's first observation and, on those steps, ``infos["final_obs"]`` holds the
+    observation every environment reached by the step (the last one of each ended episode, the
+    same as ``obs`` for the others) with ``infos["_final_obs"]`` the bool mask of ended episodes.
+
+    Seeding: ``reset(seed=s)`` resets environment ``k`` exactly as a single environment's
+    ``reset(seed=s + k)``; every later (automatic) reset of an environment continues its own
+    random stream, as a single environment's ``reset()`` without a seed. So environment ``k`` of
+    a seeded ``VecEnv`` equals ``parallel_env(...)`` reset with ``seed=s + k`` and then reset
+    without a seed after each episode. ``seed`` given to the constructor is used by the first
+    ``reset()`` that gives none.
+
+    ``threads > 1`` steps the batch on that many threads (worth it from a few hundred
+    environments).
+    """
+
+    def __init__(
+        self,
+        scenario: str,
+        num_envs: int,
+        flavour: str = "mpe2",
+        seed: int | None = None,
+        threads: int = 1,
+        layout: str = "padded",
+        **scenario_args: Any,
+    ) -> None:
+        name = scenario
+        base = scenario.rsplit("_v", 1)[0] if "_v" in scenario else scenario
+        if base not in _native.scenarios():
+            raise ValueError(
+                f"unknown scenario `{name}`; valid scenarios: {', '.join(_native.scenarios())}"
+            )
+        if flavour not in FLAVOURS:
+            raise ValueError(f"unknown flavour `{flavour}`; valid flavours: mpe2, openai")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise TypeError(f"num_envs must be an int, got {type(num_envs).__name__}")
+        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)):
+            raise TypeError(f"threads must be an int, got {type(threads).__name__}")
+        if num_envs < 1:
+            raise ValueError("num_envs must be at least 1")
+        if threads < 1:
+            raise ValueError("threads must be at least 1")
+        self._env = _native.VecEnv(
+            base,
+            int(num_envs),
+            flavour,
+            native_args(base, flavour, scenario_args),
+            int(threads),
+            layout,
+        )
+        self.scenario = base
+        self.flavour = flavour
+        self.num_envs = int(num_envs)
+        self.layout = layout
+        self.threads = int(threads)
+        self.agents: list[str] = list(self._env.agents)
+        self.possible_agents = self.agents
+        self.num_agents = len(self.agents)
+        self.obs_dims: list[int] = list(self._env.obs_dims)
+        self.continuous_actions: bool = self._env.continuous
+        self.max_cycles: int | None = self._env.max_cycles
+        self.observation_spaces = {
+            a: spaces.Box(-np.float32(np.inf), np.float32(np.inf), (d,), np.float32)
+            for a, d in zip(self.agents, self.obs_dims)
+        }
+        self.action_spaces: dict[str, spaces.Space] = {
+            a: spaces.Box(0, 1, (n,)) if kind == "box" else spaces.Discrete(n)
+            for a, (kind, n) in zip(self.agents, self._env.action_spaces)
+        }
+        self.action_dims: list[int] = [
+            n if kind == "box" else 1 for kind, n in self._env.action_spaces
+        ]
+        #: Shape of the observation array.
+        self.observation_shape: tuple[int, ...] = tuple(self._env.observation_shape)
+        #: Shape of the action array ``step`` takes.
+        self.action_shape: tuple[int, ...] = tuple(self._env.action_shape)
+        self._seed = seed
+        self._started = False
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        """One agent's observation space (of a single environment)."""
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        """One agent's action space (of a single environment)."""
+        return self.action_spaces[agent]
+
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[np.ndarray, dict]:
+        """Resets every environment (see the class docstring for seeding); returns
+        ``(observations, infos)``."""
+        if seed is None and not self._started:
+            seed = self._seed
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+            raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
+        if seed is not None and seed < 0:
+            raise ValueError(f"seed must be non-negative, got {seed}")
+        obs = self._env.reset(None if seed is None else int(seed))
+        self._started = True
+        return obs, {}
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Steps every environment; returns ``(obs, rewards, terminations, truncations,
+        infos)`` (see the class docstring)."""
+        if not self._started:
+            raise ValueError("call reset() before step()")
+        obs, rew, term, trunc, final, ended = self._env.step(actions)
+        if final is None:
+            return obs, rew, term, trunc, {}
+        return obs, rew, term, trunc, {"final_obs": final, "_final_obs": ended}
+
+    def sample_actions(self, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Uniformly random actions for every environment, in the layout ``step`` takes."""
+        rng = np.random.default_rng() if rng is None else rng
+        if not self.continuous_actions:
+            n = np.array([s.n for s in self.action_spaces.values()])
+            return (rng.random((self.num_envs, self.num_agents)) * n).astype(np.int64)
+        return rng.random(self.action_shape, dtype=np.float32)
+
+    def close(self) -> None:
+        """Nothing to release; present for the vector-env interface."""
+
+    def __len__(self) -> int:
+        return self.num_envs
+
+    def __repr__(self) -> str:
+        return (
+            f"VecEnv({self.scenario!r}, num_envs={self.num_envs}, flavour={self.flavour!r}, "
+            f"layout={self.layout!r}, threads={self.threads})"
+        )

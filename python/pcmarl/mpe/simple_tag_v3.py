@@ -1,0 +1,94 @@
+"""``simple_tag_v3``: the Rust MPE's ``simple_tag``, a drop-in for ``mpe2.simple_tag_v3``.
+
+Predators (adversaries) chase faster prey (good agents) around obstacles.
+
+``parallel_env(...)`` returns a :class:`pettingzoo.ParallelEnv`, ``env(...)`` the AEC environment
+(wrapped in PettingZoo's ``OrderEnforcingWrapper``, as mpe2 wraps it), ``raw_env(...)`` the AEC
+environment unwrapped. Arguments and defaults are mpe2 1.1.1's::
+
+    simple_tag_v3.parallel_env(num_good=1, num_adversaries=3, num_obstacles=2, max_cycles=25, continuous_actions=None, render_mode=None, dynamic_rescaling=True, benchmark_data=False, curriculum=False, terminate_on_success=False, num_agent_neighbors=None, num_landmark_neighbors=None, flavour="mpe2")
+
+``continuous_actions=None`` is the flavour's default (mpe2: ``Discrete`` actions, openai: action
+vectors). ``flavour="openai"`` reproduces the original openai code of the MADDPG papers. mpe2's
+``benchmark_data``, ``curriculum``, ``terminate_on_success`` and ``num_*_neighbors`` options are
+accepted at their defaults only (others raise ``ValueError``).
+"""
+
+from __future__ import annotations
+
+from pcmarl.mpe._env import MPEAECEnv, MPEParallelEnv, make_env
+
+__all__ = ["env", "parallel_env", "raw_env"]
+
+
+def parallel_env(
+    num_good: int = 1,
+    num_adversaries: int = 3,
+    num_obstacles: int = 2,
+    max_cycles: int = 25,
+    continuous_actions: bool | None = None,
+    render_mode: str | None = None,
+    dynamic_rescaling: bool = True,
+    benchmark_data: bool = False,
+    curriculum: bool = False,
+    terminate_on_success: bool = False,
+    num_agent_neighbors: int | None = None,
+    num_landmark_neighbors: int | None = None,
+    flavour: str = "mpe2",
+) -> MPEParallelEnv:
+    """The parallel environment (PettingZoo ``ParallelEnv``); see the module docstring."""
+    return make_env(
+        "simple_tag", "simple_tag_v3", flavour, render_mode, dynamic_rescaling,
+        {"num_good": num_good, "num_adversaries": num_adversaries, "num_obstacles": num_obstacles, "max_cycles": max_cycles, "continuous_actions": continuous_actions},
+        {"benchmark_data": benchmark_data, "curriculum": curriculum, "terminate_on_success": terminate_on_success, "num_agent_neighbors": num_agent_neighbors, "num_landmark_neighbors": num_landmark_neighbors},
+        parallel=True,
+    )
+
+
+def env(
+    num_good: int = 1,
+    num_adversaries: int = 3,
+    num_obstacles: int = 2,
+    max_cycles: int = 25,
+    continuous_actions: bool | None = None,
+    render_mode: str | None = None,
+    dynamic_rescaling: bool = True,
+    benchmark_data: bool = False,
+    curriculum: bool = False,
+    terminate_on_success: bool = False,
+    num_agent_neighbors: int | None = None,
+    num_landmark_neighbors: int | None = None,
+    flavour: str = "mpe2",
+):
+    """The AEC environment, wrapped as mpe2's ``env()`` is; see the module docstring."""
+    return make_env(
+        "simple_tag", "simple_tag_v3", flavour, render_mode, dynamic_rescaling,
+        {"num_good": num_good, "num_adversaries": num_adversaries, "num_obstacles": num_obstacles, "max_cycles": max_cycles, "continuous_actions": continuous_actions},
+        {"benchmark_data": benchmark_data, "curriculum": curriculum, "terminate_on_success": terminate_on_success, "num_agent_neighbors": num_agent_neighbors, "num_landmark_neighbors": num_landmark_neighbors},
+        parallel=False,
+    )
+
+
+def raw_env(
+    num_good: int = 1,
+    num_adversaries: int = 3,
+    num_obstacles: int = 2,
+    max_cycles: int = 25,
+    continuous_actions: bool | None = None,
+    render_mode: str | None = None,
+    dynamic_rescaling: bool = True,
+    benchmark_data: bool = False,
+    curriculum: bool = False,
+    terminate_on_success: bool = False,
+    num_agent_neighbors: int | None = None,
+    num_landmark_neighbors: int | None = None,
+    flavour: str = "mpe2",
+) -> MPEAECEnv:
+    """The AEC environment without wrappers; see the module docstring."""
+    return make_env(
+        "simple_tag", "simple_tag_v3", flavour, render_mode, dynamic_rescaling,
+        {"num_good": num_good, "num_adversaries": num_adversaries, "num_obstacles": num_obstacles, "max_cycles": max_cycles, "continuous_actions": continuous_actions},
+        {"benchmark_data": benchmark_data, "curriculum": curriculum, "terminate_on_success": terminate_on_success, "num_agent_neighbors": num_agent_neighbors, "num_landmark_neighbors": num_landmark_neighbors},
+        parallel=False,
+        wrap=False,
+    )

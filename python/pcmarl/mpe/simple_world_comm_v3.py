@@ -1,0 +1,88 @@
+"""``simple_world_comm_v3``: the Rust MPE's ``simple_world_comm``, a drop-in for ``mpe2.simple_world_comm_v3``.
+
+Predators with a leader who sees through forests chase prey that collect food.
+
+``parallel_env(...)`` returns a :class:`pettingzoo.ParallelEnv`, ``env(...)`` the AEC environment
+(wrapped in PettingZoo's ``OrderEnforcingWrapper``, as mpe2 wraps it), ``raw_env(...)`` the AEC
+environment unwrapped. Arguments and defaults are mpe2 1.1.1's::
+
+    simple_world_comm_v3.parallel_env(num_good=2, num_adversaries=4, num_obstacles=1, num_food=2, max_cycles=25, num_forests=2, continuous_actions=None, render_mode=None, dynamic_rescaling=True, benchmark_data=False, flavour="mpe2")
+
+``continuous_actions=None`` is the flavour's default (mpe2: ``Discrete`` actions, openai: action
+vectors). ``flavour="openai"`` reproduces the original openai code of the MADDPG papers. mpe2's
+``benchmark_data``, ``curriculum``, ``terminate_on_success`` and ``num_*_neighbors`` options are
+accepted at their defaults only (others raise ``ValueError``).
+"""
+
+from __future__ import annotations
+
+from pcmarl.mpe._env import MPEAECEnv, MPEParallelEnv, make_env
+
+__all__ = ["env", "parallel_env", "raw_env"]
+
+
+def parallel_env(
+    num_good: int = 2,
+    num_adversaries: int = 4,
+    num_obstacles: int = 1,
+    num_food: int = 2,
+    max_cycles: int = 25,
+    num_forests: int = 2,
+    continuous_actions: bool | None = None,
+    render_mode: str | None = None,
+    dynamic_rescaling: bool = True,
+    benchmark_data: bool = False,
+    flavour: str = "mpe2",
+) -> MPEParallelEnv:
+    """The parallel environment (PettingZoo ``ParallelEnv``); see the module docstring."""
+    return make_env(
+        "simple_world_comm", "simple_world_comm_v3", flavour, render_mode, dynamic_rescaling,
+        {"num_good": num_good, "num_adversaries": num_adversaries, "num_obstacles": num_obstacles, "num_food": num_food, "max_cycles": max_cycles, "num_forests": num_forests, "continuous_actions": continuous_actions},
+        {"benchmark_data": benchmark_data},
+        parallel=True,
+    )
+
+
+def env(
+    num_good: int = 2,
+    num_adversaries: int = 4,
+    num_obstacles: int = 1,
+    num_food: int = 2,
+    max_cycles: int = 25,
+    num_forests: int = 2,
+    continuous_actions: bool | None = None,
+    render_mode: str | None = None,
+    dynamic_rescaling: bool = True,
+    benchmark_data: bool = False,
+    flavour: str = "mpe2",
+):
+    """The AEC environment, wrapped as mpe2's ``env()`` is; see the module docstring."""
+    return make_env(
+        "simple_world_comm", "simple_world_comm_v3", flavour, render_mode, dynamic_rescaling,
+        {"num_good": num_good, "num_adversaries": num_adversaries, "num_obstacles": num_obstacles, "num_food": num_food, "max_cycles": max_cycles, "num_forests": num_forests, "continuous_actions": continuous_actions},
+        {"benchmark_data": benchmark_data},
+        parallel=False,
+    )
+
+
+def raw_env(
+    num_good: int = 2,
+    num_adversaries: int = 4,
+    num_obstacles: int = 1,
+    num_food: int = 2,
+    max_cycles: int = 25,
+    num_forests: int = 2,
+    continuous_actions: bool | None = None,
+    render_mode: str | None = None,
+    dynamic_rescaling: bool = True,
+    benchmark_data: bool = False,
+    flavour: str = "mpe2",
+) -> MPEAECEnv:
+    """The AEC environment without wrappers; see the module docstring."""
+    return make_env(
+        "simple_world_comm", "simple_world_comm_v3", flavour, render_mode, dynamic_rescaling,
+        {"num_good": num_good, "num_adversaries": num_adversaries, "num_obstacles": num_obstacles, "num_food": num_food, "max_cycles": max_cycles, "num_forests": num_forests, "continuous_actions": continuous_actions},
+        {"benchmark_data": benchmark_data},
+        parallel=False,
+        wrap=False,
+    )
