@@ -58,7 +58,12 @@ def native_args(
     if flavour not in FLAVOURS:
         raise ValueError(f"unknown flavour `{flavour}`; valid flavours: mpe2, openai")
     out: list[tuple[str, str]] = []
+    valid = _native.scenario_args(scenario, "mpe2")
     for key, value in kwargs.items():
+        if key not in valid:
+            raise TypeError(
+                f"{scenario} takes no argument `{key}`; valid arguments: {', '.join(valid)}"
+            )
         if key in _COUNT_ARGS:
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 raise TypeError(f"{key} must be an int, got {type(value).__name__}")
@@ -95,9 +100,6 @@ def native_args(
                     )
                 continue
             out.append((key, "true" if value else "false"))
-        else:
-            valid = ", ".join(_native.scenario_args(scenario, flavour))
-            raise TypeError(f"{scenario} takes no argument `{key}`; valid arguments: {valid}")
     return out
 
 
@@ -353,6 +355,16 @@ def _seed(seed: Any) -> int | None:
     return int(seed)
 
 
+class _OrderEnforcing(wrappers.OrderEnforcingWrapper):
+    """PettingZoo's order-enforcing wrapper (as mpe2's ``env()`` uses), except that stepping an
+    ended episode raises the environment's ``ValueError`` instead of only logging a warning."""
+
+    def step(self, action: Any) -> None:
+        if self._has_reset and not self.agents:
+            self.env.step(action)
+        super().step(action)
+
+
 def make_env(
     scenario: str,
     name: str,
@@ -372,5 +384,5 @@ def make_env(
         )
     env = MPEAECEnv(scenario, name, flavour, render_mode, dynamic_rescaling, **kwargs)
     if wrap:
-        env = wrappers.OrderEnforcingWrapper(env)
+        env = _OrderEnforcing(env)
     return env

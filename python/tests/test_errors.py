@@ -1,0 +1,187 @@
+"""Bad input raises ValueError / TypeError carrying the Rust message; panics never abort."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pcmarl import _native
+from pcmarl.mpe import VecEnv, simple_spread_v3, simple_tag_v3, simple_world_comm_v3
+
+
+def cont_env():
+    env = simple_spread_v3.parallel_env(continuous_actions=True)
+    env.reset(seed=0)
+    return env
+
+
+def good_actions(env):
+    return {a: np.full(env.action_space(a).shape, 0.5, dtype=np.float32) for a in env.agents}
+
+
+def test_wrong_action_length():
+    env = cont_env()
+    acts = good_actions(env)
+    acts["agent_1"] = np.zeros(4, dtype=np.float32)
+    with pytest.raises(ValueError, match="action for agent_1 has length 4, expected 5"):
+        env.step(acts)
+    # Nothing changed: a good step still works and is step 1.
+    env.step(good_actions(env))
+    assert env._native.steps == 1
+
+
+def test_wrong_action_dtype_and_type():
+    env = cont_env()
+    acts = good_actions(env)
+    acts["agent_0"] = np.array(["a"] * 5)
+    with pytest.raises(TypeError, match="agent_0 must be a float array"):
+        env.step(acts)
+    acts["agent_0"] = "hello"
+    with pytest.raises(TypeError, match="agent_0 must be a float array"):
+        env.step(acts)
+    acts["agent_0"] = np.zeros((5, 1), dtype=np.float32)
+    with pytest.raises(ValueError, match="1-dimensional"):
+        env.step(acts)
+    with pytest.raises(TypeError, match="must be a dict"):
+        env.step([0, 1, 2])
+
+
+def test_nan_action():
+    env = cont_env()
+    acts = good_actions(env)
+    acts["agent_2"][3] = np.nan
+    with pytest.raises(ValueError, match="non-finite value NaN at index 3"):
+        env.step(acts)
+
+
+def test_discrete_action_errors():
+    env = simple_spread_v3.parallel_env()
+    env.reset(seed=0)
+    acts = {a: 0 for a in env.agents}
+    acts["agent_0"] = 5
+    with pytest.raises(ValueError, match=r"action 5 for agent_0 is out of range: its action space is Discrete\(5\)"):
+        env.step(acts)
+    acts["agent_0"] = -1
+    with pytest.raises(ValueError, match="out of range"):
+        env.step(acts)
+    acts["agent_0"] = 1.0
+    with pytest.raises(TypeError, match=r"must be an integer \(its action space is Discrete\(5\)\)"):
+        env.step(acts)
+    acts["agent_0"] = np.float32(1)
+    with pytest.raises(TypeError, match="must be an integer"):
+        env.step(acts)
+    acts["agent_0"] = None
+    with pytest.raises(TypeError, match="must be an integer"):
+        env.step(acts)
+
+
+def test_unknown_and_missing_agent_names():
+    env = cont_env()
+    acts = good_actions(env)
+    acts["agent_7"] = acts.pop("agent_2")
+    with pytest.raises(ValueError, match=r"unknown: \['agent_7'\], missing: \[agent_2\]"):
+        env.step(acts)
+    acts = good_actions(env)
+    acts["extra"] = acts["agent_0"]
+    with pytest.raises(ValueError, match="must name every agent exactly once"):
+        env.step(acts)
+
+
+def test_stepping_a_finished_episode():
+    env = simple_spread_v3.parallel_env(max_cycles=2)
+    env.reset(seed=0)
+    for _ in range(2):
+        env.step({a: 0 for a in env.possible_agents})
+    assert env.agents == []
+    with pytest.raises(ValueError, match=r"the episode has ended \(step 2 of max_cycles 2\); call reset\(\) before step\(\)"):
+        env.step({a: 0 for a in env.possible_agents})
+    env.reset()
+    env.step({a: 0 for a in env.possible_agents})
+
+
+def test_aec_errors():
+    env = simple_tag_v3.env(max_cycles=1)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="out of range"):
+        env.step(99)
+    with pytest.raises(TypeError, match="must be an integer"):
+        env.step(np.zeros(5, dtype=np.float32))
+    for agent in env.agent_iter():
+        env.step(None if env.truncations[agent] else 0)
+    assert env.agents == []
+    with pytest.raises(ValueError, match="the episode has ended"):
+        env.step(0)
+
+
+def test_bad_constructor_arguments():
+    with pytest.raises(ValueError, match=r"bad value for `N`: 0 is out of range; valid: 1..=1000"):
+        simple_spread_v3.parallel_env(N=0)
+    with pytest.raises(ValueError, match="local_ratio"):
+        simple_spread_v3.parallel_env(local_ratio=1.5)
+    with pytest.raises(TypeError, match="N must be an int"):
+        simple_spread_v3.parallel_env(N=2.5)
+    with pytest.raises(ValueError, match="max_cycles"):
+        simple_spread_v3.parallel_env(max_cycles=0)
+    with pytest.raises(ValueError, match="not supported"):
+        simple_spread_v3.parallel_env(curriculum=True)
+    with pytest.raises(ValueError, match="unknown flavour `gym`"):
+        simple_spread_v3.parallel_env(flavour="gym")
+    with pytest.raises(ValueError, match="always takes action vectors"):
+        simple_spread_v3.parallel_env(flavour="openai", continuous_actions=False)
+    with pytest.raises(ValueError, match="takes no argument `local_ratio`"):
+        simple_spread_v3.parallel_env(flavour="openai", local_ratio=0.3)
+    with pytest.raises(ValueError, match="num_forests"):
+        simple_world_comm_v3.parallel_env(num_forests=65)
+    with pytest.raises(ValueError, match="render_mode"):
+        simple_spread_v3.parallel_env(render_mode="ansi")
+    with pytest.raises(ValueError, match="unknown scenario `simple_nothing`"):
+        _native.Env("simple_nothing")
+    with pytest.raises(TypeError, match="seed must be an int"):
+        simple_spread_v3.parallel_env().reset(seed=1.5)
+    with pytest.raises(ValueError, match="non-negative"):
+        simple_spread_v3.parallel_env().reset(seed=-1)
+
+
+def test_vec_env_errors():
+    v = VecEnv("simple_spread", 3, seed=0, continuous_actions=True)
+    with pytest.raises(ValueError, match="reset"):
+        v.step(np.zeros((3, 3, 5), np.float32))
+    v.reset()
+    with pytest.raises(ValueError, match=r"actions must have shape \[3, 3, 5\]"):
+        v.step(np.zeros((3, 3, 4), np.float32))
+    with pytest.raises(TypeError, match="float32"):
+        v.step(np.zeros((3, 3, 5), np.int64))
+    with pytest.raises(TypeError, match="float32"):
+        v.step([[0.0] * 5] * 9)
+    bad = np.zeros((3, 3, 5), np.float32)
+    bad[2, 1, 4] = np.inf
+    with pytest.raises(ValueError, match="agent_1 in environment 2 has a non-finite value inf at index 4"):
+        v.step(bad)
+    d = VecEnv("simple_spread", 2, seed=0)
+    d.reset()
+    with pytest.raises(ValueError, match=r"agent_2 in environment 1 is out of range"):
+        d.step(np.array([[0, 1, 2], [0, 1, 5]]))
+    with pytest.raises(ValueError, match="negative"):
+        d.step(np.array([[0, 1, 2], [0, -1, 0]]))
+    with pytest.raises(TypeError, match="integer"):
+        d.step(np.zeros((2, 3), np.float32))
+    with pytest.raises(ValueError, match=r"shape \[2, 3\]"):
+        d.step(np.zeros((2, 4), np.int64))
+    with pytest.raises(ValueError, match="unknown scenario"):
+        VecEnv("simple_nothing", 2)
+    with pytest.raises(ValueError, match="num_envs"):
+        VecEnv("simple_spread", 0)
+    with pytest.raises(ValueError, match="unknown layout"):
+        VecEnv("simple_spread", 2, layout="ragged")
+    with pytest.raises(TypeError, match="takes no argument `num_food`"):
+        VecEnv("simple_spread", 2, num_food=3)
+
+
+def test_a_panic_becomes_a_runtime_error():
+    with pytest.raises(RuntimeError, match="internal error in the Rust MPE: boom"):
+        _native._panic_for_test("boom")
+    with pytest.raises(RuntimeError, match="internal error in the Rust MPE: worker boom"):
+        _native._panic_detached_for_test("worker boom")
+    # The interpreter and the module keep working.
+    env = cont_env()
+    env.step(good_actions(env))

@@ -1,0 +1,91 @@
+"""The vendored fixtures (crates/mpe/tests/fixtures-*) replayed through the Python API."""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, close_rewards, ours
+
+FILES = sorted(
+    f
+    for d in ("fixtures-mpe2", "fixtures-openai")
+    for f in glob.glob(os.path.join(ROOT, "crates", "mpe", "tests", d, "*.json"))
+    if os.path.basename(f) not in ("index.json", "rng_numpy_pcg64.json")
+)
+
+
+def test_fixtures_are_there():
+    assert len(FILES) >= 60
+
+
+def same_state(env, state, agents_only, what):
+    pos, vel, comm = env._native.world()
+    n = len(env.possible_agents) if agents_only else len(pos)
+    assert np.array_equal(np.array(pos[:n]), np.array(state["p_pos"], dtype=np.float64)), what
+    assert np.array_equal(np.array(vel[:n]), np.array(state["p_vel"], dtype=np.float64)), what
+    for got, want in zip(comm, state["c"]):
+        assert np.array_equal(np.array(got), np.array(want, dtype=np.float64)), what
+
+
+def same_obs(obs, want, agents, what):
+    assert list(obs) == agents
+    for a, w in zip(agents, want):
+        assert obs[a].dtype == np.float32
+        assert np.array_equal(obs[a], np.array(w, dtype=np.float64).astype(np.float32)), (what, a)
+
+
+@pytest.mark.parametrize("path", FILES, ids=[os.path.basename(f)[:-5] for f in FILES])
+def test_fixture_replays(path):
+    case = json.load(open(path))
+    assert case["format"] == "mpe-fixture/1"
+    flavour = case.get("flavour", "mpe2")
+    module = {
+        "simple_speaker_listener": "simple_speaker_listener_v4",
+    }.get(case["scenario"], case["scenario"] + "_v3")
+    kwargs = dict(case.get("kwargs", {}))
+    if flavour == "openai":
+        kwargs.setdefault("max_cycles", None)
+    env = ours(module).parallel_env(flavour=flavour, **kwargs)
+    agents = case["agents"]
+    assert env.possible_agents == agents
+    for ep, episode in enumerate(case["episodes"]):
+        reset = episode["reset"]
+        if flavour == "openai":
+            env.reset()
+            st, sc = reset["state"], reset["scenario"]
+            goal_b = sc.get("goal_b")
+            env._native.set_world(
+                [tuple(p) for p in st["p_pos"]],
+                [tuple(v) for v in st["p_vel"]],
+                st["c"],
+                goal_landmark=sc.get("goal_landmark") if not isinstance(goal_b, int) else goal_b,
+                key_landmark=sc.get("key_landmark"),
+                goal_b=goal_b if isinstance(goal_b, list) else [],
+            )
+            obs = env._native.observations()
+        else:
+            obs, _ = env.reset(seed=episode["reset_seed"])
+        same_state(env, reset["state"], False, f"episode {ep} reset")
+        same_obs(obs, reset["obs"], agents, f"episode {ep} reset")
+        if "colors" in reset["scenario"]:
+            for got, want in zip(env._native.colors(), reset["scenario"]["colors"]):
+                assert np.array_equal(np.array(got), np.array(want, dtype=np.float64))
+        for step in episode["steps"]:
+            what = f"episode {ep} step {step['t']}"
+            if case["action_mode"] == "continuous":
+                actions = {a: np.array(x, dtype=np.float32) for a, x in zip(agents, step["actions"])}
+            else:
+                actions = {a: int(x) for a, x in zip(agents, step["actions"])}
+            obs, rew, term, trunc, _ = env.step(actions)
+            same_state(env, step["state"], True, what)
+            if step.get("obs") is not None:
+                same_obs(obs, step["obs"], agents, what)
+            for a, w in zip(agents, step["rewards"]):
+                assert close_rewards(rew[a], w), (what, a, rew[a], w)
+            assert [trunc[a] for a in agents] == step["truncations"], what
+            assert [term[a] for a in agents] == step["terminations"], what
