@@ -102,3 +102,45 @@ def test_rgb_array_frame():
     assert (frame != 255).any() and (frame == 255).any()
     env.close()
     assert ours("simple_v3").parallel_env().render() is None
+
+
+def test_supersuit_wrappers():
+    import supersuit as ss
+
+    env = ours("simple_world_comm_v3").parallel_env(continuous_actions=True)
+    env = ss.pad_action_space_v0(ss.pad_observations_v0(env))
+    vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), 2, num_cpus=0, base_class="gymnasium")
+    obs, _ = vec.reset(seed=0)
+    assert obs.shape == (12, 34)
+    for _ in range(30):
+        obs, rew, term, trunc, _ = vec.step(np.stack([vec.action_space.sample() for _ in range(vec.num_envs)]))
+    assert rew.shape == (12,)
+    aec = ss.clip_reward_v0(ss.frame_stack_v1(ours("simple_spread_v3").env(), 3), lower_bound=-1, upper_bound=1)
+    api_test(aec, num_cycles=30)
+
+
+def test_pickle_rebuilds_from_arguments():
+    import pickle
+
+    env = pickle.loads(pickle.dumps(ours("simple_spread_v3").parallel_env(N=4, continuous_actions=True)))
+    assert env.possible_agents == [f"agent_{i}" for i in range(4)]
+    assert env.continuous_actions
+    aec = pickle.loads(pickle.dumps(ours("simple_tag_v3").env(num_adversaries=2)))
+    assert aec.possible_agents == ["adversary_0", "adversary_1", "agent_0"]
+
+
+def test_native_stubs_match_the_module():
+    import ast
+    import os
+
+    from pcmarl import _native
+
+    tree = ast.parse(open(os.path.join(os.path.dirname(_native.__file__), "_native.pyi")).read())
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            assert hasattr(_native, node.name), node.name
+        if isinstance(node, ast.ClassDef):
+            cls = getattr(_native, node.name)
+            for item in node.body:
+                if isinstance(item, ast.FunctionDef) and not item.name.startswith("__"):
+                    assert hasattr(cls, item.name), f"{node.name}.{item.name}"

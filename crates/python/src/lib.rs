@@ -1106,8 +1106,7 @@ impl PyVecEnv {
                         .collect();
                     handles
                         .into_iter()
-                        .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
-                        .collect::<Result<(), Error>>()
+                        .try_for_each(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
                 })
             });
             result.map_err(py_err)?;

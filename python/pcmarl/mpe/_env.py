@@ -13,6 +13,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import EzPickle
 from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils import wrappers
 from pettingzoo.utils.agent_selector import AgentSelector
@@ -155,8 +156,9 @@ class _Window:
             self.screen = None
 
 
-class _Common:
-    """What the parallel and AEC classes share: the native env, spaces, rendering."""
+class _Common(EzPickle):
+    """What the parallel and AEC classes share: the native env, spaces, rendering. Pickling
+    rebuilds from the constructor arguments (gymnasium's ``EzPickle``, as mpe2 does)."""
 
     metadata = {
         "render_modes": ["human", "rgb_array"],
@@ -249,6 +251,7 @@ class MPEParallelEnv(_Common, ParallelEnv):
         dynamic_rescaling: bool = True,
         **kwargs: Any,
     ) -> None:
+        EzPickle.__init__(self, scenario, name, flavour, render_mode, dynamic_rescaling, **kwargs)
         self._setup(scenario, name, flavour, render_mode, dynamic_rescaling, kwargs)
 
     def reset(
@@ -287,6 +290,7 @@ class MPEAECEnv(_Common, AECEnv):
         **kwargs: Any,
     ) -> None:
         AECEnv.__init__(self)
+        EzPickle.__init__(self, scenario, name, flavour, render_mode, dynamic_rescaling, **kwargs)
         self._setup(scenario, name, flavour, render_mode, dynamic_rescaling, kwargs)
         self._agent_selector = AgentSelector(self.agents)
         self.agent_selection = self._agent_selector.reset()
