@@ -13,7 +13,8 @@ otherwise, and counts environment steps per second (one step of one environment 
 - ``mpe2``: ``mpe2.<module>.parallel_env``, one environment (mpe2 has no batch API; B copies
   stepped in a Python loop run at the same per-environment rate, measured for B > 1 anyway).
 - ``VMAS``: ``vmas.make_env(scenario, num_envs=B, device="cpu")`` if ``vmas`` imports.
-- ``Rust native``: ``cargo run --release -p pcmarl -- bench env --scenario S`` (or ``--rust-bin``).
+- ``Rust native``: ``cargo run --release -p pcmarl -- bench env --scenario S`` (or ``--rust-bin``),
+  its default 16 environments per thread, and again with ``--envs B`` for each batch size.
 """
 
 from __future__ import annotations
@@ -131,10 +132,12 @@ def bench_vmas(scenario, num_envs, seconds, continuous):
     return timed(step, seconds, num_envs)
 
 
-def rust_native(scenario, seconds, continuous, threads, binary):
+def rust_native(scenario, seconds, continuous, threads, binary, envs=None):
     mode = "continuous" if continuous else "discrete"
     args = ["bench", "env", "--scenario", scenario, "--seconds", str(seconds), "--mode", mode,
             "--threads", str(threads)]
+    if envs is not None:
+        args += ["--envs", str(max(1, envs // threads))]
     cmd = [binary] + args if binary else ["cargo", "run", "-q", "--release", "-p", "pcmarl", "--"] + args
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True).stdout
     m = re.search(r"steps_per_sec:\s*([0-9.e+]+)", out)
@@ -198,19 +201,25 @@ def main(argv=None):
 
     for b in sizes:
         vec = bench_vec(a.scenario, b, a.seconds, continuous, a.threads)
+        nat_b = float("nan")
+        if not a.no_rust:
+            nat_b, _ = rust_native(a.scenario, a.seconds, continuous, a.threads, a.rust_bin, b)
         vm = bench_vmas(a.scenario, b, a.seconds, continuous) if vmas_ok else float("nan")
-        rows.append((b, vec, vm))
-        print(f"pcmarl VecEnv ({b} envs): {fmt(vec)} steps/s; VMAS: {fmt(vm)}", flush=True)
+        rows.append((b, vec, vm, nat_b))
+        print(f"pcmarl VecEnv ({b} envs): {fmt(vec)} steps/s; Rust native with {b} envs: "
+              f"{fmt(nat_b)}; VMAS: {fmt(vm)}", flush=True)
 
     print()
     print(f"{a.scenario}, {a.mode} actions, {a.threads} thread(s); environment steps per second")
     print()
-    print("| envs | pcmarl VecEnv | vs Rust native | vs mpe2 (per env) | VMAS (CPU) | mpe2 |")
-    print("|---:|---:|---:|---:|---:|---:|")
-    for b, vec, vm in rows:
+    print("| envs | pcmarl VecEnv | vs Rust native (16 envs) | Rust native (same envs) | vs it "
+          "| vs mpe2 (per env) | VMAS (CPU) | mpe2 |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for b, vec, vm, nat_b in rows:
         m = mpe2.get(b, mpe2_rate)
         print(
-            f"| {b} | {fmt(vec)} | {vec / native:.0%} | {vec / mpe2_rate:.0f}× | {fmt(vm)} | {fmt(m)} |"
+            f"| {b} | {fmt(vec)} | {vec / native:.0%} | {fmt(nat_b)} | {vec / nat_b:.0%} "
+            f"| {vec / mpe2_rate:.0f}× | {fmt(vm)} | {fmt(m)} |"
         )
     print()
     print(f"pcmarl parallel_env, 1 env: {fmt(single)} ({single / mpe2_rate:.0f}× mpe2); "

@@ -612,6 +612,7 @@ pub struct PyVecEnv {
     max_obs: usize,
     max_act: usize,
     threads: usize,
+    fin: Vec<f32>,
 }
 
 /// Where one environment's observation goes in a batch row.
@@ -902,6 +903,7 @@ impl PyVecEnv {
                 action_n,
                 flat,
                 threads,
+                fin: Vec::new(),
                 envs,
             })
         })
@@ -1046,14 +1048,21 @@ impl PyVecEnv {
             } else {
                 self.read_indices(actions, &mut indices)?;
             }
-            let obs = self.new_obs(py);
+            let dims = self.obs_dims.clone();
+            let layout = self.row_layout(&dims);
+            let obs = if layout.direct {
+                // SAFETY: every element is written below before the array is returned (a direct
+                // layout fills each row completely); on error the array is dropped unread.
+                unsafe { PyArrayDyn::<f32>::new(py, self.obs_shape(), false) }
+            } else {
+                self.new_obs(py)
+            };
             let rewards = PyArray2::<f64>::zeros(py, [b, n], false);
             let term = PyArray2::<bool>::zeros(py, [b, n], false);
             let trunc = PyArray2::<bool>::zeros(py, [b, n], false);
             let done = PyArray1::<bool>::zeros(py, b, false);
-            let dims = self.obs_dims.clone();
-            let layout = self.row_layout(&dims);
-            let mut fin = vec![0.0f32; b * layout.row];
+            let mut fin = std::mem::take(&mut self.fin);
+            fin.resize(b * layout.row, 0.0);
             let act_row = self.total_act;
             let threads = self.threads.min(b).max(1);
             // SAFETY: the arrays were created above, are contiguous and not shared yet.
@@ -1118,13 +1127,14 @@ impl PyVecEnv {
                             .copy_from_slice(&o[k * layout.row..(k + 1) * layout.row]);
                     }
                 }
-                let f = PyArray1::from_vec(py, fin)
+                let f = PyArray1::from_slice(py, &fin)
                     .reshape(self.obs_shape())?
                     .cast_into::<PyArrayDyn<f32>>()?;
                 Some(f)
             } else {
                 None
             };
+            self.fin = fin;
             Ok((obs, rewards, term, trunc, final_obs, done))
         })
     }
