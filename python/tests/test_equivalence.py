@@ -10,7 +10,7 @@ import pytest
 
 from conftest import MODULES, assert_same_spaces, close_rewards, ours, theirs
 
-SEEDS = [0, 1, 42, 2024, 2**32 + 7]
+SEEDS = [0, 1, 2, 42, 2024, 31337, 2**31 - 1, 2**32 + 7]
 MODES = [False, True]
 
 
@@ -79,8 +79,8 @@ def test_parallel_env_equals_mpe2(module, continuous):
     a = ours(module).parallel_env(continuous_actions=continuous)
     b = theirs(module).parallel_env(continuous_actions=continuous)
     rng = np.random.default_rng(MODULES.index(module) * 2 + continuous)
-    steps = run_parallel_pair(a, b, continuous, SEEDS, rng)
-    assert steps == len(SEEDS) * 2 * 25
+    steps = run_parallel_pair(a, b, continuous, SEEDS, rng, episodes=3)
+    assert steps == len(SEEDS) * 3 * 25
 
 
 VARIANTS = [

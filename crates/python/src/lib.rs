@@ -1098,7 +1098,7 @@ impl PyVecEnv {
                 }
                 let per = b.div_ceil(threads);
                 std::thread::scope(|s| {
-                    let handles: Vec<_> = envs
+                    let mut chunks = envs
                         .chunks_mut(per)
                         .zip(o.chunks_mut(per * layout.row))
                         .zip(r.chunks_mut(per * n))
@@ -1110,12 +1110,16 @@ impl PyVecEnv {
                         .map(|(c, ((((((e, o), r), te), tr), f), d))| {
                             let lo = c * per;
                             let a = acts(lo, lo + e.len());
-                            s.spawn(move || step_chunk(e, a, act_row, layout, o, r, te, tr, f, d))
-                        })
-                        .collect();
+                            move || step_chunk(e, a, act_row, layout, o, r, te, tr, f, d)
+                        });
+                    // The calling thread steps the first chunk itself.
+                    let first = chunks.next();
+                    let handles: Vec<_> = chunks.map(|job| s.spawn(job)).collect();
+                    let mine = first.map_or(Ok(()), |job| job());
                     handles
                         .into_iter()
-                        .try_for_each(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+                        .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+                        .fold(mine, |acc, r| acc.and(r))
                 })
             });
             result.map_err(py_err)?;
