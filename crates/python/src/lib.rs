@@ -134,37 +134,21 @@ fn read_vector(agent: &str, obj: &Bound<'_, PyAny>, out: &mut Vec<f32>) -> PyRes
 
 /// Reads one agent's discrete action: a Python int, a numpy integer or a 0-d integer array.
 fn read_index(agent: &str, obj: &Bound<'_, PyAny>, n: usize) -> PyResult<usize> {
-    let is_float = obj.is_instance_of::<pyo3::types::PyFloat>()
-        || (obj.hasattr("dtype")?
-            && obj
-                .getattr("dtype")?
-                .getattr("kind")?
-                .extract::<String>()?
-                .as_str()
-                != "i"
-            && obj
-                .getattr("dtype")?
-                .getattr("kind")?
-                .extract::<String>()?
-                .as_str()
-                != "u");
-    let bad_type = || {
+    // Integer extraction goes through `__index__`: Python ints, numpy integers and 0-d integer
+    // arrays pass, floats (Python or numpy) and everything else do not.
+    let v: i64 = obj.extract().map_err(|_| {
+        let got = if obj.hasattr("dtype").unwrap_or(false) {
+            dtype_name(obj)
+        } else {
+            obj.get_type()
+                .name()
+                .map(|n| n.to_string())
+                .unwrap_or_default()
+        };
         PyTypeError::new_err(format!(
-            "action for {agent} must be an integer (its action space is Discrete({n})), got {}",
-            if obj.hasattr("dtype").unwrap_or(false) {
-                dtype_name(obj)
-            } else {
-                obj.get_type()
-                    .name()
-                    .map(|n| n.to_string())
-                    .unwrap_or_default()
-            }
+            "action for {agent} must be an integer (its action space is Discrete({n})), got {got}"
         ))
-    };
-    if is_float {
-        return Err(bad_type());
-    }
-    let v: i64 = obj.extract().map_err(|_| bad_type())?;
+    })?;
     if v < 0 || v as u64 >= n as u64 {
         return Err(PyValueError::new_err(format!(
             "action {v} for {agent} is out of range: its action space is Discrete({n}), valid indices 0..={}",
@@ -206,37 +190,37 @@ impl PyEnv {
 
     /// Parses agent `i`'s action into the pending buffers (checked by the environment's rules).
     fn set_pending(&mut self, i: usize, obj: &Bound<'_, PyAny>) -> PyResult<()> {
-        let agent = self.env.agents()[i].clone();
-        match self.env.action_space(i).clone() {
+        let PyEnv {
+            env,
+            scratch,
+            actions,
+            act_offsets,
+            indices,
+            ..
+        } = self;
+        let agent = env.agents()[i].as_str();
+        match *env.action_space(i) {
             Space::Discrete(n) => {
-                self.indices[i] = read_index(&agent, obj, n)?;
+                indices[i] = read_index(agent, obj, n)?;
             }
             Space::Box { dim, .. } => {
-                let mut v = std::mem::take(&mut self.scratch);
-                let r = read_vector(&agent, obj, &mut v);
-                if r.is_ok() {
-                    if v.len() != dim {
-                        self.scratch = v;
-                        return Err(py_err(Error::WrongActionLength {
-                            agent,
-                            expected: dim,
-                            got: self.scratch.len(),
-                            space: self.env.action_space(i).to_string(),
-                        }));
-                    }
-                    if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-                        let value = v[k];
-                        self.scratch = v;
-                        return Err(py_err(Error::NonFiniteAction {
-                            agent,
-                            index: k,
-                            value,
-                        }));
-                    }
-                    self.actions[self.act_offsets[i]..self.act_offsets[i + 1]].copy_from_slice(&v);
+                read_vector(agent, obj, scratch)?;
+                if scratch.len() != dim {
+                    return Err(py_err(Error::WrongActionLength {
+                        agent: agent.to_string(),
+                        expected: dim,
+                        got: scratch.len(),
+                        space: env.action_space(i).to_string(),
+                    }));
                 }
-                self.scratch = v;
-                r?;
+                if let Some(k) = scratch.iter().position(|x| !x.is_finite()) {
+                    return Err(py_err(Error::NonFiniteAction {
+                        agent: agent.to_string(),
+                        index: k,
+                        value: scratch[k],
+                    }));
+                }
+                actions[act_offsets[i]..act_offsets[i + 1]].copy_from_slice(scratch);
             }
         }
         Ok(())
