@@ -764,25 +764,25 @@ impl PyVecEnv {
     fn read_indices(&self, actions: &Bound<'_, PyAny>, out: &mut Vec<usize>) -> PyResult<()> {
         let b = self.envs.len();
         let expected = [b, self.n_agents];
-        let is_int = actions.hasattr("dtype")?
-            && matches!(
-                actions
-                    .getattr("dtype")?
-                    .getattr("kind")?
-                    .extract::<String>()?
-                    .as_str(),
-                "i" | "u"
-            );
-        if !is_int {
-            return Err(PyTypeError::new_err(format!(
-                "actions must be an integer numpy array of shape {expected:?} (Discrete action indices), got {}",
-                dtype_name(actions)
-            )));
-        }
         let owned;
         let a = match actions.cast::<PyArrayDyn<i64>>() {
             Ok(a) => a.clone(),
             Err(_) => {
+                let is_int = actions.hasattr("dtype")?
+                    && matches!(
+                        actions
+                            .getattr("dtype")?
+                            .getattr("kind")?
+                            .extract::<String>()?
+                            .as_str(),
+                        "i" | "u"
+                    );
+                if !is_int {
+                    return Err(PyTypeError::new_err(format!(
+                        "actions must be an integer numpy array of shape {expected:?} (Discrete action indices), got {}",
+                        dtype_name(actions)
+                    )));
+                }
                 let np = actions.py().import("numpy")?;
                 owned = np
                     .getattr("asarray")?
