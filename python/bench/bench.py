@@ -12,7 +12,8 @@ otherwise, and counts environment steps per second (one step of one environment 
 - ``pcmarl parallel_env``: the PettingZoo drop-in, one environment, dict in and out.
 - ``mpe2``: ``mpe2.<module>.parallel_env``, one environment (mpe2 has no batch API; B copies
   stepped in a Python loop run at the same per-environment rate, measured for B > 1 anyway).
-- ``VMAS``: ``vmas.make_env(scenario, num_envs=B, device="cpu")`` if ``vmas`` imports.
+- ``VMAS``: ``vmas.make_env(scenario, num_envs=B, device="cpu")`` if ``vmas`` imports
+  (``pip install vmas``; it is not among the test requirements, it brings torch).
 - ``Rust native``: ``cargo run --release -p pcmarl -- bench env --scenario S`` (or ``--rust-bin``),
   its default 16 environments per thread, and again with ``--envs B`` for each batch size.
 """

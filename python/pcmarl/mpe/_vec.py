@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numpy as np
@@ -61,7 +62,7 @@ class VecEnv:
         **scenario_args: Any,
     ) -> None:
         name = scenario
-        base = scenario.rsplit("_v", 1)[0] if "_v" in scenario else scenario
+        base = re.sub(r"_v\d+$", "", scenario)
         if base not in _native.scenarios():
             raise ValueError(
                 f"unknown scenario `{name}`; valid scenarios: {', '.join(_native.scenarios())}"
