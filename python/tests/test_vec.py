@@ -161,3 +161,35 @@ def test_stepping_from_threads():
     for t in ts:
         t.join()
     assert len(par) == 2 and all(np.array_equal(p, seq[0]) for p in par)
+
+
+def test_the_interpreter_is_released_while_stepping():
+    """While one thread is inside VecEnv.step, another thread runs Python code: some timestamp of
+    the main thread falls in the middle half of a step (impossible if the step held the GIL)."""
+    import bisect
+    import time
+
+    vec = VecEnv("simple_tag", 2048, seed=0, continuous_actions=True)
+    vec.reset()
+    acts = vec.sample_actions(np.random.default_rng(0))
+    windows, stamps = [], []
+    done = threading.Event()
+
+    def work():
+        for _ in range(20):
+            t0 = time.perf_counter()
+            vec._env.step(acts)
+            windows.append((t0, time.perf_counter()))
+        done.set()
+
+    t = threading.Thread(target=work)
+    t.start()
+    while not done.is_set():
+        stamps.append(time.perf_counter())
+    t.join()
+    inside = 0
+    for a, b in windows:
+        lo, hi = a + 0.25 * (b - a), b - 0.25 * (b - a)
+        k = bisect.bisect_right(stamps, lo)
+        inside += k < len(stamps) and stamps[k] < hi
+    assert inside >= 1, windows
