@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# The project's test command: every Rust test of the workspace (the local Slurm test included),
+# then the Python package's tests in their own virtual environment (python/test.sh).
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+cargo test --workspace
+python/test.sh
