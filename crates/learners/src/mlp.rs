@@ -169,32 +169,36 @@ impl<T: Real> Mlp<T> {
         assert!(rows <= work.capacity && work.outs.len() == self.layers());
         let last = self.layers() - 1;
         for l in 0..=last {
-            let (i, o) = (self.sizes[l], self.sizes[l + 1]);
-            let (wr, br) = self.layer_ranges(l);
-            let (before, rest) = work.outs.split_at_mut(l);
-            let out = &mut rest[0][..rows * o];
+            let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (w_range, b_range) = self.layer_ranges(l);
+            let (earlier_outs, later_outs) = work.outs.split_at_mut(l);
+            let out = &mut later_outs[0][..rows * fan_out];
             let input = if l == 0 {
                 x
             } else {
-                MatRef::dense(&before[l - 1][..rows * i], rows, i)
+                MatRef::dense(&earlier_outs[l - 1][..rows * fan_in], rows, fan_in)
             };
             matmul_rows(
-                MatMut::dense(&mut *out, rows, o),
+                MatMut::dense(&mut *out, rows, fan_out),
                 input,
-                MatRef::dense(&self.params[wr], i, o),
+                MatRef::dense(&self.params[w_range], fan_in, fan_out),
                 false,
                 &mut work.tmp,
             );
-            simd::bias_act(out, &self.params[br], l < last);
+            simd::bias_act(out, &self.params[b_range], l < last);
         }
-        let o = self.out_dim();
-        MatRef::dense(&work.outs[last][..rows * o], rows, o)
+        let out_dim = self.out_dim();
+        MatRef::dense(&work.outs[last][..rows * out_dim], rows, out_dim)
     }
 
     /// Where the caller writes d(loss)/d(output), `rows × out_dim`, before [`Mlp::backward`].
     pub fn out_grad<'w>(&self, rows: usize, work: &'w mut MlpWork<T>) -> MatMut<'w, T> {
-        let o = self.out_dim();
-        MatMut::dense(&mut work.deltas[self.layers() - 1][..rows * o], rows, o)
+        let out_dim = self.out_dim();
+        MatMut::dense(
+            &mut work.deltas[self.layers() - 1][..rows * out_dim],
+            rows,
+            out_dim,
+        )
     }
 
     /// Backward pass after [`Mlp::forward`] on the same `x`, from the output gradient in
@@ -214,32 +218,43 @@ impl<T: Real> Mlp<T> {
             assert_eq!(g.len(), self.params.len());
         }
         for l in (0..self.layers()).rev() {
-            let (i, o) = (self.sizes[l], self.sizes[l + 1]);
-            let (wr, br) = self.layer_ranges(l);
-            let (dbefore, drest) = work.deltas.split_at_mut(l);
-            let delta = &drest[0][..rows * o];
-            let delta_m = MatRef::dense(delta, rows, o);
+            let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (w_range, b_range) = self.layer_ranges(l);
+            let (earlier_deltas, later_deltas) = work.deltas.split_at_mut(l);
+            let delta = &later_deltas[0][..rows * fan_out];
+            let delta_view = MatRef::dense(delta, rows, fan_out);
             let input = if l == 0 {
                 x
             } else {
-                MatRef::dense(&work.outs[l - 1][..rows * i], rows, i)
+                MatRef::dense(&work.outs[l - 1][..rows * fan_in], rows, fan_in)
             };
             if let Some(g) = grad.as_deref_mut() {
-                let (gw, gb) = g[wr.start..br.end].split_at_mut(i * o);
-                matmul(MatMut::dense(gw, i, o), input.t(), delta_m, false);
-                simd::column_sums(delta, gb);
+                let (grad_w, grad_b) = g[w_range.start..b_range.end].split_at_mut(fan_in * fan_out);
+                matmul(
+                    MatMut::dense(grad_w, fan_in, fan_out),
+                    input.t(),
+                    delta_view,
+                    false,
+                );
+                simd::column_sums(delta, grad_b);
             }
-            let w = MatRef::dense(&self.params[wr.clone()], i, o);
+            let weights = MatRef::dense(&self.params[w_range.clone()], fan_in, fan_out);
             if l > 0 {
-                let prev = &mut dbefore[l - 1][..rows * i];
-                matmul(MatMut::dense(&mut *prev, rows, i), delta_m, w.t(), false);
-                simd::relu_mask(prev, &work.outs[l - 1][..rows * i]);
-            } else if let Some(d) = dx.take() {
-                assert!(d.out.rows() == rows && d.out.cols() == d.cols.len());
+                let prev_delta = &mut earlier_deltas[l - 1][..rows * fan_in];
+                matmul(
+                    MatMut::dense(&mut *prev_delta, rows, fan_in),
+                    delta_view,
+                    weights.t(),
+                    false,
+                );
+                simd::relu_mask(prev_delta, &work.outs[l - 1][..rows * fan_in]);
+            } else if let Some(dx) = dx.take() {
+                assert!(dx.out.rows() == rows && dx.out.cols() == dx.cols.len());
                 // The rows of W that the requested input columns multiply.
-                let (first, n) = (wr.start + d.cols.start * o, d.cols.len());
-                let sub = MatRef::dense(&self.params[first..first + n * o], n, o);
-                matmul_rows(d.out, delta_m, sub.t(), d.accumulate, &mut work.tmp);
+                let (first, count) = (w_range.start + dx.cols.start * fan_out, dx.cols.len());
+                let sub =
+                    MatRef::dense(&self.params[first..first + count * fan_out], count, fan_out);
+                matmul_rows(dx.out, delta_view, sub.t(), dx.accumulate, &mut work.tmp);
             }
         }
     }
