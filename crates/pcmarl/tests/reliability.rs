@@ -9,38 +9,6 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// A small but real run: MADDPG-2PC on simple_spread, small batch and buffer.
-const SMALL: &[&str] = &[
-    "train",
-    "--quiet",
-    "--critics",
-    "2",
-    "--batch",
-    "32",
-    "--buffer",
-    "4000",
-    "--hidden",
-    "32,32",
-    "--checkpoint-every",
-    "40",
-];
-
-fn small_args(dir: &Path, episodes: usize) -> Vec<String> {
-    let mut args: Vec<String> = SMALL.iter().map(|s| s.to_string()).collect();
-    args.extend([
-        "--episodes".into(),
-        episodes.to_string(),
-        "--out".into(),
-        dir.display().to_string(),
-    ]);
-    args
-}
-
-fn train_small(dir: &Path, episodes: usize) -> (i32, String, String) {
-    let args = small_args(dir, episodes);
-    pcmarl(&args.iter().map(String::as_str).collect::<Vec<_>>())
-}
-
 fn spawn_small(dir: &Path, episodes: usize) -> Child {
     Command::new(env!("CARGO_BIN_EXE_pcmarl"))
         .args(small_args(dir, episodes))

@@ -4,33 +4,8 @@
 mod common;
 
 use common::*;
-use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Instant;
-
-/// A small but real run: MADDPG-2PC on simple_spread, small batch and buffer.
-const SMALL: &[&str] = &[
-    "train",
-    "--quiet",
-    "--critics",
-    "2",
-    "--batch",
-    "32",
-    "--buffer",
-    "4000",
-    "--hidden",
-    "32,32",
-    "--checkpoint-every",
-    "40",
-];
-
-fn train_small(dir: &Path, episodes: usize) -> (i32, String, String) {
-    let mut args = SMALL.to_vec();
-    let e = episodes.to_string();
-    let d = dir.to_str().unwrap().to_string();
-    args.extend(["--episodes", &e, "--out", &d]);
-    pcmarl(&args)
-}
 
 #[test]
 fn a_run_killed_at_a_random_moment_resumes_to_identical_weights_and_csv() {

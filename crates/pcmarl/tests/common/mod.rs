@@ -23,3 +23,40 @@ pub fn scratch(name: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// A small but real run: MADDPG-2PC on simple_spread, small batch and buffer.
+#[allow(dead_code)]
+pub const SMALL: &[&str] = &[
+    "train",
+    "--quiet",
+    "--critics",
+    "2",
+    "--batch",
+    "32",
+    "--buffer",
+    "4000",
+    "--hidden",
+    "32,32",
+    "--checkpoint-every",
+    "40",
+];
+
+/// The arguments of a [`SMALL`] run of `episodes` episodes into `dir`.
+#[allow(dead_code)]
+pub fn small_args(dir: &std::path::Path, episodes: usize) -> Vec<String> {
+    let mut args: Vec<String> = SMALL.iter().map(|s| s.to_string()).collect();
+    args.extend([
+        "--episodes".into(),
+        episodes.to_string(),
+        "--out".into(),
+        dir.display().to_string(),
+    ]);
+    args
+}
+
+/// Trains a [`SMALL`] run of `episodes` episodes into `dir`.
+#[allow(dead_code)]
+pub fn train_small(dir: &std::path::Path, episodes: usize) -> (i32, String, String) {
+    let args = small_args(dir, episodes);
+    pcmarl(&args.iter().map(String::as_str).collect::<Vec<_>>())
+}
