@@ -1,5 +1,5 @@
 //! One learner for MADDPG, DDPG agents, MATD3 and MADDPG-PC: acting, and the update round
-//! of ALGORITHMS §1, §3 and §4, with settings choosing the algorithm per agent.
+//! of docs/algorithms.md (sections 1, 3 and 4), with settings choosing the algorithm per agent.
 
 use crate::adam::{clip_tensor, soft_update, Adam};
 use crate::critics::{AdamConfig, CriticSet};
