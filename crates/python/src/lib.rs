@@ -5,7 +5,7 @@
 //! from numpy arrays with the interpreter released). The Python package wraps both; the classes
 //! here take scenario arguments as text, exactly as `mpe::EnvConfig::set` reads them.
 //!
-//! Every entry point runs under [`guard`]: errors of the environment become `ValueError` (bad
+//! Every entry point runs under `guard`: errors of the environment become `ValueError` (bad
 //! values) or `TypeError` (wrong types) carrying the Rust message, and a panic becomes a
 //! `RuntimeError` instead of unwinding into the interpreter.
 
