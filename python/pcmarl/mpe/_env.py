@@ -8,7 +8,9 @@ them with mpe2's constructor arguments.
 
 from __future__ import annotations
 
-from typing import Any
+import functools
+import inspect
+from typing import Any, Callable
 
 import gymnasium
 import numpy as np
@@ -20,7 +22,7 @@ from pettingzoo.utils.agent_selector import AgentSelector
 
 from pcmarl import _native
 
-__all__ = ["MPEParallelEnv", "MPEAECEnv", "make_env", "native_args"]
+__all__ = ["MPEParallelEnv", "MPEAECEnv", "aec_constructor", "build", "make_env", "native_args"]
 
 FLAVOURS = ("mpe2", "openai")
 
@@ -390,3 +392,41 @@ def make_env(
     if wrap:
         env = _OrderEnforcing(env)
     return env
+
+
+def build(module: str, args: dict[str, Any], parallel: bool, wrap: bool = True):
+    """The environment of scenario module ``module`` (``pcmarl.mpe.simple_spread_v3`` …) for its
+    constructor arguments ``args`` (every parameter of its ``parallel_env``)."""
+    name = module.rsplit(".", 1)[-1]
+    scenario = name.rsplit("_v", 1)[0]
+    kwargs = dict(args)
+    flavour = kwargs.pop("flavour")
+    render_mode = kwargs.pop("render_mode")
+    dynamic_rescaling = kwargs.pop("dynamic_rescaling")
+    extra = {k: kwargs.pop(k) for k in list(kwargs) if k in _UNSUPPORTED_DEFAULTS}
+    return make_env(
+        scenario, name, flavour, render_mode, dynamic_rescaling, kwargs, extra, parallel, wrap
+    )
+
+
+def aec_constructor(parallel_fn: Callable[..., MPEParallelEnv], wrap: bool) -> Callable[..., Any]:
+    """A scenario module's ``env`` (``wrap=True``: wrapped as mpe2's ``env()`` is) or ``raw_env``
+    (unwrapped): the AEC environment, with the arguments and defaults of ``parallel_fn``."""
+    signature = inspect.signature(parallel_fn)
+
+    @functools.wraps(parallel_fn)
+    def constructor(*args: Any, **kwargs: Any) -> Any:
+        bound = signature.bind(*args, **kwargs)
+        bound.apply_defaults()
+        return build(parallel_fn.__module__, bound.arguments, parallel=False, wrap=wrap)
+
+    constructor.__name__ = constructor.__qualname__ = "env" if wrap else "raw_env"
+    constructor.__doc__ = (
+        "The AEC environment, wrapped as mpe2's ``env()`` is"
+        if wrap
+        else "The AEC environment without wrappers"
+    ) + "; see the module docstring."
+    constructor.__signature__ = signature.replace(  # type: ignore[attr-defined]
+        return_annotation=inspect.Signature.empty
+    )
+    return constructor

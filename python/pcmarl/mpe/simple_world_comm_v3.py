@@ -16,7 +16,7 @@ accepted at their defaults only (others raise ``ValueError``).
 
 from __future__ import annotations
 
-from pcmarl.mpe._env import MPEAECEnv, MPEParallelEnv, make_env
+from pcmarl.mpe._env import MPEParallelEnv, aec_constructor, build
 
 __all__ = ["env", "parallel_env", "raw_env"]
 
@@ -35,54 +35,8 @@ def parallel_env(
     flavour: str = "mpe2",
 ) -> MPEParallelEnv:
     """The parallel environment (PettingZoo ``ParallelEnv``); see the module docstring."""
-    return make_env(
-        "simple_world_comm", "simple_world_comm_v3", flavour, render_mode, dynamic_rescaling,
-        {"num_good": num_good, "num_adversaries": num_adversaries, "num_obstacles": num_obstacles, "num_food": num_food, "max_cycles": max_cycles, "num_forests": num_forests, "continuous_actions": continuous_actions},
-        {"benchmark_data": benchmark_data},
-        parallel=True,
-    )
+    return build(__name__, locals(), parallel=True)
 
 
-def env(
-    num_good: int = 2,
-    num_adversaries: int = 4,
-    num_obstacles: int = 1,
-    num_food: int = 2,
-    max_cycles: int = 25,
-    num_forests: int = 2,
-    continuous_actions: bool | None = None,
-    render_mode: str | None = None,
-    dynamic_rescaling: bool = True,
-    benchmark_data: bool = False,
-    flavour: str = "mpe2",
-):
-    """The AEC environment, wrapped as mpe2's ``env()`` is; see the module docstring."""
-    return make_env(
-        "simple_world_comm", "simple_world_comm_v3", flavour, render_mode, dynamic_rescaling,
-        {"num_good": num_good, "num_adversaries": num_adversaries, "num_obstacles": num_obstacles, "num_food": num_food, "max_cycles": max_cycles, "num_forests": num_forests, "continuous_actions": continuous_actions},
-        {"benchmark_data": benchmark_data},
-        parallel=False,
-    )
-
-
-def raw_env(
-    num_good: int = 2,
-    num_adversaries: int = 4,
-    num_obstacles: int = 1,
-    num_food: int = 2,
-    max_cycles: int = 25,
-    num_forests: int = 2,
-    continuous_actions: bool | None = None,
-    render_mode: str | None = None,
-    dynamic_rescaling: bool = True,
-    benchmark_data: bool = False,
-    flavour: str = "mpe2",
-) -> MPEAECEnv:
-    """The AEC environment without wrappers; see the module docstring."""
-    return make_env(
-        "simple_world_comm", "simple_world_comm_v3", flavour, render_mode, dynamic_rescaling,
-        {"num_good": num_good, "num_adversaries": num_adversaries, "num_obstacles": num_obstacles, "num_food": num_food, "max_cycles": max_cycles, "num_forests": num_forests, "continuous_actions": continuous_actions},
-        {"benchmark_data": benchmark_data},
-        parallel=False,
-        wrap=False,
-    )
+env = aec_constructor(parallel_env, wrap=True)
+raw_env = aec_constructor(parallel_env, wrap=False)
