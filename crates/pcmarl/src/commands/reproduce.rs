@@ -124,19 +124,22 @@ fn status(
     out: &mut dyn Write,
 ) -> anyhow::Result<ExitCode> {
     let queue = slurm::queue_states(&args.out);
-    let (mut finished, mut partial, mut fresh, mut queued) = (0, 0, 0, 0);
+    let (mut finished, mut partial, mut fresh, mut queued, mut refused) = (0, 0, 0, 0, 0);
     for (k, r) in runs.iter().enumerate() {
-        let state = grid::state(&args.out, r)?;
-        let what = match state {
-            RunState::Finished => {
+        let what = match grid::state(&args.out, r) {
+            Err(e) => {
+                refused += 1;
+                format!("cannot be continued: {e:#}")
+            }
+            Ok(RunState::Finished) => {
                 finished += 1;
                 "finished".to_string()
             }
-            RunState::Partial(done) => {
+            Ok(RunState::Partial(done)) => {
                 partial += 1;
                 format!("partial ({done}/{} episodes)", r.config.episodes)
             }
-            RunState::NotStarted => {
+            Ok(RunState::NotStarted) => {
                 fresh += 1;
                 "not started".to_string()
             }
@@ -155,9 +158,14 @@ fn status(
         Some(_) => format!(", {queued} in the Slurm queue"),
         None => String::new(),
     };
+    let refused_note = if refused > 0 {
+        format!(", {refused} whose directory differs from the experiment")
+    } else {
+        String::new()
+    };
     say!(
         out,
-        "{} runs: {finished} finished, {partial} partial, {fresh} not started{queue_note}",
+        "{} runs: {finished} finished, {partial} partial, {fresh} not started{refused_note}{queue_note}",
         runs.len()
     );
     Ok(ExitCode::SUCCESS)
