@@ -235,6 +235,10 @@ pub enum BenchCommand {
         /// Rounds to time.
         #[arg(long, default_value_t = 100, value_parser = at_least_one())]
         rounds: usize,
+        /// Transitions in the replay buffer the minibatches are drawn from (1000000: a full
+        /// buffer of a 60,000-episode run, whose rows no longer fit in the caches).
+        #[arg(long, default_value_t = 100_000, value_parser = RangedU64ValueParser::<usize>::new().range(1024..=10_000_000))]
+        buffer: usize,
     },
     /// Environment steps per second with random actions and a reset every 25 steps.
     Env {

@@ -8,17 +8,22 @@ use crate::args::BenchCommand;
 use crate::bench_env;
 
 /// One update round at simple_spread shapes, against the gemm peak.
-pub fn update(critics: usize, rounds: usize, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
+pub fn update(
+    critics: usize,
+    rounds: usize,
+    buffer: usize,
+    out: &mut dyn Write,
+) -> anyhow::Result<ExitCode> {
     let peak = learners::bench::gemm_peak_gflops(1024, 4);
     let agent = if critics == 1 {
         learners::AgentSettings::maddpg()
     } else {
         learners::AgentSettings::maddpg_pc(critics)
     };
-    let r = learners::bench::bench_update_round(agent, rounds, 100_000, peak);
+    let r = learners::bench::bench_update_round(agent, rounds, buffer, peak);
     say!(
         out,
-        "simple_spread shapes, {} agents, U = {}, batch 1024, hidden 64-64, {} rounds",
+        "simple_spread shapes, {} agents, U = {}, batch 1024, hidden 64-64, {} rounds, buffer of {buffer} transitions",
         r.agents,
         r.critics,
         r.rounds

@@ -43,9 +43,11 @@ pub fn run(command: Command, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
         Command::Mpe(MpeCommand::Verify { dir }) => mpe_tools::verify(&dir, out)?,
         Command::Mpe(MpeCommand::Info { env }) => mpe_tools::info(&env, out)?,
         Command::Mpe(render @ MpeCommand::Render { .. }) => mpe_tools::render(render, out)?,
-        Command::Bench(BenchCommand::Update { critics, rounds }) => {
-            bench::update(critics, rounds, out)?
-        }
+        Command::Bench(BenchCommand::Update {
+            critics,
+            rounds,
+            buffer,
+        }) => bench::update(critics, rounds, buffer, out)?,
         Command::Bench(env @ BenchCommand::Env { .. }) => bench::env(env, out)?,
     };
     out.flush().map_err(output_error)?;
