@@ -8,6 +8,14 @@ Switching from mpe2::
 Modules (mpe2's names): simple_v3, simple_adversary_v3, simple_crypto_v3, simple_push_v3,
 simple_reference_v3, simple_speaker_listener_v4, simple_spread_v3, simple_tag_v3,
 simple_world_comm_v3. Batches: :class:`VecEnv`.
+
+In every module, ``parallel_env(...)`` returns a :class:`pettingzoo.ParallelEnv`, ``env(...)`` the
+AEC environment (wrapped in PettingZoo's ``OrderEnforcingWrapper``, as mpe2 wraps it) and
+``raw_env(...)`` the AEC environment unwrapped, all with mpe2 1.1.1's arguments and defaults plus
+``flavour``. ``continuous_actions=None`` is the flavour's default (mpe2: ``Discrete`` actions,
+openai: action vectors). ``flavour="openai"`` reproduces the original openai code of the MADDPG
+papers. mpe2's ``benchmark_data``, ``curriculum``, ``terminate_on_success`` and
+``num_*_neighbors`` options are accepted at their defaults only (others raise ``ValueError``).
 """
 
 from pcmarl.mpe import (

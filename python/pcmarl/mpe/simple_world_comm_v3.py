@@ -2,16 +2,9 @@
 
 Predators with a leader who sees through forests chase prey that collect food.
 
-``parallel_env(...)`` returns a :class:`pettingzoo.ParallelEnv`, ``env(...)`` the AEC environment
-(wrapped in PettingZoo's ``OrderEnforcingWrapper``, as mpe2 wraps it), ``raw_env(...)`` the AEC
-environment unwrapped. Arguments and defaults are mpe2 1.1.1's::
+Arguments and defaults (mpe2 1.1.1's; the conventions are in :mod:`pcmarl.mpe`)::
 
     simple_world_comm_v3.parallel_env(num_good=2, num_adversaries=4, num_obstacles=1, num_food=2, max_cycles=25, num_forests=2, continuous_actions=None, render_mode=None, dynamic_rescaling=True, benchmark_data=False, flavour="mpe2")
-
-``continuous_actions=None`` is the flavour's default (mpe2: ``Discrete`` actions, openai: action
-vectors). ``flavour="openai"`` reproduces the original openai code of the MADDPG papers. mpe2's
-``benchmark_data``, ``curriculum``, ``terminate_on_success`` and ``num_*_neighbors`` options are
-accepted at their defaults only (others raise ``ValueError``).
 """
 
 from __future__ import annotations
