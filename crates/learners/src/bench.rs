@@ -17,6 +17,8 @@ pub struct BenchResult {
     pub critics: usize,
     /// Agents updated per round.
     pub agents: usize,
+    /// Threads the rounds ran on.
+    pub threads: usize,
     /// Rounds timed (after warm-up), in blocks of 10.
     pub rounds: usize,
     /// Wall time of one round in the fastest block, seconds (robust to other load).
@@ -196,12 +198,13 @@ pub const SPREAD_ACT: [usize; 3] = [5, 5, 5];
 const BLOCK: usize = 10;
 
 /// Times `rounds` update rounds (after 3 warm-up rounds, in blocks of 10) of a learner with `agent` settings
-/// for all agents and otherwise default settings (batch 1024, hidden 64-64), on a buffer of
-/// `buffer_len` random transitions of simple_spread shapes.
+/// for all agents and otherwise default settings (batch 1024, hidden 64-64) on `threads`
+/// threads, on a buffer of `buffer_len` random transitions of simple_spread shapes.
 pub fn bench_update_round(
     agent: AgentSettings,
     rounds: usize,
     buffer_len: usize,
+    threads: usize,
     peak_gflops: f64,
 ) -> BenchResult {
     let settings = Settings {
@@ -222,6 +225,7 @@ pub fn bench_update_round(
         replay.push(&o, &a, &[-1.0, -1.5, -2.0], &o2, &[false; 3]);
     }
     let mut learner: Learner<f32> = Learner::new(&settings, obs, act).expect("valid settings");
+    learner.set_threads(threads).expect("threads start");
     for _ in 0..3 {
         learner.update_round(&replay).expect("shapes match");
     }
@@ -244,6 +248,7 @@ pub fn bench_update_round(
     BenchResult {
         critics: agent.critics,
         agents: obs.len(),
+        threads: learner.threads(),
         rounds,
         seconds_per_round,
         mean_seconds_per_round,
@@ -264,7 +269,7 @@ pub fn bench_simple_spread(max_critics: usize, rounds: usize) -> Vec<BenchResult
             } else {
                 AgentSettings::maddpg_pc(u)
             };
-            bench_update_round(agent, rounds, 100_000, peak)
+            bench_update_round(agent, rounds, 100_000, 1, peak)
         })
         .collect()
 }
@@ -296,7 +301,7 @@ mod tests {
 
     #[test]
     fn a_tiny_bench_runs() {
-        let r = bench_update_round(AgentSettings::maddpg_pc(2), 1, 2000, 1.0);
+        let r = bench_update_round(AgentSettings::maddpg_pc(2), 1, 2000, 2, 1.0);
         assert!(r.seconds_per_round > 0.0 && r.gflops > 0.0);
         assert!(gemm_peak_gflops(64, 1) > 0.0);
         let (a, b) = first_layer_stacking(2, 1);

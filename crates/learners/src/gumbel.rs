@@ -1,5 +1,6 @@
 //! Soft Gumbel-softmax samples (temperature 1, no straight-through) and their backward pass.
 
+use crate::kernels::par;
 use crate::kernels::simd::{gumbel_perturb, softmax_rows};
 use crate::linalg::{MatMut, MatRef};
 use crate::real::Real;
@@ -19,8 +20,15 @@ pub(crate) fn soft_sample<T: Real>(
     for v in perturbed.iter_mut() {
         *v = T::uniform_open(rng);
     }
-    gumbel_perturb(perturbed, z);
-    softmax_rows(perturbed, out);
+    // The draws above are sequential; the transforms are row by row, in pieces of rows.
+    let dim = out.cols();
+    let out = par::MatRows::new(out);
+    par::rows(perturbed, dim, logits.rows(), |first, v| {
+        let count = v.len() / dim;
+        gumbel_perturb(v, &z[first * dim..(first + count) * dim]);
+        // SAFETY: each piece writes its own rows.
+        softmax_rows(v, unsafe { out.band(first, count) });
+    });
 }
 
 /// `out_r = softmax(z_r)` (deterministic; for evaluation); `scratch` as in [`soft_sample`].

@@ -5,6 +5,7 @@ use crate::adam::{clip_tensor, soft_update, Adam};
 use crate::critics::{AdamConfig, CriticSet};
 use crate::error::{invalid, Error};
 use crate::gumbel;
+use crate::kernels::par;
 use crate::linalg::{MatMut, MatRef};
 use crate::mlp::{Mlp, MlpWork};
 use crate::noise;
@@ -90,6 +91,23 @@ pub struct Learner<T: Real = f32> {
     pub(crate) rng: Rng,
     pub(crate) batch: Batch<T>,
     losses: Vec<AgentLosses>,
+    /// The threads update rounds run on.
+    team: Threads,
+}
+
+/// A learner's team of threads (`None`: the caller's thread only). A clone gets a team of
+/// its own of the same size, so that two clones never post to one team.
+#[derive(Debug, Default)]
+struct Threads(Option<par::Team>);
+
+impl Clone for Threads {
+    fn clone(&self) -> Self {
+        Threads(
+            self.0
+                .as_ref()
+                .and_then(|t| par::Team::new(t.threads()).ok()),
+        )
+    }
 }
 
 fn offsets(dims: &[usize]) -> Vec<usize> {
@@ -201,6 +219,7 @@ impl<T: Real> Learner<T> {
             rng,
             batch,
             losses: vec![AgentLosses::default(); n],
+            team: Threads::default(),
         })
     }
 
@@ -290,13 +309,47 @@ impl<T: Real> Learner<T> {
         }
     }
 
+    /// Runs update rounds on `threads` threads (1: the caller's thread alone, the default).
+    /// Results are bit-identical for any thread count: the work is cut into the same pieces
+    /// whatever the count (see [`crate::kernels`]), so this is not part of [`Settings`].
+    pub fn set_threads(&mut self, threads: usize) -> Result<(), Error> {
+        if threads == 0 {
+            return Err(invalid("threads", "must be at least 1"));
+        }
+        if threads != self.threads() {
+            self.team = Threads(None);
+            if threads > 1 {
+                let team = par::Team::new(threads).map_err(|e| {
+                    invalid("threads", format!("cannot start {threads} threads: {e}"))
+                })?;
+                self.team = Threads(Some(team));
+            }
+        }
+        Ok(())
+    }
+
+    /// Threads update rounds run on.
+    pub fn threads(&self) -> usize {
+        self.team.0.as_ref().map_or(1, |t| t.threads())
+    }
+
     /// One update round: every agent in index order, each on its own minibatch.
     pub fn update_round(&mut self, replay: &Replay) -> Result<(), Error> {
         self.check_replay(replay)?;
+        match self.team.0.take() {
+            Some(team) => {
+                team.run(|| self.update_agents(replay));
+                self.team = Threads(Some(team));
+            }
+            None => self.update_agents(replay),
+        }
+        Ok(())
+    }
+
+    fn update_agents(&mut self, replay: &Replay) {
         for i in 0..self.agents.len() {
             self.update_agent(i, replay);
         }
-        Ok(())
     }
 
     fn check_replay(&self, replay: &Replay) -> Result<(), Error> {
@@ -384,33 +437,59 @@ impl<T: Real> Learner<T> {
         let (obs_start, act_start) = (self.obs_off[i], self.act_off[i]);
         let (obs_dim, act_dim) = (self.obs_dims[i], self.act_dims[i]);
         let batch = &mut self.batch;
-        const AHEAD: usize = 8;
-        for &t in batch.indices.iter().take(AHEAD) {
-            replay.prefetch(t);
-        }
-        for (row, &t) in batch.indices.iter().enumerate() {
-            if let Some(&ahead) = batch.indices.get(row + AHEAD) {
-                replay.prefetch(ahead);
-            }
-            let x = &mut batch.inputs[row * width..(row + 1) * width];
-            let x_next = &mut batch.next_inputs[row * width..(row + 1) * width];
-            let (obs, action, next_obs) = (replay.obs(t), replay.actions(t), replay.next_obs(t));
-            if local {
-                copy_into(&mut x[..obs_dim], &obs[obs_start..obs_start + obs_dim]);
-                copy_into(&mut x[obs_dim..], &action[act_start..act_start + act_dim]);
-                copy_into(
-                    &mut x_next[..obs_dim],
-                    &next_obs[obs_start..obs_start + obs_dim],
-                );
-            } else {
-                copy_into(&mut x[..obs_width], obs);
-                copy_into(&mut x[obs_width..obs_width + act_width], action);
-                copy_into(&mut x_next[..obs_width], next_obs);
-            }
-            batch.reward[row] = T::from_f32(replay.rewards(t)[i]);
-            let done = replay.dones(t)[i] != 0;
-            batch.discount[row] = T::from_f64(if done { 0.0 } else { gamma });
-        }
+        let indices = &batch.indices;
+        // Rows are independent: pieces of rows side by side, each hinting its rows a few
+        // ahead (the gather waits on memory, not on arithmetic).
+        const AHEAD: usize = 16;
+        par::rows2(
+            &mut batch.inputs,
+            width,
+            &mut batch.next_inputs,
+            width,
+            batch_size,
+            |first, inputs, next_inputs| {
+                let rows = &indices[first..first + inputs.len() / width];
+                for &t in rows.iter().take(AHEAD) {
+                    replay.prefetch(t);
+                }
+                for (row, &t) in rows.iter().enumerate() {
+                    if let Some(&ahead) = rows.get(row + AHEAD) {
+                        replay.prefetch(ahead);
+                    }
+                    let x = &mut inputs[row * width..(row + 1) * width];
+                    let x_next = &mut next_inputs[row * width..(row + 1) * width];
+                    let (obs, action, next_obs) =
+                        (replay.obs(t), replay.actions(t), replay.next_obs(t));
+                    if local {
+                        copy_into(&mut x[..obs_dim], &obs[obs_start..obs_start + obs_dim]);
+                        copy_into(&mut x[obs_dim..], &action[act_start..act_start + act_dim]);
+                        copy_into(
+                            &mut x_next[..obs_dim],
+                            &next_obs[obs_start..obs_start + obs_dim],
+                        );
+                    } else {
+                        copy_into(&mut x[..obs_width], obs);
+                        copy_into(&mut x[obs_width..obs_width + act_width], action);
+                        copy_into(&mut x_next[..obs_width], next_obs);
+                    }
+                }
+            },
+        );
+        par::rows2(
+            &mut batch.reward,
+            1,
+            &mut batch.discount,
+            1,
+            batch_size,
+            |first, reward, discount| {
+                for (row, (r, d)) in reward.iter_mut().zip(discount).enumerate() {
+                    let t = indices[first + row];
+                    *r = T::from_f32(replay.rewards(t)[i]);
+                    let done = replay.dones(t)[i] != 0;
+                    *d = T::from_f64(if done { 0.0 } else { gamma });
+                }
+            },
+        );
         let smoothing = self.agents[i].cfg.smoothing;
         // 1b. only with `on_replay_actions`: the same kind of noise on the replay actions a_k
         //     the critic is trained on, for every agent k it sees

@@ -771,3 +771,37 @@ fn smoothing_on_replay_actions_perturbs_the_training_actions_only() {
         assert_eq!(moved > 0.0, on, "on_replay_actions = {on}");
     }
 }
+
+#[test]
+fn any_thread_count_gives_bit_identical_rounds() {
+    // A batch of 600 rows is cut into pieces of 256, 256 and 88 rows.
+    let obs = [4, 4, 3];
+    let act = [3, 3, 2];
+    let replay = random_replay(900, 8, &obs, &act);
+    let s = Settings {
+        hidden: vec![16, 16],
+        buffer: 1000,
+        ..small_settings(
+            vec![
+                AgentSettings::maddpg_pc(3),
+                AgentSettings::matd3(),
+                AgentSettings::ddpg(),
+            ],
+            600,
+        )
+    };
+    let run = |threads: usize| {
+        let mut l: Learner<f32> = Learner::new(&s, &obs, &act).unwrap();
+        l.set_threads(threads).unwrap();
+        assert_eq!(l.threads(), threads);
+        for _ in 0..4 {
+            l.update_round(&replay).unwrap();
+        }
+        (tensors(&l), l.state(), l.last_losses().to_vec())
+    };
+    let one = run(1);
+    assert_eq!(one, run(2));
+    assert_eq!(one, run(3));
+    let mut l: Learner<f32> = Learner::new(&s, &obs, &act).unwrap();
+    assert!(l.set_threads(0).is_err());
+}

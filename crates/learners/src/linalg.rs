@@ -104,6 +104,22 @@ impl<'a, T> MatRef<'a, T> {
         }
     }
 
+    /// The `count` rows from row `first` on (same columns, same strides).
+    pub fn row_band(self, first: usize, count: usize) -> Self {
+        assert!(
+            first + count <= self.rows,
+            "rows {first}..{} of {}",
+            first + count,
+            self.rows
+        );
+        let start = (first * self.row_stride).min(self.data.len());
+        MatRef {
+            data: &self.data[start..],
+            rows: count,
+            ..self
+        }
+    }
+
     /// The elements of a dense view, row after row.
     ///
     /// # Panics

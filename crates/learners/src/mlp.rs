@@ -4,7 +4,7 @@
 use std::ops::Range;
 
 use crate::kernels::gemm::{matmul, matmul_rows, NARROW};
-use crate::kernels::simd;
+use crate::kernels::{par, simd};
 use crate::linalg::{MatMut, MatRef};
 use crate::real::Real;
 use crate::rng::Rng;
@@ -172,20 +172,32 @@ impl<T: Real> Mlp<T> {
             let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
             let (w_range, b_range) = self.layer_ranges(l);
             let (earlier_outs, later_outs) = work.outs.split_at_mut(l);
-            let out = &mut later_outs[0][..rows * fan_out];
             let input = if l == 0 {
                 x
             } else {
                 MatRef::dense(&earlier_outs[l - 1][..rows * fan_in], rows, fan_in)
             };
-            matmul_rows(
-                MatMut::dense(&mut *out, rows, fan_out),
-                input,
-                MatRef::dense(&self.params[w_range], fan_in, fan_out),
-                false,
+            let weights = MatRef::dense(&self.params[w_range], fan_in, fan_out);
+            let bias = &self.params[b_range];
+            // Rows are independent: each piece of rows through the layer on its own.
+            par::rows2(
+                &mut later_outs[0],
+                fan_out,
                 &mut work.tmp,
+                NARROW,
+                rows,
+                |first, out, tmp| {
+                    let count = out.len() / fan_out;
+                    matmul_rows(
+                        MatMut::dense(&mut *out, count, fan_out),
+                        input.row_band(first, count),
+                        weights,
+                        false,
+                        tmp,
+                    );
+                    simd::bias_act(out, bias, l < last);
+                },
             );
-            simd::bias_act(out, &self.params[b_range], l < last);
         }
         let out_dim = self.out_dim();
         MatRef::dense(&work.outs[last][..rows * out_dim], rows, out_dim)
@@ -228,34 +240,77 @@ impl<T: Real> Mlp<T> {
             } else {
                 MatRef::dense(&work.outs[l - 1][..rows * fan_in], rows, fan_in)
             };
+            let weights = MatRef::dense(&self.params[w_range.clone()], fan_in, fan_out);
+            // One parallel call per layer, of independent pieces: the weight gradient in two
+            // bands of its rows (each a reduction over all batch rows, whole in its piece),
+            // the bias gradient with the second band, and the error sent to the layer below
+            // in pieces of rows (or the requested input gradient).
+            let (bands, band_rows) = match grad.as_deref() {
+                Some(_) => (2.min(fan_in), fan_in.div_ceil(2)),
+                None => (0, 0),
+            };
+            let (mut band0, mut band1, mut bias) = (None, None, None);
             if let Some(g) = grad.as_deref_mut() {
                 let (grad_w, grad_b) = g[w_range.start..b_range.end].split_at_mut(fan_in * fan_out);
-                matmul(
-                    MatMut::dense(grad_w, fan_in, fan_out),
-                    input.t(),
-                    delta_view,
-                    false,
-                );
-                simd::column_sums(delta, grad_b);
+                let (first, second) = grad_w.split_at_mut(band_rows.min(fan_in) * fan_out);
+                (band0, band1, bias) = (Some(first), Some(second), Some(grad_b));
             }
-            let weights = MatRef::dense(&self.params[w_range.clone()], fan_in, fan_out);
-            if l > 0 {
-                let prev_delta = &mut earlier_deltas[l - 1][..rows * fan_in];
-                matmul(
-                    MatMut::dense(&mut *prev_delta, rows, fan_in),
-                    delta_view,
-                    weights.t(),
-                    false,
-                );
-                simd::relu_mask(prev_delta, &work.outs[l - 1][..rows * fan_in]);
-            } else if let Some(dx) = dx.take() {
-                assert!(dx.out.rows() == rows && dx.out.cols() == dx.cols.len());
-                // The rows of W that the requested input columns multiply.
-                let (first, count) = (w_range.start + dx.cols.start * fan_out, dx.cols.len());
-                let sub =
-                    MatRef::dense(&self.params[first..first + count * fan_out], count, fan_out);
-                matmul_rows(dx.out, delta_view, sub.t(), dx.accumulate, &mut work.tmp);
-            }
+            let (band0, band1, bias) = (
+                par::Once::new(band0),
+                par::Once::new(band1),
+                par::Once::new(bias),
+            );
+            let below = if l > 0 {
+                Some((
+                    par::RowPieces::new(&mut earlier_deltas[l - 1], rows, fan_in),
+                    &work.outs[l - 1],
+                ))
+            } else {
+                None
+            };
+            let delta_pieces = below.as_ref().map_or(0, |(p, _)| p.count());
+            let dx = par::Once::new(if l == 0 { dx.take() } else { None });
+            let dx_pieces = usize::from(l == 0 && delta_pieces == 0);
+            let tmp = par::Once::new(Some(&mut work.tmp));
+            par::for_each_piece(bands + delta_pieces + dx_pieces, &|i| {
+                if i < bands {
+                    let slot = if i == 0 { &band0 } else { &band1 };
+                    let Some(g) = slot.take() else { return };
+                    let first = i * band_rows;
+                    let count = g.len() / fan_out;
+                    matmul(
+                        MatMut::dense(g, count, fan_out),
+                        input.columns(first..first + count).t(),
+                        delta_view,
+                        false,
+                    );
+                    if i + 1 == bands {
+                        if let Some(b) = bias.take() {
+                            simd::column_sums(delta, b);
+                        }
+                    }
+                } else if i < bands + delta_pieces {
+                    let (pieces, outs_below) = below.as_ref().expect("a layer below");
+                    // SAFETY: for_each_piece runs each index once.
+                    let (first, prev) = unsafe { pieces.piece(i - bands) };
+                    let count = prev.len() / fan_in;
+                    matmul(
+                        MatMut::dense(&mut *prev, count, fan_in),
+                        delta_view.row_band(first, count),
+                        weights.t(),
+                        false,
+                    );
+                    simd::relu_mask(prev, &outs_below[first * fan_in..(first + count) * fan_in]);
+                } else if let Some(dx) = dx.take() {
+                    assert!(dx.out.rows() == rows && dx.out.cols() == dx.cols.len());
+                    // The rows of W that the requested input columns multiply.
+                    let (first, count) = (w_range.start + dx.cols.start * fan_out, dx.cols.len());
+                    let sub =
+                        MatRef::dense(&self.params[first..first + count * fan_out], count, fan_out);
+                    let tmp = tmp.take().expect("one input-gradient piece");
+                    matmul_rows(dx.out, delta_view, sub.t(), dx.accumulate, tmp);
+                }
+            });
         }
     }
 }
@@ -263,6 +318,57 @@ impl<T: Real> Mlp<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The forward pass cuts its rows into pieces (kernels::par): the output is the same bit
+    /// for bit on 1 or 2 threads, and equals one product over all rows up to rounding (gemm
+    /// blocks a 1024-row product differently from a 256-row one).
+    #[test]
+    fn row_pieces_match_one_product_to_rounding_and_any_thread_count_exactly() {
+        let mut rng = Rng::new(4);
+        for sizes in [[69, 64, 64, 1], [18, 64, 64, 5]] {
+            let net: Mlp<f32> = Mlp::glorot(&sizes, &mut rng);
+            let rows = 1024;
+            let x: Vec<f32> = (0..rows * sizes[0])
+                .map(|_| rng.uniform(-1.0, 1.0) as f32)
+                .collect();
+            let mut work = net.work(rows);
+            let got = net
+                .forward(MatRef::dense(&x, rows, sizes[0]), &mut work)
+                .as_slice()
+                .to_vec();
+            let mut input = x.clone();
+            let mut tmp = vec![0.0f32; rows * NARROW];
+            for l in 0..net.layers() {
+                let (fan_in, fan_out) = (sizes[l], sizes[l + 1]);
+                let (w, b) = net.layer_ranges(l);
+                let mut out = vec![0.0f32; rows * fan_out];
+                matmul_rows(
+                    MatMut::dense(&mut out, rows, fan_out),
+                    MatRef::dense(&input, rows, fan_in),
+                    MatRef::dense(&net.params()[w], fan_in, fan_out),
+                    false,
+                    &mut tmp,
+                );
+                simd::bias_act(&mut out, &net.params()[b], l + 1 < net.layers());
+                input = out;
+            }
+            for (a, b) in got.iter().zip(&input) {
+                assert!(
+                    (a - b).abs() <= 1e-5 * (1.0 + b.abs()),
+                    "{a} vs {b}, sizes {sizes:?}"
+                );
+            }
+            let team = par::Team::new(2).unwrap();
+            let mut work2 = net.work(rows);
+            let on_two = team.run(|| {
+                net.forward(MatRef::dense(&x, rows, sizes[0]), &mut work2)
+                    .as_slice()
+                    .to_vec()
+            });
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&on_two), "sizes {sizes:?}");
+        }
+    }
 
     /// Loss = Σ c ⊙ output, so d(loss)/d(output) = c; compared with central differences in
     /// f64 (step 1e-6: truncation error ~1e-12, rounding ~1e-10).

@@ -1,7 +1,7 @@
 //! Replay buffer of joint transitions in flat f32 arrays.
 
 use crate::error::{invalid, Error};
-use crate::kernels::prefetch::prefetch;
+use crate::kernels::prefetch::{advise_huge_pages, prefetch};
 use crate::rng::Rng;
 
 /// A FIFO buffer of joint transitions `(o, a, r, o', done)` for all agents at once.
@@ -11,7 +11,8 @@ use crate::rng::Rng;
 /// one done flag per agent (u8). Bytes per transition:
 /// `4 · (2·Σ obs_dim + Σ action_dim + N) + N`; for simple_spread (N = 3, obs 18, action 5)
 /// that is `4 · (108 + 15 + 3) + 3 = 507` bytes, so a full buffer of 10⁶ takes 507 MB.
-/// Rows are allocated zeroed up front (pages are touched only when written).
+/// Rows are allocated zeroed up front (pages are touched only when written), on 2 MiB pages
+/// where the kernel allows.
 #[derive(Clone, Debug)]
 pub struct Replay {
     capacity: usize,
@@ -73,7 +74,7 @@ impl Replay {
         let agents = obs_dims.len();
         let obs_width: usize = obs_dims.iter().sum();
         let act_width: usize = action_dims.iter().sum();
-        Ok(Replay {
+        let mut replay = Replay {
             capacity,
             len: 0,
             pos: 0,
@@ -85,7 +86,13 @@ impl Replay {
             rewards: vec![0.0; capacity * agents],
             next_obs: vec![0.0; capacity * obs_width],
             dones: vec![0; capacity * agents],
-        })
+        };
+        advise_huge_pages(&mut replay.obs);
+        advise_huge_pages(&mut replay.actions);
+        advise_huge_pages(&mut replay.rewards);
+        advise_huge_pages(&mut replay.next_obs);
+        advise_huge_pages(&mut replay.dones);
+        Ok(replay)
     }
 
     /// Stores one joint transition, overwriting the oldest when full.
@@ -130,6 +137,7 @@ impl Replay {
         prefetch(&self.next_obs[i * ow..(i + 1) * ow]);
         prefetch(&self.actions[i * aw..(i + 1) * aw]);
         prefetch(&self.rewards[i * n..(i + 1) * n]);
+        prefetch(&self.dones[i * n..(i + 1) * n]);
     }
 
     /// Number of stored transitions.

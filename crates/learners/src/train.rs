@@ -1,5 +1,7 @@
 //! A minimal training loop: environment, learner and replay buffer; no files, no printing.
 
+use std::time::{Duration, Instant};
+
 use crate::env::{action_dims, obs_dims, MultiAgentEnv};
 use crate::error::Error;
 use crate::learner::Learner;
@@ -34,6 +36,8 @@ pub struct Trainer<E> {
     returns: Vec<f64>,
     global_step: u64,
     episodes: usize,
+    update_time: Duration,
+    rounds_timed: u64,
 }
 
 impl<E: MultiAgentEnv> Trainer<E> {
@@ -58,6 +62,8 @@ impl<E: MultiAgentEnv> Trainer<E> {
             returns: vec![0.0; n],
             global_step: 0,
             episodes: 0,
+            update_time: Duration::ZERO,
+            rounds_timed: 0,
         })
     }
 
@@ -88,7 +94,10 @@ impl<E: MultiAgentEnv> Trainer<E> {
             std::mem::swap(&mut self.obs, &mut self.next_obs);
             self.global_step += 1;
             if self.global_step.is_multiple_of(every) && self.replay.len() >= warmup {
+                let t = Instant::now();
                 self.learner.update_round(&self.replay)?;
+                self.update_time += t.elapsed();
+                self.rounds_timed += 1;
             }
         }
         let report = EpisodeReport {
@@ -135,6 +144,12 @@ impl<E: MultiAgentEnv> Trainer<E> {
     /// The environment.
     pub fn env(&self) -> &E {
         &self.env
+    }
+
+    /// Wall time spent in update rounds by this trainer, and the number of those rounds (the
+    /// figure to hold against `pcmarl bench update`; not restored from checkpoints).
+    pub fn update_time(&self) -> (Duration, u64) {
+        (self.update_time, self.rounds_timed)
     }
 
     /// Environment steps taken so far.

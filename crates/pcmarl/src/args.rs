@@ -109,7 +109,7 @@ pub struct ReproduceArgs {
     /// Seeds per configuration (1..=K).
     #[arg(long, default_value_t = 5, value_parser = RangedU64ValueParser::<u64>::new().range(1..))]
     pub seeds: u64,
-    /// Runs trained at the same time (each is single-threaded).
+    /// Runs trained at the same time (the cores are divided among them).
     #[arg(long, default_value_t = 2, value_parser = at_least_one())]
     pub jobs: usize,
     /// Episodes per run instead of the experiment's budget (for a quick look).
@@ -239,6 +239,9 @@ pub enum BenchCommand {
         /// buffer of a 60,000-episode run, whose rows no longer fit in the caches).
         #[arg(long, default_value_t = 100_000, value_parser = RangedU64ValueParser::<usize>::new().range(1024..=10_000_000))]
         buffer: usize,
+        /// Threads the rounds run on (results are the same for any count).
+        #[arg(long, default_value_t = 1, value_parser = RangedU64ValueParser::<usize>::new().range(1..=1024))]
+        threads: usize,
     },
     /// Environment steps per second with random actions and a reset every 25 steps.
     Env {
@@ -433,6 +436,9 @@ pub struct TrainArgs {
     /// Episodes between checkpoints.
     #[arg(long, value_parser = at_least_one())]
     pub checkpoint_every: Option<usize>,
+    /// Threads of the update rounds (0: every core; results are the same for any count).
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Report label (default: derived from the algorithm).
     #[arg(long)]
     pub label: Option<String>,
@@ -466,7 +472,7 @@ impl TrainArgs {
         overrides!(self, c, given;
             scenario, flavour, algorithm, critics, phi, smoothing, sigma, noise_clip,
             clamp_noisy_actions, noise_geometry, smooth_replay_actions, critic_loss, target_init, lr, gamma, tau, batch, hidden, update_every, buffer,
-            episodes, episode_len, seed, checkpoint_every, label, experiment;
+            episodes, episode_len, seed, checkpoint_every, threads, label, experiment;
             agents, adversaries, good);
         for kv in &self.args {
             let (k, v) = kv

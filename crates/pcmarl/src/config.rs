@@ -145,6 +145,9 @@ mod opt_text {
     }
 }
 
+/// Most threads a run may ask for.
+pub const MAX_THREADS: usize = 1024;
+
 /// Everything a training run needs. Unknown keys are errors; every value is range-checked by
 /// [`TrainConfig::validate`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -222,6 +225,10 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Episodes between checkpoints (a final one is always written).
     pub checkpoint_every: usize,
+    /// Threads of the update rounds: 0 (the default) for every core the process may use
+    /// (`pcmarl reproduce --jobs J` gives each run its share). Results are bit-identical for
+    /// any value, so a run may resume with another; not compared between configs.
+    pub threads: usize,
 }
 
 impl Default for TrainConfig {
@@ -260,6 +267,7 @@ impl Default for TrainConfig {
             episode_len: s.episode_len,
             seed: 1,
             checkpoint_every: 10_000,
+            threads: 0,
         }
     }
 }
@@ -455,6 +463,15 @@ impl TrainConfig {
                 return Err(ConfigError::new(key, "0 is out of range; valid: 1 or more"));
             }
         }
+        if self.threads > MAX_THREADS {
+            return Err(ConfigError::new(
+                "threads",
+                format!(
+                    "{} is out of range; valid: 0 (every core) to {MAX_THREADS}",
+                    self.threads
+                ),
+            ));
+        }
         let obs_dims = env.obs_dims().to_vec();
         let action_dims: Vec<usize> = (0..env.num_agents()).map(|i| env.action_dim(i)).collect();
         memory::check(&settings, &obs_dims, &action_dims)
@@ -480,13 +497,28 @@ impl TrainConfig {
         Ok(())
     }
 
+    /// Whether two configs describe the same run: equal in every key but `threads`, which
+    /// does not change results.
+    pub fn same_run(&self, other: &TrainConfig) -> bool {
+        TrainConfig {
+            threads: 0,
+            ..self.clone()
+        } == TrainConfig {
+            threads: 0,
+            ..other.clone()
+        }
+    }
+
     /// The keys whose values differ between this config (called `this`) and `other`, as
-    /// ``"`key` is A in this, B in other"`` phrases.
+    /// ``"`key` is A in this, B in other"`` phrases (`threads` left out: see
+    /// [`TrainConfig::same_run`]).
     pub fn differences(&self, other: &TrainConfig, this: &str, other_name: &str) -> Vec<String> {
-        let (ta, tb) = (
+        let (mut ta, mut tb) = (
             toml::Table::try_from(self).unwrap_or_default(),
             toml::Table::try_from(other).unwrap_or_default(),
         );
+        ta.remove("threads");
+        tb.remove("threads");
         let mut keys: Vec<&String> = ta.keys().chain(tb.keys()).collect();
         keys.sort();
         keys.dedup();

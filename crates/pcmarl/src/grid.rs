@@ -172,7 +172,7 @@ pub fn state(out: &Path, run: &PlannedRun) -> anyhow::Result<RunState> {
         return Ok(RunState::NotStarted);
     }
     let recorded = TrainConfig::load(&config_path)?;
-    if recorded != run.config {
+    if !recorded.same_run(&run.config) {
         bail!(
             "{} was made with other settings than the experiment now asks for ({}); to keep it, restore the experiment file; to train it anew, delete that directory; or give another --out",
             dir.display(),

@@ -67,6 +67,109 @@ fn a_run_killed_at_a_random_moment_resumes_to_identical_weights_and_csv() {
     std::fs::remove_dir_all(&root).unwrap();
 }
 
+/// Update rounds on 1 or 2 threads, and a run resumed on another thread count, give the same
+/// bytes (a batch of 300 rows is cut into pieces of 256 and 44 rows; a round every step).
+#[test]
+fn one_and_two_threads_give_byte_identical_checkpoints_and_csv() {
+    let root = scratch("threads");
+    let run = |name: &str, threads: &str| {
+        let dir = root.join(name);
+        let mut args: Vec<String> = [
+            "train",
+            "--quiet",
+            "--critics",
+            "2",
+            "--buffer",
+            "4000",
+            "--hidden",
+            "32,32",
+            "--batch",
+            "300",
+            "--episode-len",
+            "10",
+            "--episodes",
+            "400",
+            "--threads",
+            threads,
+            "--checkpoint-every",
+            "320",
+            "--update-every",
+            "1",
+            "--out",
+        ]
+        .map(String::from)
+        .to_vec();
+        args.push(dir.display().to_string());
+        let (code, _, err) = pcmarl(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert_eq!(code, 0, "{err}");
+        dir
+    };
+    let read = |dir: &std::path::Path, f: &str| std::fs::read(dir.join(f)).unwrap();
+    let one = run("one", "1");
+    let two = run("two", "2");
+    for f in ["episodes.csv", "checkpoint.safetensors"] {
+        assert!(
+            read(&one, f) == read(&two, f),
+            "{f} differs between 1 and 2 threads"
+        );
+    }
+    // Part of the run on 2 threads (stopped by SIGTERM after its first checkpoint), the
+    // rest on 1.
+    let mixed = root.join("mixed");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pcmarl"))
+        .args([
+            "train",
+            "--quiet",
+            "--critics",
+            "2",
+            "--buffer",
+            "4000",
+            "--hidden",
+            "32,32",
+            "--batch",
+            "300",
+            "--episode-len",
+            "10",
+            "--episodes",
+            "400",
+            "--threads",
+            "2",
+            "--checkpoint-every",
+            "320",
+            "--update-every",
+            "1",
+            "--out",
+        ])
+        .arg(&mixed)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    while !mixed.join("checkpoint.safetensors").exists() && child.try_wait().unwrap().is_none() {
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    let _ = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+    let status = child.wait().unwrap();
+    assert!(
+        !status.success(),
+        "the run finished before SIGTERM reached it"
+    );
+    let config = mixed.join("config.toml");
+    let text = std::fs::read_to_string(&config).unwrap();
+    std::fs::write(&config, text.replace("threads = 2", "threads = 1")).unwrap();
+    let (code, _, err) = pcmarl(&["train", "--quiet", "--resume", mixed.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    for f in ["episodes.csv", "checkpoint.safetensors"] {
+        assert!(
+            read(&one, f) == read(&mixed, f),
+            "{f} differs after resuming on 1 thread"
+        );
+    }
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
 #[test]
 fn bad_configs_name_the_key_and_the_valid_range() {
     let dir = scratch("badcfg");

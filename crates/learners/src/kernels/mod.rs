@@ -7,9 +7,12 @@
 //! - [`fastmath`]: branch-free `ln`, `exp` and `cos`/`sin` for `f32` that vectorise;
 //! - [`gemm`]: the one matrix product everything uses (the `gemm` crate, single-threaded),
 //!   with a column-major path for narrow outputs;
-//! - [`prefetch`]: cache hints for gathering scattered replay rows.
+//! - [`prefetch`]: cache hints for gathering scattered replay rows, and huge pages for the
+//!   buffer;
+//! - [`par`]: the split of a pass over a learner's threads, the same for any thread count.
 
 pub(crate) mod fastmath;
 pub(crate) mod gemm;
+pub(crate) mod par;
 pub(crate) mod prefetch;
 pub(crate) mod simd;

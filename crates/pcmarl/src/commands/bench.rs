@@ -12,6 +12,7 @@ pub fn update(
     critics: usize,
     rounds: usize,
     buffer: usize,
+    threads: usize,
     out: &mut dyn Write,
 ) -> anyhow::Result<ExitCode> {
     let peak = learners::bench::gemm_peak_gflops(1024, 4);
@@ -20,21 +21,24 @@ pub fn update(
     } else {
         learners::AgentSettings::maddpg_pc(critics)
     };
-    let r = learners::bench::bench_update_round(agent, rounds, buffer, peak);
+    let r = learners::bench::bench_update_round(agent, rounds, buffer, threads, peak);
     say!(
         out,
-        "simple_spread shapes, {} agents, U = {}, batch 1024, hidden 64-64, {} rounds, buffer of {buffer} transitions",
+        "simple_spread shapes, {} agents, U = {}, batch 1024, hidden 64-64, {} rounds, buffer of {buffer} transitions, {} thread(s)",
         r.agents,
         r.critics,
-        r.rounds
+        r.rounds,
+        r.threads
     );
     say!(
         out,
-        "flops_per_round: {:.3e}  achieved: {:.1} GFLOP/s  gemm peak: {:.1} GFLOP/s  fraction: {:.0}%",
+        "flops_per_round: {:.3e}  achieved: {:.1} GFLOP/s  gemm peak (one thread): {:.1} GFLOP/s  fraction: {:.0}% of one thread's peak, {:.0}% of {} threads' peak",
         r.flops_per_round,
         r.gflops,
         r.peak_gflops,
-        100.0 * r.fraction_of_peak
+        100.0 * r.fraction_of_peak,
+        100.0 * r.fraction_of_peak / r.threads as f64,
+        r.threads
     );
     say!(out, "round_ms: {:.3}", 1e3 * r.seconds_per_round);
     Ok(ExitCode::SUCCESS)

@@ -47,7 +47,8 @@ pub fn run(command: Command, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
             critics,
             rounds,
             buffer,
-        }) => bench::update(critics, rounds, buffer, out)?,
+            threads,
+        }) => bench::update(critics, rounds, buffer, threads, out)?,
         Command::Bench(env @ BenchCommand::Env { .. }) => bench::env(env, out)?,
     };
     out.flush().map_err(output_error)?;

@@ -37,9 +37,13 @@ pub fn reproduce(args: &ReproduceArgs, out: &mut dyn Write) -> anyhow::Result<Ex
         say!(out, "{} runs", runs.len());
         return Ok(ExitCode::SUCCESS);
     }
+    // Each of the J runs at a time gets its share of the cores (runs whose config sets
+    // `threads` keep it).
+    let threads = (crate::run::available_cores() / args.jobs.max(1)).max(1);
+    crate::run::set_default_threads(threads);
     say!(
         out,
-        "{}: {} runs ({}), {} at a time, into {}",
+        "{}: {} runs ({}), {} at a time with {threads} thread(s) each, into {}",
         exp.name,
         runs.len(),
         exp.description,

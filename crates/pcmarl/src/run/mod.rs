@@ -19,6 +19,7 @@ pub mod lock;
 pub mod summary;
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
@@ -100,6 +101,28 @@ pub fn start(config: &TrainConfig, dir: &Path, show_progress: bool) -> anyhow::R
     execute(config, dir, prepared, show_progress)
 }
 
+/// Threads a run of this process uses when its config says 0 (set by `pcmarl reproduce
+/// --jobs`; 0: every core the process may use).
+static DEFAULT_THREADS: AtomicUsize = AtomicUsize::new(0);
+
+/// Gives runs whose config has `threads = 0` this many threads (0: every core).
+pub fn set_default_threads(threads: usize) {
+    DEFAULT_THREADS.store(threads, Ordering::Relaxed);
+}
+
+/// Cores this process may use (its CPU affinity and cgroup quota, as Slurm sets them).
+pub fn available_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// The thread count of a run with this config.
+pub fn threads_for(config: &TrainConfig) -> usize {
+    match (config.threads, DEFAULT_THREADS.load(Ordering::Relaxed)) {
+        (0, 0) => available_cores(),
+        (0, n) | (n, _) => n,
+    }
+}
+
 /// Continues the run in `dir` from its last checkpoint (or from the start if it has logged
 /// nothing yet). A finished run is left as it is.
 pub fn resume(dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
@@ -120,7 +143,7 @@ pub fn resume(dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
     let ckpt_path = dir.join(checkpoint::FILE);
     let ckpt = if ckpt_path.exists() {
         let c = checkpoint::load(&ckpt_path)?;
-        if c.meta.config != config {
+        if !c.meta.config.same_run(&config) {
             bail!(
                 "checkpoint {} was written with a different config than {}: {}",
                 ckpt_path.display(),
@@ -212,6 +235,10 @@ impl Prepared {
         }
         let env_seed = ckpt.is_none().then_some(config.seed);
         let mut trainer = Trainer::new(TrackedEnv::new(env), settings, env_seed)?;
+        trainer
+            .learner_mut()
+            .set_threads(threads_for(config))
+            .map_err(|e| anyhow::anyhow!("`threads`: {e}"))?;
         if let Some(c) = &ckpt {
             c.restore_learner(trainer.learner_mut())?;
             c.restore_replay(trainer.replay_mut())?;
@@ -233,7 +260,12 @@ impl Prepared {
         Meta {
             format: checkpoint::FORMAT.into(),
             version: env!("CARGO_PKG_VERSION").into(),
-            config: config.clone(),
+            // `threads` does not change results: left out, so that checkpoints of the same
+            // run on different thread counts are the same bytes.
+            config: TrainConfig {
+                threads: 0,
+                ..config.clone()
+            },
             agents: self.names.clone(),
             adversary: self.adversary.clone(),
             obs_dims: self.obs_dims.clone(),
@@ -371,11 +403,14 @@ fn execute(
     drop(csv);
 
     let env_s = (run.trainer.env().time - started_env_time).as_secs_f64();
+    let (update_time, rounds_timed) = run.trainer.update_time();
     let timing = Timing {
         wall_s: wall.elapsed().as_secs_f64(),
         env_s,
         learner_s: learner_time.as_secs_f64() - env_s,
         logging_s: logging.as_secs_f64(),
+        update_s: update_time.as_secs_f64(),
+        round_ms: 1e3 * update_time.as_secs_f64() / rounds_timed.max(1) as f64,
     };
     let means = summary::final_means(&csv_path, &run.names, &run.adversary)?;
     let update_rounds = run

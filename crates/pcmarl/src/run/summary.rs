@@ -24,6 +24,13 @@ pub struct Timing {
     pub learner_s: f64,
     /// Seconds writing the CSV, progress and checkpoints.
     pub logging_s: f64,
+    /// Seconds in update rounds (part of `learner_s`).
+    #[serde(default)]
+    pub update_s: f64,
+    /// Mean wall time of one update round in this invocation, milliseconds (0 when none ran):
+    /// the figure to hold against `pcmarl bench update`.
+    #[serde(default)]
+    pub round_ms: f64,
 }
 
 /// The JSON summary written at the end of a run.

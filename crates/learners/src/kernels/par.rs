@@ -1,0 +1,414 @@
+//! Work split over the threads of a learner's team, in pieces that never depend on the
+//! number of threads.
+//!
+//! A row-parallel pass cuts its rows into pieces of [`ROW_CHUNK`] rows whatever the thread
+//! count, and every reduction over rows (weight gradients, column sums, losses) runs whole on
+//! one thread, so the floating-point operations and their order are the same with 1 thread or
+//! 16: results are bit-identical for any thread count. Outside a team (or in a team of one
+//! thread) the same pieces run one after another on the calling thread.
+//!
+//! The team is a handful of threads that spin while an update round runs and sleep between
+//! rounds. Its pieces are tens of microseconds long; a pool whose idle workers sleep (rayon)
+//! spends about as long waking them as the pieces take, and ran an update round on two threads
+//! no faster than on one (`pcmarl bench update --threads 2`, see the README).
+
+use std::cell::Cell;
+use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+use crate::linalg::MatMut;
+
+/// Rows per piece of a row-parallel pass.
+pub(crate) const ROW_CHUNK: usize = 256;
+
+/// The pieces of one parallel call: `run(i)` for `i < pieces`.
+struct Job<'a> {
+    run: &'a (dyn Fn(usize) + Sync),
+}
+
+/// What the team's threads share. `ticket` packs the call's number (high 32 bits), its piece
+/// count (16 bits) and the next unclaimed piece (low 16 bits); a thread runs piece `i` only
+/// after moving the ticket from `i` to `i + 1` within the same call, so it reads `job` only
+/// while the call that owns it is still waiting for that piece.
+struct Shared {
+    ticket: AtomicU64,
+    job: AtomicPtr<Job<'static>>,
+    done: AtomicUsize,
+    /// Threads spin while set (an update round is running) and sleep otherwise.
+    active: AtomicBool,
+    shutdown: AtomicBool,
+}
+
+const PIECES_BITS: u32 = 16;
+const MAX_PIECES: usize = (1 << PIECES_BITS) - 1;
+
+fn unpack(t: u64) -> (u64, usize, usize) {
+    (
+        t >> 32,
+        ((t >> PIECES_BITS) & MAX_PIECES as u64) as usize,
+        (t & MAX_PIECES as u64) as usize,
+    )
+}
+
+impl Shared {
+    /// Claims and runs pieces of the call numbered `call` until none is left.
+    fn work_on(&self, call: u64) {
+        let mut t = self.ticket.load(Ordering::Acquire);
+        loop {
+            let (c, pieces, next) = unpack(t);
+            if c != call || next >= pieces {
+                return;
+            }
+            match self
+                .ticket
+                .compare_exchange_weak(t, t + 1, Ordering::AcqRel, Ordering::Acquire)
+            {
+                Ok(_) => {
+                    // SAFETY: piece `next` of call `call` is claimed, and that call does not
+                    // return (so its job stays alive) before `done` counts the piece.
+                    let job = unsafe { &*self.job.load(Ordering::Acquire) };
+                    (job.run)(next);
+                    self.done.fetch_add(1, Ordering::AcqRel);
+                    t = self.ticket.load(Ordering::Acquire);
+                }
+                Err(now) => t = now,
+            }
+        }
+    }
+}
+
+/// A learner's threads: the caller plus `threads − 1` helpers.
+#[derive(Debug)]
+pub(crate) struct Team {
+    shared: Arc<SharedHandle>,
+    helpers: Vec<JoinHandle<()>>,
+    threads: usize,
+}
+
+/// `Shared` behind a type that can be `Debug`.
+struct SharedHandle(Shared);
+
+impl std::fmt::Debug for SharedHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Team")
+    }
+}
+
+thread_local! {
+    /// The team the current thread posts to, while it runs an update round; null otherwise,
+    /// and while it runs a piece (nested calls run inline).
+    static CURRENT: Cell<*const Shared> = const { Cell::new(std::ptr::null()) };
+}
+
+impl Team {
+    /// A team of `threads` threads in all (at least 2).
+    pub(crate) fn new(threads: usize) -> std::io::Result<Team> {
+        assert!(threads >= 2);
+        let shared = Arc::new(SharedHandle(Shared {
+            ticket: AtomicU64::new(0),
+            job: AtomicPtr::new(std::ptr::null_mut()),
+            done: AtomicUsize::new(0),
+            active: AtomicBool::new(false),
+            shutdown: AtomicBool::new(false),
+        }));
+        let mut helpers = Vec::with_capacity(threads - 1);
+        for i in 1..threads {
+            let s = Arc::clone(&shared);
+            let spawned = std::thread::Builder::new()
+                .name(format!("learner-{i}"))
+                .spawn(move || helper(&s.0));
+            match spawned {
+                Ok(h) => helpers.push(h),
+                Err(e) => {
+                    let team = Team {
+                        shared,
+                        helpers,
+                        threads,
+                    };
+                    drop(team);
+                    return Err(e);
+                }
+            }
+        }
+        Ok(Team {
+            shared,
+            helpers,
+            threads,
+        })
+    }
+
+    /// Threads in all.
+    pub(crate) fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// Runs `f` on the calling thread with the team's helpers spinning, ready for the
+    /// [`join`] and [`rows`] calls inside it.
+    pub(crate) fn run<R>(&self, f: impl FnOnce() -> R) -> R {
+        let s = &self.shared.0;
+        s.active.store(true, Ordering::Release);
+        for h in &self.helpers {
+            h.thread().unpark();
+        }
+        struct Leave<'a>(&'a Shared);
+        impl Drop for Leave<'_> {
+            fn drop(&mut self) {
+                self.0.active.store(false, Ordering::Release);
+                CURRENT.with(|c| c.set(std::ptr::null()));
+            }
+        }
+        CURRENT.with(|c| c.set(s as *const Shared));
+        let _leave = Leave(s);
+        f()
+    }
+}
+
+impl Drop for Team {
+    fn drop(&mut self) {
+        let s = &self.shared.0;
+        s.shutdown.store(true, Ordering::Release);
+        for h in self.helpers.drain(..) {
+            h.thread().unpark();
+            let _ = h.join();
+        }
+    }
+}
+
+fn helper(s: &Shared) {
+    let mut seen = 0u64;
+    loop {
+        if s.shutdown.load(Ordering::Acquire) {
+            return;
+        }
+        let (call, pieces, next) = unpack(s.ticket.load(Ordering::Acquire));
+        if call != seen && next < pieces {
+            s.work_on(call);
+            seen = call;
+        } else if s.active.load(Ordering::Acquire) {
+            std::hint::spin_loop();
+        } else {
+            std::thread::park();
+        }
+    }
+}
+
+/// Runs `run(i)` for every `i < pieces`: spread over the current team, or one after another.
+/// Each index runs exactly once, on some thread.
+pub(crate) fn for_each_piece(pieces: usize, run: &(dyn Fn(usize) + Sync)) {
+    let team = CURRENT.with(|c| c.get());
+    if team.is_null() || pieces <= 1 || pieces > MAX_PIECES {
+        (0..pieces).for_each(run);
+        return;
+    }
+    // SAFETY: CURRENT is set only inside `Team::run`, which keeps the team alive.
+    let s = unsafe { &*team };
+    let job = Job { run };
+    // SAFETY: the lifetime is erased only for the duration of this call, which waits below
+    // until every piece has finished, and no thread reads `job` for a piece it has not
+    // claimed.
+    let job_ptr = &job as *const Job<'_> as *mut Job<'static>;
+    let (last_call, _, _) = unpack(s.ticket.load(Ordering::Acquire));
+    let call = last_call + 1;
+    s.done.store(0, Ordering::Release);
+    s.job.store(job_ptr, Ordering::Release);
+    s.ticket.store(
+        (call << 32) | ((pieces as u64) << PIECES_BITS),
+        Ordering::Release,
+    );
+    // Pieces run here do not post again: nested calls run inline.
+    CURRENT.with(|c| c.set(std::ptr::null()));
+    s.work_on(call);
+    while s.done.load(Ordering::Acquire) < pieces {
+        std::hint::spin_loop();
+    }
+    CURRENT.with(|c| c.set(team));
+}
+
+/// A raw pointer that may cross threads (each piece touches its own rows only).
+struct SendPtr<T>(*mut T);
+impl<T> Clone for SendPtr<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for SendPtr<T> {}
+// SAFETY: used only to hand each piece a disjoint sub-slice of a `&mut [T]` with `T: Send`.
+unsafe impl<T: Send> Send for SendPtr<T> {}
+// SAFETY: as above.
+unsafe impl<T: Send> Sync for SendPtr<T> {}
+
+/// A value a piece takes at most once (a `&mut` that one of several pieces writes through).
+pub(crate) struct Once<T>(std::sync::Mutex<Option<T>>);
+
+impl<T> Once<T> {
+    pub(crate) fn new(v: Option<T>) -> Self {
+        Once(std::sync::Mutex::new(v))
+    }
+
+    /// The value, the first time it is asked for.
+    pub(crate) fn take(&self) -> Option<T> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).take()
+    }
+}
+
+/// A `rows × width` buffer cut into the pieces of [`ROW_CHUNK`] rows that a
+/// [`for_each_piece`] call hands out one per index.
+pub(crate) struct RowPieces<T> {
+    ptr: SendPtr<T>,
+    rows: usize,
+    width: usize,
+}
+
+impl<T: Send> RowPieces<T> {
+    pub(crate) fn new(buffer: &mut [T], rows: usize, width: usize) -> Self {
+        assert!(buffer.len() >= rows * width);
+        RowPieces {
+            ptr: SendPtr(buffer.as_mut_ptr()),
+            rows,
+            width,
+        }
+    }
+
+    /// Number of pieces.
+    pub(crate) fn count(&self) -> usize {
+        self.rows.div_ceil(ROW_CHUNK)
+    }
+
+    /// Piece `i`: its first row and its rows.
+    ///
+    /// # Safety
+    /// Each `i` at most once while the buffer given to [`RowPieces::new`] is borrowed (as
+    /// [`for_each_piece`] runs each index once).
+    // Handing out disjoint `&mut` pieces from a shared handle is the point of this type; the
+    // contract is on the caller (each piece once).
+    #[allow(clippy::mut_from_ref)]
+    pub(crate) unsafe fn piece(&self, i: usize) -> (usize, &mut [T]) {
+        let first = i * ROW_CHUNK;
+        assert!(first < self.rows);
+        let count = ROW_CHUNK.min(self.rows - first);
+        let ptr = self.ptr;
+        // SAFETY: rows first..first + count lie inside the buffer (asserted in `new`), and the
+        // caller takes each piece once.
+        let rows = unsafe {
+            std::slice::from_raw_parts_mut(ptr.0.add(first * self.width), count * self.width)
+        };
+        (first, rows)
+    }
+}
+
+/// A strided matrix whose row bands the pieces of a [`rows`] or [`rows2`] call write, one band
+/// per piece.
+pub(crate) struct MatRows<T> {
+    ptr: SendPtr<T>,
+    len: usize,
+    rows: usize,
+    cols: usize,
+    row_stride: usize,
+}
+
+impl<T: Send> MatRows<T> {
+    pub(crate) fn new(m: MatMut<'_, T>) -> Self {
+        assert_eq!(m.col_stride, 1, "row bands of a row-major view");
+        MatRows {
+            ptr: SendPtr(m.data.as_mut_ptr()),
+            len: m.data.len(),
+            rows: m.rows,
+            cols: m.cols,
+            row_stride: m.row_stride,
+        }
+    }
+
+    /// Rows `first..first + count`.
+    ///
+    /// # Safety
+    /// Bands taken while the view given to [`MatRows::new`] is borrowed must not overlap.
+    pub(crate) unsafe fn band(&self, first: usize, count: usize) -> MatMut<'_, T> {
+        assert!(first + count <= self.rows && count > 0);
+        let start = first * self.row_stride;
+        let end = (start + (count - 1) * self.row_stride + self.cols).min(self.len);
+        let ptr = self.ptr;
+        // SAFETY: the band lies inside the view's slice; the caller keeps bands disjoint
+        // (rows of a row-major view with cols ≤ row_stride do not interleave).
+        let data = unsafe { std::slice::from_raw_parts_mut(ptr.0.add(start), end - start) };
+        MatMut::new(data, count, self.cols, self.row_stride)
+    }
+}
+
+/// Calls `f(first_row, rows_a)` for every piece of the first `rows` rows of `a` (rows of
+/// `a_width` elements), pieces in parallel inside a team.
+pub(crate) fn rows<T, F>(a: &mut [T], a_width: usize, rows: usize, f: F)
+where
+    T: Send,
+    F: Fn(usize, &mut [T]) + Sync,
+{
+    let mut none: [u8; 0] = [];
+    rows2(a, a_width, &mut none, 0, rows, |first, x, _| f(first, x));
+}
+
+/// Like [`rows`] over two buffers cut at the same rows: `f(first_row, rows_a, rows_b)`
+/// (`b_width` may be 0: `rows_b` is then empty).
+pub(crate) fn rows2<T, U, F>(
+    a: &mut [T],
+    a_width: usize,
+    b: &mut [U],
+    b_width: usize,
+    rows: usize,
+    f: F,
+) where
+    T: Send,
+    U: Send,
+    F: Fn(usize, &mut [T], &mut [U]) + Sync,
+{
+    if rows == 0 {
+        return;
+    }
+    assert!(a.len() >= rows * a_width && b.len() >= rows * b_width);
+    let (pa, pb) = (SendPtr(a.as_mut_ptr()), SendPtr(b.as_mut_ptr()));
+    let pieces = rows.div_ceil(ROW_CHUNK);
+    for_each_piece(pieces, &|i| {
+        let first = i * ROW_CHUNK;
+        let count = ROW_CHUNK.min(rows - first);
+        let (pa, pb) = (pa, pb);
+        // SAFETY: piece i owns rows first..first + count of both buffers, which lie inside
+        // them (asserted above), and no two pieces share a row; the borrows of `a` and `b`
+        // outlive this call.
+        let (x, y) = unsafe {
+            (
+                std::slice::from_raw_parts_mut(pa.0.add(first * a_width), count * a_width),
+                std::slice::from_raw_parts_mut(pb.0.add(first * b_width), count * b_width),
+            )
+        };
+        f(first, x, y);
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pieces_cover_every_row_once_in_and_out_of_a_team() {
+        let run = || {
+            let mut a = vec![0usize; 1000 * 3];
+            let mut b = vec![0usize; 1000];
+            rows2(&mut a, 3, &mut b, 1, 1000, |r0, x, y| {
+                for (r, row) in x.chunks_mut(3).enumerate() {
+                    row.iter_mut().for_each(|v| *v += r0 + r);
+                    y[r] += 1;
+                }
+            });
+            (a, b)
+        };
+        let (a, b) = run();
+        assert!(b.iter().all(|&v| v == 1));
+        assert!(a
+            .chunks(3)
+            .enumerate()
+            .all(|(r, row)| row.iter().all(|&v| v == r)));
+        let team = Team::new(3).unwrap();
+        for _ in 0..200 {
+            assert_eq!(team.run(run), (a.clone(), b.clone()));
+        }
+    }
+}
