@@ -1,5 +1,5 @@
-//! The one matrix product everything uses: the `gemm` crate, single-threaded, on strided
-//! views.
+//! The one matrix product everything uses: the `gemm` crate on strided views, each call on
+//! one thread (the parallelism is across calls, see [`super::par`]).
 
 use crate::linalg::{extent, MatMut, MatRef};
 use crate::real::Real;

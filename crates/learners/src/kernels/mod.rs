@@ -5,7 +5,7 @@
 //!   chosen at run time (bias and ReLU, column sums, the softmax, Gumbel and Box–Muller
 //!   transforms, clipped noise);
 //! - [`fastmath`]: branch-free `ln`, `exp` and `cos`/`sin` for `f32` that vectorise;
-//! - [`gemm`]: the one matrix product everything uses (the `gemm` crate, single-threaded),
+//! - [`gemm`]: the one matrix product everything uses (the `gemm` crate, one thread per call),
 //!   with a column-major path for narrow outputs;
 //! - [`prefetch`]: cache hints for gathering scattered replay rows, and huge pages for the
 //!   buffer;

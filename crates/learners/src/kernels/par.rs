@@ -175,8 +175,23 @@ impl Drop for Team {
     }
 }
 
+/// Spins of a waiting thread before it starts yielding its core at each turn (so that a
+/// machine with more busy threads than cores still makes progress).
+const SPINS_BEFORE_YIELD: u32 = 1 << 14;
+
+/// One turn of a wait that has lasted `spins` turns.
+fn wait_turn(spins: &mut u32) {
+    if *spins < SPINS_BEFORE_YIELD {
+        *spins += 1;
+        std::hint::spin_loop();
+    } else {
+        std::thread::yield_now();
+    }
+}
+
 fn helper(s: &Shared) {
     let mut seen = 0u64;
+    let mut spins = 0;
     loop {
         if s.shutdown.load(Ordering::Acquire) {
             return;
@@ -185,9 +200,11 @@ fn helper(s: &Shared) {
         if call != seen && next < pieces {
             s.work_on(call);
             seen = call;
+            spins = 0;
         } else if s.active.load(Ordering::Acquire) {
-            std::hint::spin_loop();
+            wait_turn(&mut spins);
         } else {
+            spins = 0;
             std::thread::park();
         }
     }
@@ -219,8 +236,9 @@ pub(crate) fn for_each_piece(pieces: usize, run: &(dyn Fn(usize) + Sync)) {
     // Pieces run here do not post again: nested calls run inline.
     CURRENT.with(|c| c.set(std::ptr::null()));
     s.work_on(call);
+    let mut spins = 0;
     while s.done.load(Ordering::Acquire) < pieces {
-        std::hint::spin_loop();
+        wait_turn(&mut spins);
     }
     CURRENT.with(|c| c.set(team));
 }

@@ -40,7 +40,12 @@ pub fn update(
         100.0 * r.fraction_of_peak / r.threads as f64,
         r.threads
     );
-    say!(out, "round_ms: {:.3}", 1e3 * r.seconds_per_round);
+    say!(
+        out,
+        "round_ms: {:.3}  (fastest block of 10; mean over all blocks: {:.3})",
+        1e3 * r.seconds_per_round,
+        1e3 * r.mean_seconds_per_round
+    );
     Ok(ExitCode::SUCCESS)
 }
 
