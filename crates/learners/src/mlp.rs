@@ -9,6 +9,10 @@ use crate::linalg::{MatMut, MatRef};
 use crate::real::Real;
 use crate::rng::Rng;
 
+/// Networks of at most this many layers run their forward pass piece by piece through all
+/// layers (deeper ones layer by layer, with the same results).
+const FUSED_LAYERS: usize = 8;
+
 /// A multilayer perceptron `Linear → ReLU → … → Linear` (no activation after the last layer).
 ///
 /// All parameters live in one flat buffer, layer by layer: the weight matrix `W` of shape
@@ -168,6 +172,53 @@ impl<T: Real> Mlp<T> {
         assert_eq!(x.cols(), self.in_dim(), "input width");
         assert!(rows <= work.capacity && work.outs.len() == self.layers());
         let last = self.layers() - 1;
+        if self.layers() <= FUSED_LAYERS {
+            // Every layer of a piece of rows in one go: the piece's activations stay in cache
+            // from one layer to the next, and the pass is one parallel call. The products are
+            // those of the layer-by-layer loop below, piece for piece: the same bits.
+            let mut outs: [Option<par::RowPieces<T>>; FUSED_LAYERS] = std::array::from_fn(|_| None);
+            for (l, o) in work.outs.iter_mut().enumerate() {
+                outs[l] = Some(par::RowPieces::new(o, rows, self.sizes[l + 1]));
+            }
+            let tmp = par::RowPieces::new(&mut work.tmp, rows, NARROW);
+            par::for_each_piece(tmp.count(), &|p| {
+                // SAFETY: for_each_piece runs each index once, and piece p of every buffer
+                // belongs to index p alone.
+                let (first, tmp) = unsafe { tmp.piece(p) };
+                let mut below: Option<&[T]> = None;
+                for (l, out) in outs.iter().take(last + 1).enumerate() {
+                    let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+                    let (w_range, b_range) = self.layer_ranges(l);
+                    // SAFETY: as above.
+                    let (_, out) = unsafe { out.as_ref().expect("one per layer").piece(p) };
+                    let count = out.len() / fan_out;
+                    let input = match below {
+                        None => x.row_band(first, count),
+                        Some(b) => MatRef::dense(b, count, fan_in),
+                    };
+                    matmul_rows(
+                        MatMut::dense(&mut *out, count, fan_out),
+                        input,
+                        MatRef::dense(&self.params[w_range], fan_in, fan_out),
+                        false,
+                        &mut *tmp,
+                    );
+                    simd::bias_act(out, &self.params[b_range], l < last);
+                    below = Some(out);
+                }
+            });
+        } else {
+            self.forward_by_layer(x, work);
+        }
+        let out_dim = self.out_dim();
+        MatRef::dense(&work.outs[last][..rows * out_dim], rows, out_dim)
+    }
+
+    /// The forward pass layer after layer over all rows (each layer cut into the same pieces
+    /// of rows): [`Mlp::forward`]'s path for deep networks, and its reference in the tests.
+    fn forward_by_layer(&self, x: MatRef<'_, T>, work: &mut MlpWork<T>) {
+        let rows = x.rows();
+        let last = self.layers() - 1;
         for l in 0..=last {
             let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
             let (w_range, b_range) = self.layer_ranges(l);
@@ -199,8 +250,6 @@ impl<T: Real> Mlp<T> {
                 },
             );
         }
-        let out_dim = self.out_dim();
-        MatRef::dense(&work.outs[last][..rows * out_dim], rows, out_dim)
     }
 
     /// Where the caller writes d(loss)/d(output), `rows × out_dim`, before [`Mlp::backward`].
@@ -320,8 +369,9 @@ mod tests {
     use super::*;
 
     /// The forward pass cuts its rows into pieces (kernels::par): the output is the same bit
-    /// for bit on 1 or 2 threads, and equals one product over all rows up to rounding (gemm
-    /// blocks a 1024-row product differently from a 256-row one).
+    /// for bit on 1 or 2 threads and piece by piece or layer by layer, and equals one product
+    /// over all rows up to rounding (gemm blocks a 1024-row product differently from a 256-row
+    /// one).
     #[test]
     fn row_pieces_match_one_product_to_rounding_and_any_thread_count_exactly() {
         let mut rng = Rng::new(4);
@@ -367,6 +417,10 @@ mod tests {
             });
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&got), bits(&on_two), "sizes {sizes:?}");
+            let mut work3 = net.work(rows);
+            net.forward_by_layer(MatRef::dense(&x, rows, sizes[0]), &mut work3);
+            let by_layer = work3.output(rows).as_slice().to_vec();
+            assert_eq!(bits(&got), bits(&by_layer), "sizes {sizes:?}");
         }
     }
 
