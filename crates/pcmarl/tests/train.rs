@@ -72,9 +72,8 @@ fn a_run_killed_at_a_random_moment_resumes_to_identical_weights_and_csv() {
 #[test]
 fn one_and_two_threads_give_byte_identical_checkpoints_and_csv() {
     let root = scratch("threads");
-    let run = |name: &str, threads: &str| {
-        let dir = root.join(name);
-        let mut args: Vec<String> = [
+    let args = |threads: &str, dir: &std::path::Path| -> Vec<String> {
+        let mut v: Vec<String> = [
             "train",
             "--quiet",
             "--critics",
@@ -89,18 +88,23 @@ fn one_and_two_threads_give_byte_identical_checkpoints_and_csv() {
             "10",
             "--episodes",
             "400",
-            "--threads",
-            threads,
             "--checkpoint-every",
             "320",
             "--update-every",
             "1",
+            "--threads",
+            threads,
             "--out",
         ]
         .map(String::from)
         .to_vec();
-        args.push(dir.display().to_string());
-        let (code, _, err) = pcmarl(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        v.push(dir.display().to_string());
+        v
+    };
+    let run = |name: &str, threads: &str| {
+        let dir = root.join(name);
+        let a = args(threads, &dir);
+        let (code, _, err) = pcmarl(&a.iter().map(String::as_str).collect::<Vec<_>>());
         assert_eq!(code, 0, "{err}");
         dir
     };
@@ -117,30 +121,7 @@ fn one_and_two_threads_give_byte_identical_checkpoints_and_csv() {
     // rest on 1.
     let mixed = root.join("mixed");
     let mut child = Command::new(env!("CARGO_BIN_EXE_pcmarl"))
-        .args([
-            "train",
-            "--quiet",
-            "--critics",
-            "2",
-            "--buffer",
-            "4000",
-            "--hidden",
-            "32,32",
-            "--batch",
-            "300",
-            "--episode-len",
-            "10",
-            "--episodes",
-            "400",
-            "--threads",
-            "2",
-            "--checkpoint-every",
-            "320",
-            "--update-every",
-            "1",
-            "--out",
-        ])
-        .arg(&mixed)
+        .args(args("2", &mixed))
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
