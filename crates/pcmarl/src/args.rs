@@ -169,7 +169,8 @@ pub struct ReproduceArgs {
 #[derive(clap::Args, Debug)]
 pub struct ReportArgs {
     /// Directory holding run directories (searched recursively), or a previous report
-    /// directory (windows.csv, else metrics_runs.csv).
+    /// directory (windows.csv, else metrics_runs.csv); run directories beside a kept
+    /// windows.csv are added to its runs.
     pub dir: PathBuf,
     /// Output directory.
     #[arg(long)]

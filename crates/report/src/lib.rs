@@ -11,7 +11,9 @@
 //! The input may also be a previous report directory: with its `windows.csv` the report is
 //! rebuilt in full (the same CSV, JSON and Markdown files, byte for byte, and the same figures);
 //! with only its `metrics_runs.csv`, everything but the window file, the indicator table
-//! ([`indicators`]) and the curve and indicator figures.
+//! ([`indicators`]) and the curve and indicator figures. Run directories beside a kept
+//! `windows.csv` are joined to its runs (new seeds added to a committed report without its run
+//! directories; a run in both is taken from its directory).
 //!
 //! All STDs are population STDs. With the paper's numbers:
 //!
@@ -85,6 +87,8 @@ pub enum Input {
     Windows,
     /// A previous report's `metrics_runs.csv` (no curves, no indicator figures).
     RunMetrics,
+    /// Run directories beside a previous report's `windows.csv`: new seeds added to kept ones.
+    RunDirsAndWindows,
 }
 
 impl fmt::Display for Input {
@@ -93,6 +97,7 @@ impl fmt::Display for Input {
             Input::RunDirs => "run directories",
             Input::Windows => "windows.csv",
             Input::RunMetrics => "metrics_runs.csv (no curve or indicator figures)",
+            Input::RunDirsAndWindows => "run directories and a kept windows.csv",
         })
     }
 }
@@ -249,27 +254,14 @@ pub fn build_with(
 
 type Loaded = (Input, Option<Vec<RunWindows>>, Vec<RunRecord>);
 
-/// Reads the input of a report: the run directories under `dir`, else a previous report's
-/// `windows.csv` in `dir`, else its `metrics_runs.csv`.
+/// Reads the input of a report: the run directories under `dir` (with the runs of a
+/// `windows.csv` at its top, when there is one), else a previous report's `windows.csv` in
+/// `dir`, else its `metrics_runs.csv`.
 fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError> {
     let dirs = runs::find_run_dirs(dir)?;
-    if !dirs.is_empty() {
-        // One run's full log at a time: only its windows are kept.
-        let windows: Vec<RunWindows> = dirs
-            .iter()
-            .map(|d| runs::load_run(d).map(|run| RunWindows::from_run(&run, params)))
-            .collect::<Result<_, _>>()?;
-        let records = configs::run_records(&windows);
-        return Ok((Input::RunDirs, Some(windows), records));
-    }
     let windows_csv = dir.join(windows::WINDOWS_CSV);
-    if windows_csv.is_file() {
+    let kept = if windows_csv.is_file() {
         let windows = windows::read_windows_csv(&windows_csv)?;
-        if windows.is_empty() {
-            return Err(ReportError::NoRuns {
-                dir: dir.to_path_buf(),
-            });
-        }
         if let Some(w) = windows
             .iter()
             .find(|w| w.window != params.window.max(1) || w.start_episode != params.start_episode)
@@ -285,6 +277,44 @@ fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError>
                     params.window,
                     params.start_episode
                 ),
+            });
+        }
+        Some(windows)
+    } else {
+        None
+    };
+    if !dirs.is_empty() {
+        // One run's full log at a time: only its windows are kept.
+        let mut windows: Vec<RunWindows> = dirs
+            .iter()
+            .map(|d| runs::load_run(d).map(|run| RunWindows::from_run(&run, params)))
+            .collect::<Result<_, _>>()?;
+        let mut input = Input::RunDirs;
+        if let Some(kept) = kept {
+            // A kept windows.csv beside run directories: its runs join them (new seeds added
+            // to a committed report); a run in both is taken from its directory.
+            input = Input::RunDirsAndWindows;
+            let key = |w: &RunWindows| {
+                let c = &w.config;
+                (
+                    c.experiment.clone(),
+                    c.scenario.clone(),
+                    c.agents,
+                    c.label.clone(),
+                    c.seed,
+                )
+            };
+            let fresh: std::collections::BTreeSet<_> = windows.iter().map(key).collect();
+            windows.extend(kept.into_iter().filter(|w| !fresh.contains(&key(w))));
+            windows.sort_by(|a, b| key(a).cmp(&key(b)).then_with(|| a.dir.cmp(&b.dir)));
+        }
+        let records = configs::run_records(&windows);
+        return Ok((input, Some(windows), records));
+    }
+    if let Some(windows) = kept {
+        if windows.is_empty() {
+            return Err(ReportError::NoRuns {
+                dir: dir.to_path_buf(),
             });
         }
         let records = configs::run_records(&windows);

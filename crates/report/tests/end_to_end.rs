@@ -684,3 +684,68 @@ fn a_report_rebuilds_from_its_own_windows_and_run_metrics() {
         "{msg}"
     );
 }
+
+/// New seeds beside a kept windows.csv: the report is the one of all the seeds' run
+/// directories; a run in both is taken from its directory.
+#[test]
+fn new_seeds_join_a_kept_windows_csv() {
+    let root = scratch("join");
+    let options = Options {
+        resamples: 500,
+        ..Options::default()
+    };
+    let run = |dir: &Path, label: &str, seed: i64, level: f64| {
+        write_run(
+            &dir.join(format!("{label}-seed{seed}")),
+            label,
+            seed,
+            600,
+            600,
+            level,
+        )
+    };
+    let all = root.join("all");
+    for seed in 0..3 {
+        run(&all, "MADDPG", seed, -120.0);
+        run(&all, "MADDPG-3PC", seed, -100.0);
+    }
+    let full = root.join("full");
+    build_with(&all, &full, &options).unwrap();
+
+    // Seed 0 reported and its run directories gone, then seeds 1 and 2 trained beside its
+    // windows.csv, and seed 0 of MADDPG trained again (with other returns: it must win).
+    let first = root.join("first");
+    for label in ["MADDPG", "MADDPG-3PC"] {
+        run(
+            &first,
+            label,
+            0,
+            if label == "MADDPG" { -500.0 } else { -100.0 },
+        );
+    }
+    let kept = root.join("kept");
+    build_with(&first, &kept, &options).unwrap();
+    let joined = root.join("joined");
+    fs::create_dir_all(&joined).unwrap();
+    fs::copy(kept.join("windows.csv"), joined.join("windows.csv")).unwrap();
+    run(&joined, "MADDPG", 0, -120.0);
+    for seed in 1..3 {
+        run(&joined, "MADDPG", seed, -120.0);
+        run(&joined, "MADDPG-3PC", seed, -100.0);
+    }
+    let out = root.join("out");
+    let s = build_with(&joined, &out, &options).unwrap();
+    assert_eq!(s.input, report::Input::RunDirsAndWindows);
+    assert_eq!(s.runs, 6, "{s}");
+    for f in [
+        "metrics_configs.csv",
+        "stats.csv",
+        "claims.csv",
+        "table3.md",
+    ] {
+        assert!(
+            fs::read(full.join(f)).unwrap() == fs::read(out.join(f)).unwrap(),
+            "{f} differs from the report of all the run directories"
+        );
+    }
+}
