@@ -54,7 +54,7 @@ def cell(a, b, stat, rng):
     if a is None or b is None:
         return "—"
     v = stat(a, b)
-    if len(a) < 2 and len(b) < 2:
+    if len(a) < 2 or len(b) < 2:
         return f"{v:+.1f} % (1 seed)"
     lo, hi = boot(a, b, stat, rng)
     return f"{v:+.1f} % [{lo:+.1f}, {hi:+.1f}] {verdict(lo, hi)}"
@@ -73,6 +73,9 @@ def main(path):
             runs[key]["mean"].append(float(r["mean"]))
             runs[key]["std"].append(float(r["std"]))
             runs[key]["seeds"].append(r["seed"])
+    # MADDPG and the unsmoothed MADDPG-3PC first, then the file's order.
+    first = {"MADDPG": 0, "MADDPG-3PC wo/ps": 1}
+    order.sort(key=lambda k: (k[0], first.get(k[1], 2)))
     rng = random.Random(12345)
     print(
         "| scenario | configuration | seeds | mean | STD | mean vs MADDPG | STD reduction vs wo/ps | STD reduction vs MADDPG |"
