@@ -311,7 +311,7 @@ impl<T: Real> Learner<T> {
 
     /// Runs update rounds on `threads` threads (1: the caller's thread alone, the default).
     /// Results are bit-identical for any thread count: the work is cut into the same pieces
-    /// whatever the count (see [`crate::kernels`]), so this is not part of [`Settings`].
+    /// whatever the count (see `kernels/par.rs`), so this is not part of [`Settings`].
     pub fn set_threads(&mut self, threads: usize) -> Result<(), Error> {
         if threads == 0 {
             return Err(invalid("threads", "must be at least 1"));
