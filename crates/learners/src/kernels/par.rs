@@ -378,25 +378,10 @@ pub(crate) fn rows2<T, U, F>(
     U: Send,
     F: Fn(usize, &mut [T], &mut [U]) + Sync,
 {
-    if rows == 0 {
-        return;
-    }
-    assert!(a.len() >= rows * a_width && b.len() >= rows * b_width);
-    let (pa, pb) = (SendPtr(a.as_mut_ptr()), SendPtr(b.as_mut_ptr()));
-    let pieces = rows.div_ceil(ROW_CHUNK);
-    for_each_piece(pieces, &|i| {
-        let first = i * ROW_CHUNK;
-        let count = ROW_CHUNK.min(rows - first);
-        let (pa, pb) = (pa, pb);
-        // SAFETY: piece i owns rows first..first + count of both buffers, which lie inside
-        // them (asserted above), and no two pieces share a row; the borrows of `a` and `b`
-        // outlive this call.
-        let (x, y) = unsafe {
-            (
-                std::slice::from_raw_parts_mut(pa.0.add(first * a_width), count * a_width),
-                std::slice::from_raw_parts_mut(pb.0.add(first * b_width), count * b_width),
-            )
-        };
+    let (a, b) = (RowPieces::new(a, rows, a_width), RowPieces::new(b, rows, b_width));
+    for_each_piece(a.count(), &|i| {
+        // SAFETY: for_each_piece runs each index once.
+        let ((first, x), (_, y)) = unsafe { (a.piece(i), b.piece(i)) };
         f(first, x, y);
     });
 }
