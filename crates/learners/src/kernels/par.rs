@@ -378,7 +378,10 @@ pub(crate) fn rows2<T, U, F>(
     U: Send,
     F: Fn(usize, &mut [T], &mut [U]) + Sync,
 {
-    let (a, b) = (RowPieces::new(a, rows, a_width), RowPieces::new(b, rows, b_width));
+    let (a, b) = (
+        RowPieces::new(a, rows, a_width),
+        RowPieces::new(b, rows, b_width),
+    );
     for_each_piece(a.count(), &|i| {
         // SAFETY: for_each_piece runs each index once.
         let ((first, x), (_, y)) = unsafe { (a.piece(i), b.piece(i)) };
