@@ -12,12 +12,23 @@ in the claimed direction, "no" when it excludes 0 the other way, "open" otherwis
 
     python3 tools/smoothing_summary.py docs/results/smoothing/metrics_runs.csv > table.md
 
+Several files may be given (a run found in two, by its `dir`, counts once); `--relabel OLD=NEW`
+renames a configuration (e.g. Table 3's `MADDPG-3PC` to the study's `3PC ς0.2 λ0.5`),
+`--keep LABEL` (repeatable) keeps only the configurations named, after renaming, in that order,
+`--scenario NAME` (repeatable) only those scenarios, and `--versus LABEL` adds two columns
+comparing every configuration with that one:
+
+    python3 tools/smoothing_summary.py docs/results/table3/metrics_runs.csv \
+        docs/results/table5/metrics_runs.csv docs/results/smoothing/scenarios/metrics_runs.csv \
+        --scenario simple_tag --scenario simple_adversary \
+        --relabel "MADDPG-3PC=3PC ς0.2 λ0.5" --keep MADDPG --keep "MADDPG-3PC wo/ps" ...
+
 Standard library only.
 """
 
+import argparse
 import csv
 import random
-import sys
 from collections import defaultdict
 
 RESAMPLES = 10_000
@@ -60,41 +71,84 @@ def cell(a, b, stat, rng):
     return f"{v:+.1f} % [{lo:+.1f}, {hi:+.1f}] {verdict(lo, hi)}"
 
 
-def main(path):
+def main(paths, relabel, keep, scenarios, versus):
     runs = defaultdict(lambda: {"mean": [], "std": [], "seeds": []})
     order = []
-    with open(path, newline="") as f:
-        for r in csv.DictReader(f):
-            if r["finished"] != "true":
-                continue
-            key = (r["scenario"], r["label"])
-            if key not in runs:
-                order.append(key)
-            runs[key]["mean"].append(float(r["mean"]))
-            runs[key]["std"].append(float(r["std"]))
-            runs[key]["seeds"].append(r["seed"])
+    seen = set()
+    for path in paths:
+        with open(path, newline="") as f:
+            for r in csv.DictReader(f):
+                if r["finished"] != "true" or r["dir"] in seen:
+                    continue
+                seen.add(r["dir"])
+                label = relabel.get(r["label"], r["label"])
+                if (keep and label not in keep) or (scenarios and r["scenario"] not in scenarios):
+                    continue
+                key = (r["scenario"], label)
+                if key not in runs:
+                    order.append(key)
+                runs[key]["mean"].append(float(r["mean"]))
+                runs[key]["std"].append(float(r["std"]))
+                runs[key]["seeds"].append(r["seed"])
+    for r in runs.values():
+        by_seed = sorted(zip(r["seeds"], r["mean"], r["std"]), key=lambda t: int(t[0]))
+        r["seeds"] = [t[0] for t in by_seed]
+        r["mean"] = [t[1] for t in by_seed]
+        r["std"] = [t[2] for t in by_seed]
     # MADDPG and the unsmoothed MADDPG-3PC first, then the file's order.
     first = {"MADDPG": 0, "MADDPG-3PC wo/ps": 1}
-    order.sort(key=lambda k: (k[0], first.get(k[1], 2)))
+    position = {label: i for i, label in enumerate(keep)}
+    order.sort(key=lambda k: (k[0], first.get(k[1], 2), position.get(k[1], 0)))
     rng = random.Random(12345)
+    extra = f" mean vs {versus} | STD reduction vs {versus} |" if versus else ""
     print(
         "| scenario | configuration | seeds | mean | STD | mean vs MADDPG | STD reduction vs wo/ps | STD reduction vs MADDPG |"
+        + extra
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|" + ("---|---|" if versus else ""))
     for scenario, label in order:
         r = runs[(scenario, label)]
         base = runs.get((scenario, "MADDPG"))
         wops = runs.get((scenario, "MADDPG-3PC wo/ps"))
         is_base = label == "MADDPG"
-        print(
+        line = (
             f"| {scenario} | {label} | {','.join(r['seeds'])} | {mean(r['mean']):.2f} | {mean(r['std']):.2f} | "
             f"{'—' if is_base else cell(r['mean'], base and base['mean'], increase, rng)} | "
             f"{'—' if label == 'MADDPG-3PC wo/ps' or is_base else cell(r['std'], wops and wops['std'], reduction, rng)} | "
             f"{'—' if is_base else cell(r['std'], base and base['std'], reduction, rng)} |"
         )
+        if versus:
+            other = runs.get((scenario, versus))
+            if label == versus:
+                line += " — | — |"
+            else:
+                line += (
+                    f" {cell(r['mean'], other and other['mean'], increase, rng)} |"
+                    f" {cell(r['std'], other and other['std'], reduction, rng)} |"
+                )
+        print(line)
+
+
+def relabelling(text):
+    old, sep, new = text.partition("=")
+    if not sep or not old or not new:
+        raise argparse.ArgumentTypeError(f"expected OLD=NEW, got {text!r}")
+    return old, new
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
-        sys.exit(__doc__)
-    main(sys.argv[1])
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0],
+        epilog="See the module docstring for examples.",
+    )
+    parser.add_argument("metrics_runs", nargs="+", help="metrics_runs.csv files of reports")
+    parser.add_argument("--relabel", type=relabelling, action="append", default=[], metavar="OLD=NEW")
+    parser.add_argument("--keep", action="append", default=[], metavar="LABEL")
+    parser.add_argument("--scenario", action="append", default=[], metavar="NAME")
+    parser.add_argument(
+        "--versus",
+        metavar="LABEL",
+        help="add the mean's increase and the STD's reduction against this configuration",
+    )
+    args = parser.parse_args()
+    main(args.metrics_runs, dict(args.relabel), args.keep, args.scenario, args.versus)

@@ -392,7 +392,8 @@ pub struct TrainArgs {
     /// Clamp noisy target actions to [0, 1] (true/false).
     #[arg(long, value_name = "BOOL")]
     pub clamp_noisy_actions: Option<bool>,
-    /// Smoothing noise geometry: elementwise or simplex (sum-preserving).
+    /// Smoothing noise geometry: elementwise (eq. 13 read literally) or simplex (sum-preserving);
+    /// default: simplex for maddpg-pc, elementwise for matd3.
     #[arg(long)]
     pub noise_geometry: Option<NoiseGeometry>,
     /// Also smooth the replay actions the critics are trained on (true/false).
@@ -472,9 +473,9 @@ impl TrainArgs {
         let mut given = BTreeSet::new();
         overrides!(self, c, given;
             scenario, flavour, algorithm, critics, phi, smoothing, sigma, noise_clip,
-            clamp_noisy_actions, noise_geometry, smooth_replay_actions, critic_loss, target_init, lr, gamma, tau, batch, hidden, update_every, buffer,
+            clamp_noisy_actions, smooth_replay_actions, critic_loss, target_init, lr, gamma, tau, batch, hidden, update_every, buffer,
             episodes, episode_len, seed, checkpoint_every, threads, label, experiment;
-            agents, adversaries, good);
+            agents, adversaries, good, noise_geometry);
         for kv in &self.args {
             let (k, v) = kv
                 .split_once('=')

@@ -190,9 +190,11 @@ pub struct TrainConfig {
     /// Clamp noisy target actions to [0, 1].
     pub clamp_noisy_actions: bool,
     /// `elementwise` (the paper's eq. 13 read literally) or `simplex` (each action vector's
-    /// noise minus its mean, so the vector keeps its sum of 1).
-    #[serde(with = "as_text")]
-    pub noise_geometry: NoiseGeometry,
+    /// noise minus its mean, so the vector keeps its sum of 1). Unset: each algorithm's own,
+    /// `simplex` for `maddpg-pc` and `elementwise` for `matd3`; a run's recorded config writes
+    /// it out (see [`TrainConfig::resolved`]).
+    #[serde(with = "opt_text", skip_serializing_if = "Option::is_none")]
+    pub noise_geometry: Option<NoiseGeometry>,
     /// Also smooth the replay actions the critics are trained on (Algorithm 1's
     /// `Q_j(s, a₁ + φ, …)`), not only the target actions.
     pub smooth_replay_actions: bool,
@@ -252,7 +254,7 @@ impl Default for TrainConfig {
             sigma: smoothing.sigma,
             noise_clip: smoothing.noise_clip,
             clamp_noisy_actions: smoothing.clamp_noisy_actions,
-            noise_geometry: smoothing.geometry,
+            noise_geometry: None,
             smooth_replay_actions: smoothing.on_replay_actions,
             critic_loss: pc.critic_loss,
             target_init: s.target_init,
@@ -366,27 +368,29 @@ impl TrainConfig {
         Ok(cfg)
     }
 
+    /// The algorithm's own settings, before this config's keys apply.
+    fn algorithm_defaults(&self, choice: AlgorithmChoice) -> AgentSettings {
+        match choice {
+            AlgorithmChoice::MaddpgPc => {
+                let s = AgentSettings::maddpg_pc(self.critics);
+                AgentSettings {
+                    smoothing: s.smoothing.filter(|_| self.smoothing),
+                    ..s
+                }
+            }
+            AlgorithmChoice::Named(alg) => alg.settings(),
+        }
+    }
+
     fn agent_settings(&self, choice: AlgorithmChoice) -> AgentSettings {
-        let smoothing = Smoothing {
+        let mut s = self.algorithm_defaults(choice);
+        s.smoothing = s.smoothing.map(|own| Smoothing {
             sigma: self.sigma,
             noise_clip: self.noise_clip,
             clamp_noisy_actions: self.clamp_noisy_actions,
-            geometry: self.noise_geometry,
+            geometry: self.noise_geometry.unwrap_or(own.geometry),
             on_replay_actions: self.smooth_replay_actions,
-        };
-        let mut s = match choice {
-            AlgorithmChoice::MaddpgPc => AgentSettings {
-                smoothing: self.smoothing.then_some(smoothing),
-                ..AgentSettings::maddpg_pc(self.critics)
-            },
-            AlgorithmChoice::Named(alg) => {
-                let mut s = alg.settings();
-                if s.smoothing.is_some() {
-                    s.smoothing = Some(smoothing);
-                }
-                s
-            }
-        };
+        });
         s.phi = self.phi;
         s.critic_loss = self.critic_loss;
         s
@@ -497,15 +501,34 @@ impl TrainConfig {
         Ok(())
     }
 
+    /// This config with an unset `noise_geometry` written out, when every team that smooths
+    /// its target actions has the same default geometry: what a run records, so that its
+    /// config says what it ran even if a default changes later.
+    pub fn resolved(&self) -> TrainConfig {
+        let mut c = self.clone();
+        if c.noise_geometry.is_none() {
+            let (adv, good) = self.team_algorithms();
+            let own: Vec<NoiseGeometry> = [adv, good]
+                .into_iter()
+                .filter_map(|a| self.algorithm_defaults(a).smoothing)
+                .map(|s| s.geometry)
+                .collect();
+            if own.windows(2).all(|w| w[0] == w[1]) {
+                c.noise_geometry = own.first().copied();
+            }
+        }
+        c
+    }
+
     /// Whether two configs describe the same run: equal in every key but `threads`, which
-    /// does not change results.
+    /// does not change results, once [resolved](TrainConfig::resolved).
     pub fn same_run(&self, other: &TrainConfig) -> bool {
         TrainConfig {
             threads: 0,
-            ..self.clone()
+            ..self.resolved()
         } == TrainConfig {
             threads: 0,
-            ..other.clone()
+            ..other.resolved()
         }
     }
 
@@ -514,8 +537,8 @@ impl TrainConfig {
     /// [`TrainConfig::same_run`]).
     pub fn differences(&self, other: &TrainConfig, this: &str, other_name: &str) -> Vec<String> {
         let (mut ta, mut tb) = (
-            toml::Table::try_from(self).unwrap_or_default(),
-            toml::Table::try_from(other).unwrap_or_default(),
+            toml::Table::try_from(self.resolved()).unwrap_or_default(),
+            toml::Table::try_from(other.resolved()).unwrap_or_default(),
         );
         ta.remove("threads");
         tb.remove("threads");
@@ -570,6 +593,68 @@ mod tests {
         let (_, s) = c.validate().unwrap();
         assert_eq!(s.agents.len(), 3);
         assert_eq!(s.agents[0].critics, 3);
+    }
+
+    #[test]
+    fn noise_geometry_defaults_per_algorithm_and_is_recorded_resolved() {
+        let geometry = |c: &TrainConfig| {
+            let (_, s) = c.validate().unwrap();
+            s.agents
+                .iter()
+                .map(|a| a.smoothing.map(|s| s.geometry))
+                .collect::<Vec<_>>()
+        };
+        let pc = TrainConfig::default();
+        assert_eq!(pc.noise_geometry, None);
+        assert_eq!(geometry(&pc), vec![Some(NoiseGeometry::Simplex); 3]);
+        let matd3 = TrainConfig {
+            algorithm: "matd3".parse().unwrap(),
+            ..TrainConfig::default()
+        };
+        assert_eq!(geometry(&matd3), vec![Some(NoiseGeometry::Elementwise); 3]);
+        let literal = TrainConfig {
+            noise_geometry: Some(NoiseGeometry::Elementwise),
+            ..TrainConfig::default()
+        };
+        assert_eq!(
+            geometry(&literal),
+            vec![Some(NoiseGeometry::Elementwise); 3]
+        );
+        // A run records what it ran: the unset key written out, so `same_run` holds between the
+        // planned config and the recorded one, and not against the other geometry.
+        assert_eq!(pc.resolved().noise_geometry, Some(NoiseGeometry::Simplex));
+        assert_eq!(
+            matd3.resolved().noise_geometry,
+            Some(NoiseGeometry::Elementwise)
+        );
+        let recorded = TrainConfig::parse(&pc.resolved().to_toml()).unwrap();
+        assert!(recorded.to_toml().contains("noise_geometry = \"simplex\""));
+        assert!(recorded.same_run(&pc));
+        assert!(!literal.same_run(&pc));
+        assert_eq!(
+            literal.differences(&pc, "a", "b"),
+            vec!["`noise_geometry` is \"elementwise\" in a, \"simplex\" b".to_string()]
+        );
+        // Teams whose defaults differ leave it unset; a team that does not smooth has no say.
+        let mixed = TrainConfig {
+            scenario: ScenarioKind::SimpleTag,
+            good: Some("matd3".parse().unwrap()),
+            ..TrainConfig::default()
+        };
+        assert_eq!(mixed.resolved().noise_geometry, None);
+        let ddpg_prey = TrainConfig {
+            good: Some("ddpg".parse().unwrap()),
+            ..mixed.clone()
+        };
+        assert_eq!(
+            ddpg_prey.resolved().noise_geometry,
+            Some(NoiseGeometry::Simplex)
+        );
+        let no_smoothing = TrainConfig {
+            smoothing: false,
+            ..TrainConfig::default()
+        };
+        assert_eq!(no_smoothing.resolved().noise_geometry, None);
     }
 
     #[test]

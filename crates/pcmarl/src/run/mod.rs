@@ -67,8 +67,10 @@ impl Outcome {
 
 /// Starts a new run in `dir` (created if needed; refused if it already holds a run). The
 /// config is validated and the environment and learner are built before anything is written;
-/// a start that fails leaves no run directory behind.
+/// a start that fails leaves no run directory behind. The run records (and checkpoints) the
+/// [resolved](TrainConfig::resolved) config, so that a resumed run carries the same one.
 pub fn start(config: &TrainConfig, dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
+    let config = &config.resolved();
     let (_, settings) = config.validate()?;
     let created = !dir.exists();
     std::fs::create_dir_all(dir)
