@@ -123,10 +123,11 @@ impl Default for Smoothing {
 
 impl Smoothing {
     /// MADDPG-PC's default: σ = 0.2, λ = 0.5 as [`Smoothing::default`], with
-    /// [`NoiseGeometry::Simplex`] noise. The paper leaves the noise's shape open; of the
+    /// [`NoiseGeometry::Simplex`] noise. The paper leaves the noise's shape open. Of the
     /// readings compared on its three scenarios, sum-preserving noise gave MADDPG-3PC the best
-    /// mean in cooperative navigation, where the element-wise reading put it below MADDPG, and
-    /// was not worse elsewhere.
+    /// mean in cooperative navigation, where the element-wise reading put it below MADDPG. In
+    /// physical deception it was level with the element-wise reading, and in predator–prey it
+    /// had a lower mean and a lower STD.
     pub fn maddpg_pc() -> Self {
         Smoothing {
             geometry: NoiseGeometry::Simplex,
