@@ -3,7 +3,8 @@
 
 use std::ops::Range;
 
-use crate::kernels::gemm::{matmul, matmul_rows, NARROW};
+use crate::kernels::gemm::{matmul, matmul_rows, matmul_then, NARROW};
+use crate::kernels::panel::Then;
 use crate::kernels::{par, simd};
 use crate::linalg::{MatMut, MatRef};
 use crate::real::Real;
@@ -31,6 +32,8 @@ pub struct MlpWork<T> {
     outs: Vec<Vec<T>>,
     deltas: Vec<Vec<T>>,
     tmp: Vec<T>,
+    /// A layer's weights transposed (`out × in`, row-major) for the backward pass.
+    transposed: Vec<T>,
 }
 
 /// Where [`Mlp::backward`] writes the gradient with respect to (some columns of) the input.
@@ -162,6 +165,7 @@ impl<T: Real> Mlp<T> {
             outs: bufs(),
             deltas: bufs(),
             tmp: vec![T::ZERO; capacity * NARROW],
+            transposed: vec![T::ZERO; self.sizes.windows(2).map(|w| w[0] * w[1]).max().unwrap()],
         }
     }
 
@@ -196,14 +200,16 @@ impl<T: Real> Mlp<T> {
                         None => x.row_band(first, count),
                         Some(b) => MatRef::dense(b, count, fan_in),
                     };
-                    matmul_rows(
+                    matmul_then(
                         MatMut::dense(&mut *out, count, fan_out),
                         input,
                         MatRef::dense(&self.params[w_range], fan_in, fan_out),
-                        false,
+                        Then::Bias {
+                            bias: &self.params[b_range],
+                            relu: l < last,
+                        },
                         &mut *tmp,
                     );
-                    simd::bias_act(out, &self.params[b_range], l < last);
                     below = Some(out);
                 }
             });
@@ -239,14 +245,16 @@ impl<T: Real> Mlp<T> {
                 rows,
                 |first, out, tmp| {
                     let count = out.len() / fan_out;
-                    matmul_rows(
+                    matmul_then(
                         MatMut::dense(&mut *out, count, fan_out),
                         input.row_band(first, count),
                         weights,
-                        false,
+                        Then::Bias {
+                            bias,
+                            relu: l < last,
+                        },
                         tmp,
                     );
-                    simd::bias_act(out, bias, l < last);
                 },
             );
         }
@@ -289,7 +297,20 @@ impl<T: Real> Mlp<T> {
             } else {
                 MatRef::dense(&work.outs[l - 1][..rows * fan_in], rows, fan_in)
             };
-            let weights = MatRef::dense(&self.params[w_range.clone()], fan_in, fan_out);
+            // The error sent below multiplies by Wᵀ: a row-major copy of it (the products
+            // read their right operand row by row).
+            let transposed = if l > 0 {
+                let wt = &mut work.transposed[..fan_in * fan_out];
+                let w = &self.params[w_range.clone()];
+                for (o, row) in wt.chunks_exact_mut(fan_in).enumerate() {
+                    for (i, v) in row.iter_mut().enumerate() {
+                        *v = w[i * fan_out + o];
+                    }
+                }
+                MatRef::dense(&*wt, fan_out, fan_in)
+            } else {
+                MatRef::dense(&[][..], 0, fan_in)
+            };
             // One parallel call per layer, of independent pieces: the weight gradient in two
             // bands of its rows (each a reduction over all batch rows, whole in its piece),
             // the bias gradient with the second band, and the error sent to the layer below
@@ -343,13 +364,13 @@ impl<T: Real> Mlp<T> {
                     // SAFETY: for_each_piece runs each index once.
                     let (first, prev) = unsafe { pieces.piece(i - bands) };
                     let count = prev.len() / fan_in;
-                    matmul(
+                    matmul_then(
                         MatMut::dense(&mut *prev, count, fan_in),
                         delta_view.row_band(first, count),
-                        weights.t(),
-                        false,
+                        transposed,
+                        Then::Mask(&outs_below[first * fan_in..(first + count) * fan_in]),
+                        &mut [],
                     );
-                    simd::relu_mask(prev, &outs_below[first * fan_in..(first + count) * fan_in]);
                 } else if let Some(dx) = dx.take() {
                     assert!(dx.out.rows() == rows && dx.out.cols() == dx.cols.len());
                     // The rows of W that the requested input columns multiply.
@@ -370,8 +391,9 @@ mod tests {
 
     /// The forward pass cuts its rows into pieces (kernels::par): the output is the same bit
     /// for bit on 1 or 2 threads and piece by piece or layer by layer, and equals one product
-    /// over all rows up to rounding (gemm blocks a 1024-row product differently from a 256-row
-    /// one).
+    /// over all rows up to rounding (exactly with the AVX-512 panel kernel, whose rows do not
+    /// depend on each other; the `gemm` crate blocks a 1024-row product differently from a
+    /// 256-row one).
     #[test]
     fn row_pieces_match_one_product_to_rounding_and_any_thread_count_exactly() {
         let mut rng = Rng::new(4);

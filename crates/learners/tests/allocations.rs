@@ -1,7 +1,8 @@
 //! Allocation behaviour once a learner exists: acting allocates nothing; an update round
-//! allocates only inside the `gemm` crate, which takes short-lived packing buffers for some
-//! products (it has no caller-provided workspace), so the count per round is the same every
-//! round and small (measured: 2 per forward and 4 per backward pass of a critic at batch 256).
+//! allocates nothing on a processor with AVX-512 (every product at these shapes goes to the
+//! hand-written kernel) and otherwise only inside the `gemm` crate, which takes short-lived
+//! packing buffers (it has no caller-provided workspace), so the count per round is the same
+//! every round and small.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -75,6 +76,10 @@ fn acting_allocates_nothing_and_rounds_allocate_a_constant_amount_inside_gemm() 
             rounds[1], rounds[3],
             "{agent:?}: allocations vary by round: {rounds:?}"
         );
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            assert_eq!(rounds, [0; 4], "{agent:?}: rounds allocated");
+        }
         // At most 4 per gemm product; an agent update has at most ~60 products at U = 3.
         assert!(
             rounds[0] <= 3 * 4 * 60,

@@ -1,6 +1,9 @@
-//! The one matrix product everything uses: the `gemm` crate on strided views, each call on
-//! one thread (the parallelism is across calls, see [`super::par`]).
+//! The one matrix product everything uses, each call on one thread (the parallelism is across
+//! calls, see [`super::par`]): [`super::panel`]'s kernel where it applies (the hidden layers,
+//! with their bias, ReLU or ReLU mask fused in), the `gemm` crate on strided views elsewhere.
 
+use super::panel::{self, Then};
+use super::simd;
 use crate::linalg::{extent, MatMut, MatRef};
 use crate::real::Real;
 
@@ -18,6 +21,11 @@ pub(crate) fn matmul<T: Real>(
     assert!(extent(lhs.rows, lhs.cols, lhs.row_stride, lhs.col_stride) <= lhs.data.len());
     assert!(extent(rhs.rows, rhs.cols, rhs.row_stride, rhs.col_stride) <= rhs.data.len());
     if dst.rows == 0 || dst.cols == 0 {
+        return;
+    }
+    let mut dst = dst;
+    let then = if accumulate { Then::Add } else { Then::Store };
+    if panel::product(&mut dst, lhs, rhs, then) {
         return;
     }
     // SAFETY: the assertions above keep every strided access inside the three slices, and
@@ -65,6 +73,11 @@ pub(crate) fn matmul_rows<T: Real>(
     if cols <= 1 || cols >= NARROW || dst.col_stride != 1 {
         return matmul(dst, lhs, rhs, accumulate);
     }
+    let mut dst = dst;
+    let then = if accumulate { Then::Add } else { Then::Store };
+    if panel::product(&mut dst, lhs, rhs, then) {
+        return;
+    }
     let column_major = &mut tmp[..rows * cols];
     matmul(
         MatMut::column_major(column_major, rows, cols),
@@ -79,6 +92,39 @@ pub(crate) fn matmul_rows<T: Real>(
             let x = column_major[c * rows + r];
             *v = if accumulate { *v + x } else { x };
         }
+    }
+}
+
+/// `dst = then(lhs · rhs)` for a dense row-major `dst`: fused in [`panel`]'s kernel where it
+/// applies, else [`matmul_rows`] (or [`matmul`] when `tmp` is shorter than `dst`) followed by
+/// the element-wise pass (the same bits either way for the same product).
+pub(crate) fn matmul_then<T: Real>(
+    dst: MatMut<'_, T>,
+    lhs: MatRef<'_, T>,
+    rhs: MatRef<'_, T>,
+    then: Then<'_, T>,
+    tmp: &mut [T],
+) {
+    assert!(
+        dst.col_stride == 1 && dst.row_stride == dst.cols,
+        "matmul_then: dense output"
+    );
+    let mut dst = dst;
+    if dst.rows == 0 || dst.cols == 0 || panel::product(&mut dst, lhs, rhs, then) {
+        return;
+    }
+    let accumulate = matches!(then, Then::Add);
+    let n = dst.rows * dst.cols;
+    let out = MatMut::dense(&mut dst.data[..n], dst.rows, dst.cols);
+    if tmp.len() >= n {
+        matmul_rows(out, lhs, rhs, accumulate, tmp);
+    } else {
+        matmul(out, lhs, rhs, accumulate);
+    }
+    match then {
+        Then::Store | Then::Add => {}
+        Then::Bias { bias, relu } => simd::bias_act(&mut dst.data[..n], bias, relu),
+        Then::Mask(act) => simd::relu_mask(&mut dst.data[..n], &act[..n]),
     }
 }
 

@@ -5,14 +5,17 @@
 //!   chosen at run time (bias and ReLU, column sums, the softmax, Gumbel and Box–Muller
 //!   transforms, clipped noise);
 //! - [`fastmath`]: branch-free `ln`, `exp` and `cos`/`sin` for `f32` that vectorise;
-//! - [`gemm`]: the one matrix product everything uses (the `gemm` crate, one thread per call),
-//!   with a column-major path for narrow outputs;
+//! - [`gemm`]: the one matrix product everything uses (one thread per call), with a
+//!   column-major path for narrow outputs;
+//! - [`panel`]: the hand-written AVX-512 product of the hidden layers, with the bias, ReLU or
+//!   ReLU mask fused in (the `gemm` crate does the rest);
 //! - [`prefetch`]: cache hints for gathering scattered replay rows, and huge pages for the
 //!   buffer;
 //! - [`par`]: the split of a pass over a learner's threads, the same for any thread count.
 
 pub(crate) mod fastmath;
 pub(crate) mod gemm;
+pub(crate) mod panel;
 pub(crate) mod par;
 pub(crate) mod prefetch;
 pub(crate) mod simd;

@@ -1,0 +1,672 @@
+//! Products whose output is at least 16 columns wide and whose inner dimension or output
+//! height is short: every hidden layer of these networks, forward and backward. A
+//! hand-written AVX-512 kernel keeps six output rows of up to 64 columns in 24 registers,
+//! reads the right operand row by row (it stays in L1: `k × 64` floats) and broadcasts the
+//! left operand element by element, so nothing is packed or allocated. The bias and ReLU
+//! (forward) or the ReLU mask (backward) are applied while the rows are still in registers.
+//!
+//! Every output element is one chain of fused multiply-adds over `k = 0, 1, …` in order, so
+//! a row's result does not depend on the rows around it: cutting a product into pieces of
+//! rows (or bands of rows of a weight gradient) gives the same bits as one product.
+//!
+//! Only `f32` on processors with AVX-512; [`product`] says when it does not apply and the
+//! caller uses the `gemm` crate.
+
+use std::any::TypeId;
+
+use crate::linalg::{MatMut, MatRef};
+use crate::real::Real;
+
+/// What is done with a block of `lhs · rhs` before it is stored.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Then<'a, T> {
+    /// `dst = lhs · rhs`.
+    Store,
+    /// `dst = dst + lhs · rhs`.
+    Add,
+    /// `dst = lhs · rhs + bias` (one bias per column), then `max(·, 0)` when `relu`.
+    Bias { bias: &'a [T], relu: bool },
+    /// `dst = lhs · rhs` where `act > 0`, else 0 (back-propagation through ReLU outputs);
+    /// `act` has `dst`'s shape and row stride.
+    Mask(&'a [T]),
+}
+
+/// Output columns of one panel (four vectors of 16).
+const PANEL: usize = 64;
+/// Outputs at most this wide, of a row-major left operand with an inner dimension of at most
+/// [`DOT_INNER`], are computed as dot products along the inner dimension.
+const DOT_COLS: usize = 8;
+/// See [`DOT_COLS`].
+const DOT_INNER: usize = 256;
+/// Outputs narrower than this are computed transposed when the left operand allows it
+/// (most lanes of a vector would be idle otherwise).
+const NARROW: usize = 16;
+
+/// Rows held in registers at a time for `v` vectors per row: 24 accumulators (12 for one
+/// vector, enough to hide the multiply-add latency).
+const fn rows_for(v: usize) -> usize {
+    match v {
+        1 | 2 => 12,
+        3 => 8,
+        _ => 6,
+    }
+}
+
+/// Whether the kernel may run at all: `f32` on a processor with AVX-512.
+fn available<T: Real>() -> bool {
+    TypeId::of::<T>() == TypeId::of::<f32>() && wide()
+}
+
+/// (Not [`super::simd::wide_available`]: the tests that compare the element-wise kernels'
+/// two builds switch that off, and the products must stay the same meanwhile.)
+#[cfg(target_arch = "x86_64")]
+fn wide() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f")
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn wide() -> bool {
+    false
+}
+
+/// The kernel re-reads the right operand's rows for every block of output rows: cheap while
+/// a panel of them stays in L1 (a short inner dimension) or when there are few output rows
+/// (a weight gradient: rows = fan-in, inner = batch). Large square products are the `gemm`
+/// crate's.
+fn short(rows: usize, inner: usize) -> bool {
+    inner <= 256 || rows <= 128
+}
+
+/// `dst = then(lhs · rhs)` when the kernel takes this product; returns `false` and leaves
+/// `dst` alone otherwise. It takes, for `f32` on AVX-512 ([`available`]):
+/// - products whose output and right operand are row-major (column stride 1), computed as
+///   they are;
+/// - narrow ones (`dst.cols ≤ 8`, inner dimension ≤ 256) of a row-major left operand, as dot
+///   products, whatever the right operand's layout;
+/// - narrow ones (`dst.cols < 16`, only [`Then::Store`] and [`Then::Add`]) whose left operand
+///   is the transpose of a row-major matrix (a weight gradient `Xᵀ·Δ`), computed as
+///   `dstᵀ = rhsᵀ · lhsᵀ`: the batch becomes the wide dimension;
+///
+/// each only when the inner dimension or the output height is short ([`short`]).
+pub(crate) fn product<T: Real>(
+    dst: &mut MatMut<'_, T>,
+    lhs: MatRef<'_, T>,
+    rhs: MatRef<'_, T>,
+    then: Then<'_, T>,
+) -> bool {
+    let (m, n, k) = (dst.rows, dst.cols, lhs.cols);
+    assert!(
+        lhs.rows == m && rhs.rows == k && rhs.cols == n,
+        "panel: shapes"
+    );
+    if m == 0 || n == 0 || !available::<T>() {
+        return false;
+    }
+    let plain_epilogue = matches!(then, Then::Store | Then::Add);
+    let transposed = n < NARROW && m >= NARROW && lhs.row_stride == 1 && plain_epilogue;
+    let dot = n <= DOT_COLS && k <= DOT_INNER && lhs.col_stride == 1;
+    let direct = dst.col_stride == 1 && (rhs.col_stride == 1 || dot);
+    if !(transposed && short(n, k) || direct && short(m, k)) {
+        return false;
+    }
+    use crate::linalg::extent;
+    assert!(extent(m, n, dst.row_stride, dst.col_stride) <= dst.data.len());
+    assert!(extent(m, k, lhs.row_stride, lhs.col_stride) <= lhs.data.len());
+    assert!(extent(k, n, rhs.row_stride, rhs.col_stride) <= rhs.data.len());
+    match then {
+        Then::Bias { bias, .. } => assert_eq!(bias.len(), n, "panel: bias length"),
+        Then::Mask(act) => assert!(extent(m, n, dst.row_stride, 1) <= act.len()),
+        Then::Store | Then::Add => {}
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: `available` checked that T is f32, so the slices are f32 slices.
+        let cast = |s: &[T]| unsafe { &*(s as *const [T] as *const [f32]) };
+        let then = match then {
+            Then::Store => Then::Store,
+            Then::Add => Then::Add,
+            Then::Bias { bias, relu } => Then::Bias {
+                bias: cast(bias),
+                relu,
+            },
+            Then::Mask(act) => Then::Mask(cast(act)),
+        };
+        let (a, b) = (cast(lhs.data).as_ptr(), cast(rhs.data).as_ptr());
+        // SAFETY: as above.
+        let c = unsafe { &mut *(dst.data as *mut [T] as *mut [f32]) }.as_mut_ptr();
+        let (op, rows, cols) = if transposed {
+            let op = Operands {
+                a: b,
+                a_rs: rhs.col_stride,
+                a_cs: rhs.row_stride,
+                b: a,
+                b_rs: lhs.col_stride,
+                b_cs: 1,
+                c,
+                c_rs: dst.col_stride,
+                c_cs: dst.row_stride,
+                k,
+            };
+            (op, n, m)
+        } else {
+            let op = Operands {
+                a,
+                a_rs: lhs.row_stride,
+                a_cs: lhs.col_stride,
+                b,
+                b_rs: rhs.row_stride,
+                b_cs: rhs.col_stride,
+                c,
+                c_rs: dst.row_stride,
+                c_cs: 1,
+                k,
+            };
+            (op, m, n)
+        };
+        // SAFETY: `available` checked the processor's features; the assertions above keep
+        // every access inside the slices, and `dst` is borrowed mutably, so it aliases
+        // neither operand.
+        unsafe { x86::run(&op, rows, cols, then) };
+        true
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    unreachable!("available() is false off x86_64")
+}
+
+/// Raw operands of one product: element (r, c) of the left operand is `a[r·a_rs + c·a_cs]`,
+/// of the right one `b[r·b_rs + c·b_cs]`, of the output `c[r·c_rs + c·c_cs]`; `k` is the inner
+/// dimension. An output with `c_cs ≠ 1` takes only [`Then::Store`] and [`Then::Add`]; a right
+/// operand with `b_cs ≠ 1` only the dot-product path.
+#[cfg(target_arch = "x86_64")]
+struct Operands {
+    a: *const f32,
+    a_rs: usize,
+    a_cs: usize,
+    b: *const f32,
+    b_rs: usize,
+    b_cs: usize,
+    c: *mut f32,
+    c_rs: usize,
+    c_cs: usize,
+    k: usize,
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::{rows_for, Operands, Then, DOT_COLS, DOT_INNER, PANEL};
+    use std::arch::x86_64::*;
+
+    // Epilogues, as const parameters so that each block's code is straight-line.
+    const STORE: u8 = 0;
+    const ADD: u8 = 1;
+    const BIAS: u8 = 2;
+    const BIAS_RELU: u8 = 3;
+    const MASK: u8 = 4;
+    const STRIDED_STORE: u8 = 5;
+    const STRIDED_ADD: u8 = 6;
+
+    /// The epilogue's constant and its operand (bias or activations), if any.
+    fn epilogue(then: Then<'_, f32>, strided: bool) -> (u8, *const f32) {
+        let none = std::ptr::null();
+        match (then, strided) {
+            (Then::Store, false) => (STORE, none),
+            (Then::Add, false) => (ADD, none),
+            (Then::Store, true) => (STRIDED_STORE, none),
+            (Then::Add, true) => (STRIDED_ADD, none),
+            (Then::Bias { bias, relu }, _) => (if relu { BIAS_RELU } else { BIAS }, bias.as_ptr()),
+            (Then::Mask(act), _) => (MASK, act.as_ptr()),
+        }
+    }
+
+    /// All column panels and row blocks of one product.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn run(op: &Operands, m: usize, n: usize, then: Then<'_, f32>) {
+        let (e, aux) = epilogue(then, op.c_cs != 1);
+        // SAFETY (whole body): forwarded from the caller.
+        unsafe {
+            if op.a_cs == 1 && n <= DOT_COLS && op.k <= DOT_INNER && op.c_cs == 1 {
+                return match e {
+                    STORE => dots::<STORE>(op, m, n, aux),
+                    ADD => dots::<ADD>(op, m, n, aux),
+                    BIAS => dots::<BIAS>(op, m, n, aux),
+                    BIAS_RELU => dots::<BIAS_RELU>(op, m, n, aux),
+                    _ => dots::<MASK>(op, m, n, aux),
+                };
+            }
+            let mut n0 = 0;
+            while n0 < n {
+                let width = (n - n0).min(PANEL);
+                let tail: __mmask16 = match width % 16 {
+                    0 => 0xFFFF,
+                    w => (1u16 << w) - 1,
+                };
+                macro_rules! by_epilogue {
+                    ($v:literal) => {
+                        match e {
+                            STORE => rows::<$v, STORE>(op, m, n0, tail, aux),
+                            ADD => rows::<$v, ADD>(op, m, n0, tail, aux),
+                            BIAS => rows::<$v, BIAS>(op, m, n0, tail, aux),
+                            BIAS_RELU => rows::<$v, BIAS_RELU>(op, m, n0, tail, aux),
+                            MASK => rows::<$v, MASK>(op, m, n0, tail, aux),
+                            STRIDED_STORE => rows::<$v, STRIDED_STORE>(op, m, n0, tail, aux),
+                            _ => rows::<$v, STRIDED_ADD>(op, m, n0, tail, aux),
+                        }
+                    };
+                }
+                match width.div_ceil(16) {
+                    1 => by_epilogue!(1),
+                    2 => by_epilogue!(2),
+                    3 => by_epilogue!(3),
+                    _ => by_epilogue!(4),
+                }
+                n0 += PANEL;
+            }
+        }
+    }
+
+    /// The row blocks of one panel of `V` vectors.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn rows<const V: usize, const E: u8>(
+        op: &Operands,
+        m: usize,
+        n0: usize,
+        tail: __mmask16,
+        aux: *const f32,
+    ) {
+        let mut r0 = 0;
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            macro_rules! blocks {
+                ($full:literal; $($n:literal)*) => {{
+                    while r0 + $full <= m {
+                        block::<$full, V, E>(op, r0, n0, tail, aux);
+                        r0 += $full;
+                    }
+                    match m - r0 {
+                        0 => {}
+                        $($n => block::<$n, V, E>(op, r0, n0, tail, aux),)*
+                        _ => unreachable!("fewer than {} rows left", $full),
+                    }
+                }};
+            }
+            match rows_for(V) {
+                12 => blocks!(12; 1 2 3 4 5 6 7 8 9 10 11),
+                8 => blocks!(8; 1 2 3 4 5 6 7),
+                _ => blocks!(6; 1 2 3 4 5),
+            }
+        }
+    }
+
+    /// Output rows `r0 .. r0 + R`, columns `n0 .. n0 + 16·V` (the last vector masked by
+    /// `tail`): `R·V` accumulators, one fused multiply-add chain per element over `k`, then
+    /// epilogue `E` straight from the registers.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn block<const R: usize, const V: usize, const E: u8>(
+        op: &Operands,
+        r0: usize,
+        n0: usize,
+        tail: __mmask16,
+        aux: *const f32,
+    ) {
+        let mask = |v: usize| if v + 1 == V { tail } else { 0xFFFF };
+        let mut acc = [[_mm512_setzero_ps(); V]; R];
+        // SAFETY (whole body): the caller's bounds checks cover rows r0..r0+R, columns
+        // n0..n0+16·V under the masks, and k = 0..op.k.
+        unsafe {
+            let a0 = op.a.add(r0 * op.a_rs);
+            let b0 = op.b.add(n0);
+            for kk in 0..op.k {
+                let bp = b0.add(kk * op.b_rs);
+                let mut bv = [_mm512_setzero_ps(); V];
+                for (v, b) in bv.iter_mut().enumerate() {
+                    *b = _mm512_maskz_loadu_ps(mask(v), bp.add(16 * v));
+                }
+                let ap = a0.add(kk * op.a_cs);
+                for (r, acc) in acc.iter_mut().enumerate() {
+                    let s = _mm512_set1_ps(*ap.add(r * op.a_rs));
+                    for (acc, &b) in acc.iter_mut().zip(&bv) {
+                        *acc = _mm512_fmadd_ps(s, b, *acc);
+                    }
+                }
+            }
+            let zero = _mm512_setzero_ps();
+            if E == STRIDED_STORE || E == STRIDED_ADD {
+                // A transposed output: element by element.
+                let width = 16 * (V - 1) + tail.count_ones() as usize;
+                for (r, acc) in acc.iter().enumerate() {
+                    let mut row = [0.0f32; PANEL];
+                    for (v, &y) in acc.iter().enumerate() {
+                        _mm512_storeu_ps(row.as_mut_ptr().add(16 * v), y);
+                    }
+                    for (c, &y) in row[..width].iter().enumerate() {
+                        let p = op.c.add((r0 + r) * op.c_rs + (n0 + c) * op.c_cs);
+                        *p = if E == STRIDED_ADD { *p + y } else { y };
+                    }
+                }
+                return;
+            }
+            for (r, acc) in acc.iter().enumerate() {
+                let at = (r0 + r) * op.c_rs + n0;
+                for (v, &y) in acc.iter().enumerate() {
+                    let (mk, off) = (mask(v), at + 16 * v);
+                    let y = match E {
+                        ADD => _mm512_add_ps(_mm512_maskz_loadu_ps(mk, op.c.add(off)), y),
+                        BIAS | BIAS_RELU => {
+                            let y =
+                                _mm512_add_ps(y, _mm512_maskz_loadu_ps(mk, aux.add(off - at + n0)));
+                            if E == BIAS_RELU {
+                                _mm512_max_ps(y, zero)
+                            } else {
+                                y
+                            }
+                        }
+                        MASK => {
+                            let a = _mm512_maskz_loadu_ps(mk, aux.add(off));
+                            _mm512_maskz_mov_ps(_mm512_cmp_ps_mask::<_CMP_GT_OQ>(a, zero), y)
+                        }
+                        _ => y,
+                    };
+                    _mm512_mask_storeu_ps(op.c.add(off), mk, y);
+                }
+            }
+        }
+    }
+
+    /// Narrow outputs (`n ≤ DOT_COLS`) of a row-major left operand: each element a dot
+    /// product along `k` in 16 lanes (one multiply-add chain per lane, over the 16-wide
+    /// chunks of `k` in order), then summed across the lanes; the right operand's columns are
+    /// first copied into rows.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn dots<const E: u8>(op: &Operands, m: usize, n: usize, aux: *const f32) {
+        let k = op.k;
+        let chunks = k.div_ceil(16);
+        let tail: __mmask16 = match k % 16 {
+            0 => 0xFFFF,
+            w => (1u16 << w) - 1,
+        };
+        let mut cols = [0.0f32; DOT_COLS * DOT_INNER];
+        // SAFETY (whole body): the caller's bounds checks cover rows 0..m, columns 0..n
+        // and k = 0..op.k.
+        unsafe {
+            for c in 0..n {
+                for kk in 0..k {
+                    cols[c * DOT_INNER + kk] = *op.b.add(kk * op.b_rs + c * op.b_cs);
+                }
+            }
+            for r in 0..m {
+                let ar = op.a.add(r * op.a_rs);
+                let mut acc = [_mm512_setzero_ps(); DOT_COLS];
+                for ch in 0..chunks {
+                    let mk = if ch + 1 == chunks { tail } else { 0xFFFF };
+                    let x = _mm512_maskz_loadu_ps(mk, ar.add(16 * ch));
+                    for (c, acc) in acc.iter_mut().enumerate().take(n) {
+                        let w = _mm512_loadu_ps(cols.as_ptr().add(c * DOT_INNER + 16 * ch));
+                        *acc = _mm512_fmadd_ps(x, w, *acc);
+                    }
+                }
+                for (c, acc) in acc.iter().enumerate().take(n) {
+                    let p = op.c.add(r * op.c_rs + c);
+                    let y = _mm512_reduce_add_ps(*acc);
+                    *p = match E {
+                        ADD => *p + y,
+                        BIAS => y + *aux.add(c),
+                        BIAS_RELU => {
+                            let v = y + *aux.add(c);
+                            if v > 0.0 {
+                                v
+                            } else {
+                                0.0
+                            }
+                        }
+                        MASK => {
+                            if *aux.add(r * op.c_rs + c) > 0.0 {
+                                y
+                            } else {
+                                0.0
+                            }
+                        }
+                        _ => y,
+                    };
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernels::simd;
+    use crate::rng::Rng;
+
+    fn fill(n: usize, rng: &mut Rng) -> Vec<f32> {
+        (0..n).map(|_| rng.uniform(-1.0, 1.0) as f32).collect()
+    }
+
+    /// Every shape class (row tails 1–5, masked column tails, several panels, strided and
+    /// transposed left operands) against f64 loops; the epilogues exactly as the element-wise
+    /// kernels would apply them; and a row's bits independent of the rows around it.
+    #[test]
+    fn products_match_f64_loops_and_rows_do_not_depend_on_their_neighbours() {
+        if !available::<f32>() {
+            eprintln!("no AVX-512 here: the panel kernel is not used");
+            return;
+        }
+        let mut rng = Rng::new(9);
+        let shapes = [
+            (13, 64, 69),
+            (6, 16, 1),
+            (5, 40, 7),
+            (29, 150, 18),
+            (1, 64, 64),
+            (27, 5, 33),
+            (40, 1, 300),
+        ];
+        for (m, n, k) in shapes {
+            for transposed in [false, true] {
+                // lhs: m × k, stored row-major with stride k + 3, or as the transpose of a
+                // k × m matrix (row stride 1).
+                let ld = if transposed { m + 2 } else { k + 3 };
+                let store = fill(ld * if transposed { k } else { m }, &mut rng);
+                let lhs = if transposed {
+                    MatRef::new(&store, k, m, ld).t()
+                } else {
+                    MatRef::new(&store, m, k, ld)
+                };
+                let b = fill(k * n, &mut rng);
+                let rhs = MatRef::dense(&b, k, n);
+                let bias = fill(n, &mut rng);
+                let act = fill(m * (n + 1), &mut rng);
+                let want = |r: usize, c: usize| -> f64 {
+                    (0..k)
+                        .map(|i| {
+                            let a = lhs.data[r * lhs.row_stride + i * lhs.col_stride];
+                            a as f64 * b[i * n + c] as f64
+                        })
+                        .sum()
+                };
+                let thens = [
+                    Then::Store,
+                    Then::Add,
+                    Then::Bias {
+                        bias: &bias,
+                        relu: true,
+                    },
+                    Then::Bias {
+                        bias: &bias,
+                        relu: false,
+                    },
+                    Then::Mask(&act),
+                ];
+                for then in thens {
+                    let narrow_t = n < NARROW && m >= NARROW && transposed;
+                    if narrow_t && !matches!(then, Then::Store | Then::Add) {
+                        continue;
+                    }
+                    let mut out = vec![0.5f32; m * (n + 1)];
+                    let mut dst = MatMut::new(&mut out, m, n, n + 1);
+                    assert!(product(&mut dst, lhs, rhs, then));
+                    let mut plain = vec![0.5f32; m * (n + 1)];
+                    assert!(product(
+                        &mut MatMut::new(&mut plain, m, n, n + 1),
+                        lhs,
+                        rhs,
+                        Then::Store
+                    ));
+                    for r in 0..m {
+                        for c in 0..n {
+                            let (got, p) = (out[r * (n + 1) + c], plain[r * (n + 1) + c]);
+                            let w = want(r, c);
+                            assert!((p as f64 - w).abs() < 1e-5 * (1.0 + w.abs()), "{p} vs {w}");
+                            let expect = match then {
+                                Then::Store => p,
+                                Then::Add => 0.5 + p,
+                                Then::Bias { relu, .. } => {
+                                    let mut v = [p];
+                                    simd::bias_act(&mut v, &bias[c..c + 1], relu);
+                                    v[0]
+                                }
+                                Then::Mask(act) => {
+                                    let mut v = [p];
+                                    simd::relu_mask(&mut v, &act[r * (n + 1) + c..][..1]);
+                                    v[0]
+                                }
+                            };
+                            assert_eq!(got.to_bits(), expect.to_bits(), "({r}, {c}) {then:?}");
+                        }
+                        // The padding column is never written.
+                        assert_eq!(out[r * (n + 1) + n], 0.5);
+                    }
+                    // Rows 2.. alone give the same bits as inside the whole product.
+                    if m > 2 && matches!(then, Then::Store) {
+                        let mut part = vec![0.0f32; (m - 2) * n];
+                        let sub = if transposed {
+                            MatRef::new(&store[2..], k, m - 2, ld).t()
+                        } else {
+                            lhs.row_band(2, m - 2)
+                        };
+                        assert!(product(
+                            &mut MatMut::dense(&mut part, m - 2, n),
+                            sub,
+                            rhs,
+                            then
+                        ));
+                        for r in 2..m {
+                            assert_eq!(part[(r - 2) * n..(r - 1) * n], out[r * (n + 1)..][..n]);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Narrow weight gradients computed transposed, into a row-major or a column-major output.
+    #[test]
+    fn narrow_transposed_products_write_either_layout() {
+        if !available::<f32>() {
+            return;
+        }
+        let mut rng = Rng::new(10);
+        let (m, n, k) = (70, 5, 1030);
+        let x = fill(k * m, &mut rng); // k × m, so lhs = xᵀ (row stride 1)
+        let d = fill(k * n, &mut rng);
+        let lhs = MatRef::dense(&x, k, m).t();
+        let rhs = MatRef::dense(&d, k, n);
+        let mut row_major = vec![0.25f32; m * n];
+        let mut col_major = vec![0.25f32; m * n];
+        for then in [Then::Store, Then::Add] {
+            assert!(product(
+                &mut MatMut::dense(&mut row_major, m, n),
+                lhs,
+                rhs,
+                then
+            ));
+            assert!(product(
+                &mut MatMut::column_major(&mut col_major, m, n),
+                lhs,
+                rhs,
+                then
+            ));
+        }
+        for r in 0..m {
+            for c in 0..n {
+                let p: f64 = (0..k)
+                    .map(|i| x[i * m + r] as f64 * d[i * n + c] as f64)
+                    .sum();
+                let got = row_major[r * n + c] as f64;
+                assert!(
+                    (got - 2.0 * p).abs() < 1e-4 * (1.0 + p.abs()),
+                    "{got} vs 2·{p}"
+                );
+                assert_eq!(row_major[r * n + c], col_major[c * m + r]);
+            }
+        }
+    }
+
+    /// An input gradient `Δ · W_subᵀ` (the right operand a transposed view) added into a band
+    /// of columns of a wider matrix: the dot-product path.
+    #[test]
+    fn dot_products_take_a_transposed_right_operand() {
+        if !available::<f32>() {
+            return;
+        }
+        let mut rng = Rng::new(11);
+        let (m, n, k, ld) = (50, 5, 64, 9);
+        let delta = fill(m * k, &mut rng);
+        let w = fill(n * k, &mut rng); // n × k, used as its transpose
+        let mut out = fill(m * ld, &mut rng);
+        let before = out.clone();
+        let mut view = MatMut::new(&mut out[2..], m, n, ld);
+        let rhs = MatRef::dense(&w, n, k).t();
+        assert!(product(
+            &mut view,
+            MatRef::dense(&delta, m, k),
+            rhs,
+            Then::Add
+        ));
+        for r in 0..m {
+            for c in 0..ld {
+                let (got, was) = (out[r * ld + c], before[r * ld + c]);
+                if !(2..2 + n).contains(&c) {
+                    assert_eq!(got, was);
+                    continue;
+                }
+                let p: f64 = (0..k)
+                    .map(|i| delta[r * k + i] as f64 * w[(c - 2) * k + i] as f64)
+                    .sum();
+                let want = was as f64 + p;
+                assert!((got as f64 - want).abs() < 1e-5 * (1.0 + want.abs()));
+            }
+        }
+    }
+
+    #[test]
+    fn shapes_it_does_not_take_are_left_to_gemm() {
+        let (a, b) = (vec![1.0f32; 1024 * 1024], vec![1.0f32; 1024 * 1024]);
+        let mut c = vec![0.0f32; 1024 * 1024];
+        let mut c64 = vec![0.0f64; 64];
+        let (a64, b64) = (vec![1.0f64; 64], vec![1.0f64; 64]);
+        // f64, a large square product, a column-major output of a row-major left operand.
+        assert!(!product(
+            &mut MatMut::dense(&mut c64, 1, 64),
+            MatRef::dense(&a64, 1, 1),
+            MatRef::dense(&b64, 1, 64),
+            Then::Store
+        ));
+        assert!(!product(
+            &mut MatMut::dense(&mut c, 1024, 1024),
+            MatRef::dense(&a, 1024, 1024),
+            MatRef::dense(&b, 1024, 1024),
+            Then::Store
+        ));
+        assert!(!product(
+            &mut MatMut::column_major(&mut c[..8 * 20], 8, 20),
+            MatRef::dense(&a[..64], 8, 8),
+            MatRef::dense(&b[..160], 8, 20),
+            Then::Store
+        ));
+    }
+}
