@@ -3,6 +3,7 @@
 
 use std::ops::Range;
 
+use crate::kernels::simd;
 use crate::real::Real;
 
 /// Adam with β₁ = 0.9, β₂ = 0.999, ε = 1e-8 by default, in TensorFlow 1's form:
@@ -48,16 +49,15 @@ impl<T: Real> Adam<T> {
         let (b1, b2) = (T::from_f64(self.beta1), T::from_f64(self.beta2));
         let (c1, c2) = (T::from_f64(1.0 - self.beta1), T::from_f64(1.0 - self.beta2));
         let (lr_t, eps) = (T::from_f64(lr_t), T::from_f64(self.eps));
-        for (((p, &g), m), v) in params
-            .iter_mut()
-            .zip(grad)
-            .zip(&mut self.m)
-            .zip(&mut self.v)
-        {
-            *m = b1 * *m + c1 * g;
-            *v = b2 * *v + c2 * g * g;
-            *p -= lr_t * *m / (v.sqrt() + eps);
-        }
+        simd::adam_step(
+            params,
+            grad,
+            &mut self.m,
+            &mut self.v,
+            (b1, b2),
+            (c1, c2),
+            (lr_t, eps),
+        );
     }
 }
 
@@ -81,10 +81,7 @@ pub fn clip_tensor<T: Real>(grad: &mut [T], range: Range<usize>, max_norm: f64) 
 /// `target ← (1−τ)·target + τ·online`, element-wise.
 pub fn soft_update<T: Real>(target: &mut [T], online: &[T], tau: f64) {
     assert_eq!(target.len(), online.len());
-    let (a, b) = (T::from_f64(1.0 - tau), T::from_f64(tau));
-    for (t, &o) in target.iter_mut().zip(online) {
-        *t = a * *t + b * o;
-    }
+    simd::blend(target, online, T::from_f64(1.0 - tau), T::from_f64(tau));
 }
 
 #[cfg(test)]

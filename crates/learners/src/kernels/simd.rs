@@ -170,6 +170,36 @@ multiversion! {
     }
 }
 
+multiversion! {
+    /// One Adam step over a parameter vector (see `adam::Adam::step`, which computes the
+    /// scalars): `m ← b1·m + c1·g`, `v ← b2·v + c2·g·g`, `p ← p − lr·m / (√v + eps)`.
+    fn adam_step<T: Real>(
+        params: &mut [T],
+        grad: &[T],
+        m: &mut [T],
+        v: &mut [T],
+        decay: (T, T),
+        gain: (T, T),
+        lr_eps: (T, T),
+    ) {
+        let ((b1, b2), (c1, c2), (lr, eps)) = (decay, gain, lr_eps);
+        for (((p, &g), m), v) in params.iter_mut().zip(grad).zip(m).zip(v) {
+            *m = b1 * *m + c1 * g;
+            *v = b2 * *v + c2 * g * g;
+            *p -= lr * *m / (v.sqrt() + eps);
+        }
+    }
+}
+
+multiversion! {
+    /// `target ← a·target + b·online`, element-wise.
+    fn blend<T: Real>(target: &mut [T], online: &[T], a: T, b: T) {
+        for (t, &o) in target.iter_mut().zip(online) {
+            *t = a * *t + b * o;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
