@@ -3,6 +3,7 @@
 //! load), written atomically (temporary file, fsync, rename), with a BLAKE3 digest of every
 //! tensor and of the metadata that each load verifies.
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -167,63 +168,116 @@ pub fn save(
     learner: &Learner<f32>,
     replay: &Replay,
 ) -> anyhow::Result<PathBuf> {
-    let mut owned: Vec<(String, Vec<f32>)> = Vec::new();
-    learner.visit_tensors(|name, t| owned.push((format!("learner.{name}"), t.to_vec())));
-    let a = replay.arrays();
-    let n = replay.agents();
-    let rows = a.len;
-    let ow = a.obs.len() / replay.capacity();
-    let aw = a.actions.len() / replay.capacity();
-    let mut views: Vec<(String, TensorView<'_>)> = Vec::new();
-    for (name, t) in &owned {
-        views.push((
-            name.clone(),
-            TensorView::new(Dtype::F32, vec![t.len()], f32_bytes(t))?,
-        ));
+    Snapshot::of(meta, learner, replay).save(dir)
+}
+
+/// Everything a checkpoint file holds: the learner's tensors copied, the replay buffer's
+/// borrowed ([`Snapshot::of`]) or copied too ([`Snapshot::into_owned`], so that the file can
+/// be written while training goes on).
+pub struct Snapshot<'a> {
+    meta: Meta,
+    learner: Vec<(String, Vec<f32>)>,
+    /// Stored rows, and the widths of an observation row, an action row and a reward row.
+    rows: usize,
+    widths: [usize; 3],
+    replay: [Cow<'a, [f32]>; 4],
+    dones: Cow<'a, [u8]>,
+}
+
+impl<'a> Snapshot<'a> {
+    /// The state to checkpoint, as it is now.
+    pub fn of(meta: &Meta, learner: &Learner<f32>, replay: &'a Replay) -> Snapshot<'a> {
+        let mut tensors = Vec::new();
+        learner.visit_tensors(|name, t| tensors.push((format!("learner.{name}"), t.to_vec())));
+        let a = replay.arrays();
+        let rows = a.len;
+        let ow = a.obs.len() / replay.capacity();
+        let aw = a.actions.len() / replay.capacity();
+        let n = replay.agents();
+        Snapshot {
+            meta: meta.clone(),
+            learner: tensors,
+            rows,
+            widths: [ow, aw, n],
+            replay: [
+                Cow::Borrowed(&a.obs[..rows * ow]),
+                Cow::Borrowed(&a.actions[..rows * aw]),
+                Cow::Borrowed(&a.rewards[..rows * n]),
+                Cow::Borrowed(&a.next_obs[..rows * ow]),
+            ],
+            dones: Cow::Borrowed(&a.dones[..rows * n]),
+        }
     }
-    let replay_parts: [(&str, &[f32], usize); 4] = [
-        ("replay.obs", a.obs, ow),
-        ("replay.actions", a.actions, aw),
-        ("replay.rewards", a.rewards, n),
-        ("replay.next_obs", a.next_obs, ow),
-    ];
-    for (name, data, w) in replay_parts {
-        views.push((
-            name.to_string(),
-            TensorView::new(Dtype::F32, vec![rows, w], f32_bytes(&data[..rows * w]))?,
-        ));
+
+    /// The same snapshot with its own copy of the replay rows.
+    pub fn into_owned(self) -> Snapshot<'static> {
+        Snapshot {
+            meta: self.meta,
+            learner: self.learner,
+            rows: self.rows,
+            widths: self.widths,
+            replay: self.replay.map(|r| Cow::Owned(r.into_owned())),
+            dones: Cow::Owned(self.dones.into_owned()),
+        }
     }
-    views.push((
-        "replay.dones".to_string(),
-        TensorView::new(Dtype::U8, vec![rows, n], &a.dones[..rows * n])?,
-    ));
-    let meta_json = serde_json::to_string(meta)?;
-    let hash = digest(
-        &meta_json,
-        views
-            .iter()
-            .map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())),
-    );
-    views.push((
-        DIGEST_TENSOR.to_string(),
-        TensorView::new(Dtype::U8, vec![hash.len()], &hash)?,
-    ));
-    let mut info = HashMap::new();
-    info.insert("pcmarl".to_string(), meta_json);
-    let path = dir.join(FILE);
-    let tmp = files::temporary(&path);
-    let written = safetensors::serialize_to_file(views, Some(info), &tmp)
-        .map_err(|e| anyhow::anyhow!("{e}"))
-        .and_then(|_| Ok(std::fs::File::open(&tmp)?.sync_all()?));
-    if let Err(e) = written {
-        let _ = std::fs::remove_file(&tmp);
-        bail!(
-            "cannot write checkpoint {}: {e:#}; the previous checkpoint (if any) is kept",
-            tmp.display()
+
+    /// Writes it to `dir/checkpoint.safetensors` atomically (temporary file, fsync, rename);
+    /// on failure the previous checkpoint is kept.
+    pub fn save(&self, dir: &Path) -> anyhow::Result<PathBuf> {
+        let [ow, aw, n] = self.widths;
+        let rows = self.rows;
+        let mut views: Vec<(String, TensorView<'_>)> = Vec::new();
+        for (name, t) in &self.learner {
+            views.push((
+                name.clone(),
+                TensorView::new(Dtype::F32, vec![t.len()], f32_bytes(t))?,
+            ));
+        }
+        let [obs, actions, rewards, next_obs] = &self.replay;
+        let replay_parts: [(&str, &[f32], usize); 4] = [
+            ("replay.obs", obs, ow),
+            ("replay.actions", actions, aw),
+            ("replay.rewards", rewards, n),
+            ("replay.next_obs", next_obs, ow),
+        ];
+        for (name, data, w) in replay_parts {
+            views.push((
+                name.to_string(),
+                TensorView::new(Dtype::F32, vec![rows, w], f32_bytes(data))?,
+            ));
+        }
+        views.push((
+            "replay.dones".to_string(),
+            TensorView::new(Dtype::U8, vec![rows, n], &self.dones)?,
+        ));
+        let meta_json = serde_json::to_string(&self.meta)?;
+        let hash = digest(
+            &meta_json,
+            views
+                .iter()
+                .map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())),
         );
+        views.push((
+            DIGEST_TENSOR.to_string(),
+            TensorView::new(Dtype::U8, vec![hash.len()], &hash)?,
+        ));
+        let mut info = HashMap::new();
+        info.insert("pcmarl".to_string(), meta_json);
+        let path = dir.join(FILE);
+        let tmp = files::temporary(&path);
+        let written = safetensors::serialize_to_file(views, Some(info), &tmp)
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .and_then(|_| Ok(std::fs::File::open(&tmp)?.sync_all()?));
+        if let Err(e) = written {
+            let _ = std::fs::remove_file(&tmp);
+            bail!(
+                "cannot write checkpoint {}: {e:#}; the previous checkpoint (if any) is kept",
+                tmp.display()
+            );
+        }
+        files::rename_durably(&tmp, &path)?;
+        Ok(path)
     }
-    files::rename_durably(&tmp, &path)?;
-    Ok(path)
 }
 
 /// The digest of a checkpoint: its metadata text and every other tensor (name, type, shape,

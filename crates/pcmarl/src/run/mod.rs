@@ -284,13 +284,13 @@ impl Prepared {
         }
     }
 
-    /// Writes a checkpoint after checking that every parameter is finite.
-    fn checkpoint(
+    /// The state to checkpoint, after checking that every parameter is finite.
+    fn snapshot(
         &self,
         config: &TrainConfig,
         dir: &Path,
         episodes_done: usize,
-    ) -> anyhow::Result<()> {
+    ) -> anyhow::Result<checkpoint::Snapshot<'_>> {
         let learner = self.trainer.learner();
         let mut finite = true;
         learner.visit_tensors(|_, t| finite &= t.iter().all(|x| x.is_finite()));
@@ -300,13 +300,68 @@ impl Prepared {
                 dir.display()
             );
         }
-        checkpoint::save(
-            dir,
+        Ok(checkpoint::Snapshot::of(
             &self.meta(config, episodes_done),
             learner,
             self.trainer.replay(),
-        )?;
+        ))
+    }
+}
+
+/// The checkpoint being written on a thread of its own while training goes on (a 60,000-episode
+/// run writes six of up to 0.5 GB, each fsynced). At most one is in flight: the next checkpoint,
+/// the end of the run and every early return wait for it first, so its error surfaces and the
+/// run directory is never left to another process while a write is under way.
+struct Writer(Option<std::thread::JoinHandle<anyhow::Result<PathBuf>>>);
+
+impl Writer {
+    /// Waits for the checkpoint in flight, if any; its error, if it failed.
+    fn wait(&mut self) -> anyhow::Result<()> {
+        match self.0.take() {
+            Some(h) => h
+                .join()
+                .map_err(|_| anyhow::anyhow!("the checkpoint writer panicked"))?
+                .map(|_| ()),
+            None => Ok(()),
+        }
+    }
+
+    /// The error of the checkpoint in flight if it has failed already (so that a full disk
+    /// stops the run at once, not one checkpoint later).
+    fn poll(&mut self) -> anyhow::Result<()> {
+        if self.0.as_ref().is_some_and(|h| h.is_finished()) {
+            self.wait()?;
+        }
         Ok(())
+    }
+
+    /// Writes `snapshot` into `dir`: on a thread of its own, or here when `now`.
+    fn write(
+        &mut self,
+        snapshot: checkpoint::Snapshot<'_>,
+        dir: &Path,
+        now: bool,
+    ) -> anyhow::Result<()> {
+        self.wait()?;
+        if now {
+            snapshot.save(dir)?;
+            return Ok(());
+        }
+        let (snapshot, dir) = (snapshot.into_owned(), dir.to_path_buf());
+        let spawned = std::thread::Builder::new()
+            .name("checkpoint".into())
+            .spawn(move || snapshot.save(&dir));
+        self.0 =
+            Some(spawned.map_err(|e| anyhow::anyhow!("cannot start the checkpoint writer: {e}"))?);
+        Ok(())
+    }
+}
+
+impl Drop for Writer {
+    fn drop(&mut self) {
+        if let Err(e) = self.wait() {
+            eprintln!("error: {e:#}");
+        }
     }
 }
 
@@ -349,6 +404,7 @@ fn execute(
     let mut recent: std::collections::VecDeque<f64> = Default::default();
     let mut learner_time = Duration::ZERO;
     let mut logging = Duration::ZERO;
+    let mut writer = Writer(None);
     let started_env_time = run.trainer.env().time;
     for ep in run.done..config.episodes {
         let t = Instant::now();
@@ -383,11 +439,14 @@ fn execute(
             recent.pop_front();
         }
         let finished = ep + 1;
+        writer.poll()?;
         let stop = signals::requested();
         if finished % config.checkpoint_every == 0 || finished == config.episodes || stop.is_some()
         {
             csv.sync()?;
-            run.checkpoint(config, dir, finished)?;
+            // The last one (end of the run, or a signal) is written before returning.
+            let last = finished == config.episodes || stop.is_some();
+            writer.write(run.snapshot(config, dir, finished)?, dir, last)?;
         }
         if let Some(signal) = stop {
             bar.abandon();
@@ -403,6 +462,7 @@ fn execute(
     }
     bar.finish_and_clear();
     drop(csv);
+    writer.wait()?;
 
     let env_s = (run.trainer.env().time - started_env_time).as_secs_f64();
     let (update_time, rounds_timed) = run.trainer.update_time();
