@@ -7,6 +7,10 @@
 //! 16: results are bit-identical for any thread count. Outside a team (or in a team of one
 //! thread) the same pieces run one after another on the calling thread.
 //!
+//! Thread `t` of `T` takes pieces `t, t + T, …` of a call first and then helps with what is
+//! left, so the same rows tend to stay on the same core from one pass to the next (which thread
+//! runs a piece never changes its result).
+//!
 //! The team is a handful of threads that spin while an update round runs and sleep between
 //! rounds. Its pieces are tens of microseconds long; a pool whose idle workers sleep (rayon)
 //! spends about as long waking them as the pieces take, and ran an update round on two threads
@@ -33,6 +37,11 @@ struct Job<'a> {
 /// while the call that owns it is still waiting for that piece.
 struct Shared {
     ticket: AtomicU64,
+    /// For calls of at most [`CLAIM_BITS`] pieces: the call's number (low 32 bits, in the
+    /// high half) and one bit per claimed piece.
+    claims: AtomicU64,
+    /// Threads in the team.
+    threads: usize,
     job: AtomicPtr<Job<'static>>,
     done: AtomicUsize,
     /// Threads spin while set (an update round is running) and sleep otherwise.
@@ -41,6 +50,9 @@ struct Shared {
 }
 
 const PIECES_BITS: u32 = 16;
+/// Calls of at most this many pieces are claimed piece by piece, each thread taking its own
+/// pieces first ([`Shared::work_on`]).
+const CLAIM_BITS: usize = 32;
 const MAX_PIECES: usize = (1 << PIECES_BITS) - 1;
 
 fn unpack(t: u64) -> (u64, usize, usize) {
@@ -52,8 +64,57 @@ fn unpack(t: u64) -> (u64, usize, usize) {
 }
 
 impl Shared {
-    /// Claims and runs pieces of the call numbered `call` until none is left.
-    fn work_on(&self, call: u64) {
+    /// Claims and runs pieces of the call numbered `call` until none is left; `me` is this
+    /// thread's place in the team (0 for the caller).
+    fn work_on(&self, call: u64, me: usize) {
+        let (c, pieces, _) = unpack(self.ticket.load(Ordering::Acquire));
+        if c != call {
+            return;
+        }
+        if pieces > CLAIM_BITS {
+            return self.work_in_order(call);
+        }
+        // Its own pieces first (me, me + threads, …: the same rows as in the calls before, still
+        // in this core's caches), then whatever is left.
+        let own = (me..pieces).step_by(self.threads);
+        for p in own.chain(0..pieces) {
+            if self.claim(call, p) {
+                self.run_claimed(p);
+            }
+        }
+    }
+
+    /// Claims piece `p` of call `call`; false if it is taken or the call is over.
+    fn claim(&self, call: u64, p: usize) -> bool {
+        let tag = (call & 0xFFFF_FFFF) << 32;
+        let bit = 1u64 << p;
+        let mut w = self.claims.load(Ordering::Acquire);
+        loop {
+            if w & !0xFFFF_FFFF != tag || w & bit != 0 {
+                return false;
+            }
+            match self
+                .claims
+                .compare_exchange_weak(w, w | bit, Ordering::AcqRel, Ordering::Acquire)
+            {
+                Ok(_) => return true,
+                Err(now) => w = now,
+            }
+        }
+    }
+
+    /// Runs a claimed piece of the current call and counts it.
+    fn run_claimed(&self, p: usize) {
+        // SAFETY: piece `p` of the current call is claimed, and that call does not return (so
+        // its job stays alive) before `done` counts the piece.
+        let job = unsafe { &*self.job.load(Ordering::Acquire) };
+        (job.run)(p);
+        self.done.fetch_add(1, Ordering::AcqRel);
+    }
+
+    /// [`Shared::work_on`] for calls of more than [`CLAIM_BITS`] pieces: the next unclaimed
+    /// piece, in order, from the ticket.
+    fn work_in_order(&self, call: u64) {
         let mut t = self.ticket.load(Ordering::Acquire);
         loop {
             let (c, pieces, next) = unpack(t);
@@ -65,11 +126,7 @@ impl Shared {
                 .compare_exchange_weak(t, t + 1, Ordering::AcqRel, Ordering::Acquire)
             {
                 Ok(_) => {
-                    // SAFETY: piece `next` of call `call` is claimed, and that call does not
-                    // return (so its job stays alive) before `done` counts the piece.
-                    let job = unsafe { &*self.job.load(Ordering::Acquire) };
-                    (job.run)(next);
-                    self.done.fetch_add(1, Ordering::AcqRel);
+                    self.run_claimed(next);
                     t = self.ticket.load(Ordering::Acquire);
                 }
                 Err(now) => t = now,
@@ -107,6 +164,8 @@ impl Team {
         assert!(threads >= 2);
         let shared = Arc::new(SharedHandle(Shared {
             ticket: AtomicU64::new(0),
+            claims: AtomicU64::new(0),
+            threads,
             job: AtomicPtr::new(std::ptr::null_mut()),
             done: AtomicUsize::new(0),
             active: AtomicBool::new(false),
@@ -117,7 +176,7 @@ impl Team {
             let s = Arc::clone(&shared);
             let spawned = std::thread::Builder::new()
                 .name(format!("learner-{i}"))
-                .spawn(move || helper(&s.0));
+                .spawn(move || helper(&s.0, i));
             match spawned {
                 Ok(h) => helpers.push(h),
                 Err(e) => {
@@ -189,7 +248,7 @@ fn wait_turn(spins: &mut u32) {
     }
 }
 
-fn helper(s: &Shared) {
+fn helper(s: &Shared, me: usize) {
     let mut seen = 0u64;
     let mut spins = 0;
     loop {
@@ -198,7 +257,7 @@ fn helper(s: &Shared) {
         }
         let (call, pieces, next) = unpack(s.ticket.load(Ordering::Acquire));
         if call != seen && next < pieces {
-            s.work_on(call);
+            s.work_on(call, me);
             seen = call;
             spins = 0;
         } else if s.active.load(Ordering::Acquire) {
@@ -229,13 +288,15 @@ pub(crate) fn for_each_piece(pieces: usize, run: &(dyn Fn(usize) + Sync)) {
     let call = last_call + 1;
     s.done.store(0, Ordering::Release);
     s.job.store(job_ptr, Ordering::Release);
+    s.claims
+        .store((call & 0xFFFF_FFFF) << 32, Ordering::Release);
     s.ticket.store(
         (call << 32) | ((pieces as u64) << PIECES_BITS),
         Ordering::Release,
     );
     // Pieces run here do not post again: nested calls run inline.
     CURRENT.with(|c| c.set(std::ptr::null()));
-    s.work_on(call);
+    s.work_on(call, 0);
     let mut spins = 0;
     while s.done.load(Ordering::Acquire) < pieces {
         wait_turn(&mut spins);
@@ -416,5 +477,29 @@ mod tests {
         for _ in 0..200 {
             assert_eq!(team.run(run), (a.clone(), b.clone()));
         }
+    }
+
+    /// Calls of every size up to beyond the claim bitmask (claimed piece by piece below it,
+    /// from the ticket above it), back to back: every piece runs exactly once per call.
+    #[test]
+    fn every_piece_of_every_call_runs_once() {
+        let team = Team::new(3).unwrap();
+        let counts: Vec<AtomicUsize> = (0..CLAIM_BITS + 8).map(|_| AtomicUsize::new(0)).collect();
+        team.run(|| {
+            for round in 0..300 {
+                let pieces = round % (CLAIM_BITS + 8) + 1;
+                for_each_piece(pieces, &|i| {
+                    counts[i].fetch_add(1, Ordering::Relaxed);
+                });
+                for (i, c) in counts.iter().enumerate() {
+                    let want = usize::from(i < pieces);
+                    assert_eq!(
+                        c.swap(0, Ordering::Relaxed),
+                        want,
+                        "call {round}, piece {i}"
+                    );
+                }
+            }
+        });
     }
 }
