@@ -1,6 +1,7 @@
 //! MADDPG-family learners: MADDPG, DDPG agents, MATD3 and MADDPG-PC as settings of one
-//! learner, on a small MLP core (Linear/ReLU on flat buffers, matrix products by `gemm`) with
-//! Adam; update rounds run on any number of threads with bit-identical results.
+//! learner, on a small MLP core (Linear/ReLU on flat buffers; matrix products by a hand-written
+//! AVX-512 kernel, or by `gemm` where it does not apply) with Adam; update rounds run on any
+//! number of threads with bit-identical results.
 //!
 //! ```no_run
 //! use learners::{train, AgentSettings, Algorithm, Learner, Settings};

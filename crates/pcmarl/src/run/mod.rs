@@ -350,10 +350,25 @@ impl Writer {
         let (snapshot, dir) = (snapshot.into_owned(), dir.to_path_buf());
         let spawned = std::thread::Builder::new()
             .name("checkpoint".into())
-            .spawn(move || snapshot.save(&dir));
+            .spawn(move || {
+                yield_to_training();
+                snapshot.save(&dir)
+            });
         self.0 =
             Some(spawned.map_err(|e| anyhow::anyhow!("cannot start the checkpoint writer: {e}"))?);
         Ok(())
+    }
+}
+
+/// Lowers the calling thread's scheduling priority to the lowest (nice 19), so that the
+/// checkpoint writer takes the cores only when the training threads leave them idle (it
+/// mostly waits on the disk).
+fn yield_to_training() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: plain system calls on the calling thread; a failure only leaves its priority.
+    unsafe {
+        let tid = libc::gettid();
+        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 19);
     }
 }
 
