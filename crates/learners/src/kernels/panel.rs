@@ -464,6 +464,7 @@ mod tests {
             (1, 64, 64),
             (27, 5, 33),
             (40, 1, 300),
+            (35, 64, 1030),
         ];
         for (m, n, k) in shapes {
             for transposed in [false, true] {
@@ -521,6 +522,20 @@ mod tests {
                             let (got, p) = (out[r * (n + 1) + c], plain[r * (n + 1) + c]);
                             let w = want(r, c);
                             assert!((p as f64 - w).abs() < 1e-5 * (1.0 + w.abs()), "{p} vs {w}");
+                            // Outside the dot-product path every element is one multiply-add
+                            // chain over k in order (also across the chunks of a long k).
+                            let dot = n <= DOT_COLS && k <= DOT_INNER && !transposed;
+                            if !dot {
+                                let chain = (0..k).fold(0.0f32, |acc, i| {
+                                    let a = lhs.data[r * lhs.row_stride + i * lhs.col_stride];
+                                    a.mul_add(b[i * n + c], acc)
+                                });
+                                assert_eq!(
+                                    p.to_bits(),
+                                    chain.to_bits(),
+                                    "({r}, {c}) of {m}×{n}×{k}"
+                                );
+                            }
                             let expect = match then {
                                 Then::Store => p,
                                 Then::Add => 0.5 + p,
