@@ -12,7 +12,7 @@ pub struct TooLarge {
     pub key: &'static str,
     /// Estimated total.
     pub need: Bytes,
-    /// Of which the replay buffer (including the copies a checkpoint makes).
+    /// Of which the replay buffer (including the copies a checkpoint makes when written or read).
     pub replay: Bytes,
     /// Of which networks, targets, gradients, optimiser moments and batch activations.
     pub networks: Bytes,
@@ -41,7 +41,8 @@ pub fn estimate(settings: &Settings, obs_dims: &[usize], action_dims: &[usize]) 
     let obs: u128 = obs_dims.iter().map(|&d| d as u128).sum();
     let act: u128 = action_dims.iter().map(|&d| d as u128).sum();
     let row = 4 * (2 * obs + act + n) + n;
-    // The buffer itself, plus the copies a checkpoint holds while it is read back.
+    // The buffer itself, plus the copies a checkpoint holds: one while it is written in the
+    // background (run::Writer), two while it is read back.
     let replay = 3 * settings.buffer as u128 * row;
     let hidden: Vec<u128> = settings.hidden.iter().map(|&h| h as u128).collect();
     let layers = |input: u128, output: u128| -> (u128, u128) {
