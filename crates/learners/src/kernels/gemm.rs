@@ -14,6 +14,76 @@ pub(crate) fn matmul<T: Real>(
     rhs: MatRef<'_, T>,
     accumulate: bool,
 ) {
+    let mut dst = dst;
+    if !panel::product(&mut dst, lhs, rhs, plain(accumulate)) {
+        by_gemm(dst, lhs, rhs, accumulate);
+    }
+}
+
+/// Widths below this are computed column-major by the `gemm` crate (see [`matmul_rows`]).
+pub(crate) const NARROW: usize = 16;
+
+/// Like [`matmul`] for a row-major `dst`. Where the product goes to the `gemm` crate, which
+/// computes a row-major product as its transpose, whose `dst.cols` rows fill its 16-lane
+/// kernels poorly when there are only a few, `1 < dst.cols < NARROW` goes column-major into
+/// `tmp` (at least `rows × cols` long) and is then transposed into `dst`.
+pub(crate) fn matmul_rows<T: Real>(
+    dst: MatMut<'_, T>,
+    lhs: MatRef<'_, T>,
+    rhs: MatRef<'_, T>,
+    accumulate: bool,
+    tmp: &mut [T],
+) {
+    let mut dst = dst;
+    if !panel::product(&mut dst, lhs, rhs, plain(accumulate)) {
+        by_gemm_rows(dst, lhs, rhs, accumulate, tmp);
+    }
+}
+
+/// `dst = then(lhs · rhs)` for a dense row-major `dst`: fused in [`panel`]'s kernel where it
+/// applies, else the `gemm` crate (column-major for narrow outputs when `tmp` holds `dst`)
+/// followed by the element-wise pass (the same bits either way for the same product).
+pub(crate) fn matmul_then<T: Real>(
+    dst: MatMut<'_, T>,
+    lhs: MatRef<'_, T>,
+    rhs: MatRef<'_, T>,
+    then: Then<'_, T>,
+    tmp: &mut [T],
+) {
+    assert!(
+        dst.col_stride == 1 && dst.row_stride == dst.cols,
+        "matmul_then: dense output"
+    );
+    let mut dst = dst;
+    if dst.rows == 0 || dst.cols == 0 || panel::product(&mut dst, lhs, rhs, then) {
+        return;
+    }
+    let accumulate = matches!(then, Then::Add);
+    let n = dst.rows * dst.cols;
+    let out = MatMut::dense(&mut dst.data[..n], dst.rows, dst.cols);
+    if tmp.len() >= n {
+        by_gemm_rows(out, lhs, rhs, accumulate, tmp);
+    } else {
+        by_gemm(out, lhs, rhs, accumulate);
+    }
+    match then {
+        Then::Store | Then::Add => {}
+        Then::Bias { bias, relu } => simd::bias_act(&mut dst.data[..n], bias, relu),
+        Then::Mask(act) => simd::relu_mask(&mut dst.data[..n], &act[..n]),
+    }
+}
+
+/// The epilogue of a plain product.
+fn plain<'a, T>(accumulate: bool) -> Then<'a, T> {
+    if accumulate {
+        Then::Add
+    } else {
+        Then::Store
+    }
+}
+
+/// [`matmul`] by the `gemm` crate.
+fn by_gemm<T: Real>(dst: MatMut<'_, T>, lhs: MatRef<'_, T>, rhs: MatRef<'_, T>, accumulate: bool) {
     assert_eq!(dst.rows, lhs.rows, "matmul: row mismatch");
     assert_eq!(dst.cols, rhs.cols, "matmul: column mismatch");
     assert_eq!(lhs.cols, rhs.rows, "matmul: inner mismatch");
@@ -21,11 +91,6 @@ pub(crate) fn matmul<T: Real>(
     assert!(extent(lhs.rows, lhs.cols, lhs.row_stride, lhs.col_stride) <= lhs.data.len());
     assert!(extent(rhs.rows, rhs.cols, rhs.row_stride, rhs.col_stride) <= rhs.data.len());
     if dst.rows == 0 || dst.cols == 0 {
-        return;
-    }
-    let mut dst = dst;
-    let then = if accumulate { Then::Add } else { Then::Store };
-    if panel::product(&mut dst, lhs, rhs, then) {
         return;
     }
     // SAFETY: the assertions above keep every strided access inside the three slices, and
@@ -55,14 +120,8 @@ pub(crate) fn matmul<T: Real>(
     }
 }
 
-/// Widths below this are computed column-major (see [`matmul_rows`]).
-pub(crate) const NARROW: usize = 16;
-
-/// Like [`matmul`] for a row-major `dst`. gemm computes a row-major product as its
-/// transpose, whose `dst.cols` rows fill its 16-lane kernels poorly when there are only a few;
-/// for `1 < dst.cols < NARROW` the product goes column-major into `tmp` (at least
-/// `rows × cols` long) and is then transposed into `dst`.
-pub(crate) fn matmul_rows<T: Real>(
+/// [`matmul_rows`] by the `gemm` crate.
+fn by_gemm_rows<T: Real>(
     dst: MatMut<'_, T>,
     lhs: MatRef<'_, T>,
     rhs: MatRef<'_, T>,
@@ -71,15 +130,10 @@ pub(crate) fn matmul_rows<T: Real>(
 ) {
     let (rows, cols) = (dst.rows, dst.cols);
     if cols <= 1 || cols >= NARROW || dst.col_stride != 1 {
-        return matmul(dst, lhs, rhs, accumulate);
-    }
-    let mut dst = dst;
-    let then = if accumulate { Then::Add } else { Then::Store };
-    if panel::product(&mut dst, lhs, rhs, then) {
-        return;
+        return by_gemm(dst, lhs, rhs, accumulate);
     }
     let column_major = &mut tmp[..rows * cols];
-    matmul(
+    by_gemm(
         MatMut::column_major(column_major, rows, cols),
         lhs,
         rhs,
@@ -92,39 +146,6 @@ pub(crate) fn matmul_rows<T: Real>(
             let x = column_major[c * rows + r];
             *v = if accumulate { *v + x } else { x };
         }
-    }
-}
-
-/// `dst = then(lhs · rhs)` for a dense row-major `dst`: fused in [`panel`]'s kernel where it
-/// applies, else [`matmul_rows`] (or [`matmul`] when `tmp` is shorter than `dst`) followed by
-/// the element-wise pass (the same bits either way for the same product).
-pub(crate) fn matmul_then<T: Real>(
-    dst: MatMut<'_, T>,
-    lhs: MatRef<'_, T>,
-    rhs: MatRef<'_, T>,
-    then: Then<'_, T>,
-    tmp: &mut [T],
-) {
-    assert!(
-        dst.col_stride == 1 && dst.row_stride == dst.cols,
-        "matmul_then: dense output"
-    );
-    let mut dst = dst;
-    if dst.rows == 0 || dst.cols == 0 || panel::product(&mut dst, lhs, rhs, then) {
-        return;
-    }
-    let accumulate = matches!(then, Then::Add);
-    let n = dst.rows * dst.cols;
-    let out = MatMut::dense(&mut dst.data[..n], dst.rows, dst.cols);
-    if tmp.len() >= n {
-        matmul_rows(out, lhs, rhs, accumulate, tmp);
-    } else {
-        matmul(out, lhs, rhs, accumulate);
-    }
-    match then {
-        Then::Store | Then::Add => {}
-        Then::Bias { bias, relu } => simd::bias_act(&mut dst.data[..n], bias, relu),
-        Then::Mask(act) => simd::relu_mask(&mut dst.data[..n], &act[..n]),
     }
 }
 
