@@ -4,8 +4,11 @@
 use std::ops::Range;
 
 use crate::adam::{clip_tensor, soft_update, Adam};
+use smallvec::SmallVec;
+
+use crate::kernels::par;
 use crate::linalg::{MatMut, MatRef};
-use crate::mlp::{InputGrad, Mlp, MlpWork};
+use crate::mlp::{InputGrad, Mlp, MlpWork, NetPiece, NetPieces};
 use crate::real::Real;
 use crate::rng::Rng;
 use crate::settings::{AgentSettings, Combine, TargetInit};
@@ -27,7 +30,14 @@ pub struct CriticSet<T> {
     y: Vec<T>,
     y_private: Vec<Vec<T>>,
     q_mean: Vec<T>,
+    /// Each piece's share of the critic loss.
+    loss_shares: Vec<f64>,
 }
+
+/// Critics kept inline (without allocating) in a parallel pass over the critics of a set.
+const INLINE: usize = 8;
+type Nets<'w, T> = SmallVec<[NetPieces<'w, T>; INLINE]>;
+type Pieces<'a, T> = SmallVec<[NetPiece<'a, T>; INLINE]>;
 
 /// Adam hyper-parameters shared by all networks.
 #[derive(Clone, Copy, Debug)]
@@ -88,6 +98,7 @@ impl<T: Real> CriticSet<T> {
             y: vec![T::ZERO; batch],
             y_private: vec![vec![T::ZERO; batch]; u],
             q_mean: vec![T::ZERO; batch],
+            loss_shares: vec![0.0; batch.div_ceil(par::ROW_CHUNK)],
         }
     }
 
@@ -121,137 +132,149 @@ impl<T: Real> CriticSet<T> {
 
     /// Targets on the next inputs `x′ = (o′, a′)`: the shared `y = r + disc·Q′_comb(x′)` and
     /// the private `y_j = r + disc·Q′_j(x′)`, with `disc = γ·(1 − done)` per row and `Q′_comb`
-    /// the mean (MADDPG-PC) or the minimum (MATD3) of the U target critics.
-    pub(crate) fn compute_targets(
-        &mut self,
-        next_inputs: MatRef<'_, T>,
-        reward: &[T],
-        discount: &[T],
-    ) {
-        let rows = next_inputs.rows();
+    /// the mean (MADDPG-PC) or the minimum (MATD3) of the U target critics; cut into the
+    /// pieces of a parallel pass over `rows` rows ([`TargetPass::piece`]).
+    pub(crate) fn target_pass(&mut self, rows: usize) -> TargetPass<'_, T> {
         let u = self.len();
-        for j in 0..u {
-            let q_next = self.target[j].forward(next_inputs, &mut self.target_works[j]);
-            self.y_private[j][..rows].copy_from_slice(q_next.as_slice());
-        }
-        let inv_u = T::from_f64(1.0 / u as f64);
-        for b in 0..rows {
-            let q_next_combined = match self.combine {
-                Combine::Mean if u == 1 => self.y_private[0][b],
-                Combine::Mean => {
-                    let sum = self.y_private.iter().fold(T::ZERO, |s, q| s + q[b]);
-                    sum * inv_u
-                }
-                Combine::Min => self
-                    .y_private
-                    .iter()
-                    .skip(1)
-                    .fold(self.y_private[0][b], |m, q| m.min(q[b])),
-            };
-            self.y[b] = reward[b] + discount[b] * q_next_combined;
-            for y_j in &mut self.y_private {
-                y_j[b] = reward[b] + discount[b] * y_j[b];
-            }
+        let CriticSet {
+            target,
+            target_works,
+            y,
+            y_private,
+            combine,
+            ..
+        } = self;
+        TargetPass {
+            nets: target
+                .iter()
+                .zip(target_works.iter_mut())
+                .map(|(q, w)| q.pieces(w, rows, false, None))
+                .collect(),
+            y: par::RowPieces::new(y, rows, 1),
+            y_private: y_private
+                .iter_mut()
+                .map(|v| par::RowPieces::new(v, rows, 1))
+                .collect(),
+            combine: *combine,
+            inv_u: T::from_f64(1.0 / u as f64),
         }
     }
 
     /// The critic objective on `inputs` (`x = (o, a)`) and its gradient (into the per-critic
     /// gradient buffers). Mean: `φ·L_PC + (1−φ)·Σ_j L_j` with `L_PC = mean (Q_mean − y)²` and
     /// `L_j = mean (Q_j − y_j)²`; Min: `Σ_j mean (Q_j − y)²`; with U = 1 both are
-    /// `mean (Q − y)²`.
+    /// `mean (Q − y)²`. One parallel call: each piece of rows forward through every critic,
+    /// its rows' errors, and back; the loss is summed piece by piece, then over the pieces.
     pub(crate) fn loss_and_grad(&mut self, inputs: MatRef<'_, T>) -> f64 {
         let rows = inputs.rows();
         let u = self.len();
-        for j in 0..u {
-            self.online[j].forward(inputs, &mut self.works[j]);
-        }
         let inv_b = 1.0 / rows as f64;
         let two_over_b = T::from_f64(2.0 * inv_b);
-        let mut loss = 0.0;
-        if u == 1 || self.combine == Combine::Min {
-            for work in &mut self.works {
-                let (q, dq) = work.output_and_out_grad(rows);
-                let (q, dq) = (q.as_slice(), dq.into_slice());
-                for b in 0..rows {
-                    let error = q[b] - self.y[b];
-                    loss += error.to_f64() * error.to_f64() * inv_b;
-                    dq[b] = two_over_b * error;
+        let inv_u = T::from_f64(1.0 / u as f64);
+        let phi = self.phi;
+        let shared = phi * self.shared_scale;
+        // d L_PC / d Q_j = 2/(B·U)·(Q_mean − y); d L_j / d Q_j = 2/B·(Q_j − y_j); the shared
+        // term carries φ (per critic) or φ·U (one summed objective).
+        let pc_weight = T::from_f64(shared * 2.0 * inv_b / u as f64);
+        let own_weight = T::from_f64((1.0 - phi) * 2.0 * inv_b);
+        let single = u == 1 || self.combine == Combine::Min;
+        let CriticSet {
+            online,
+            works,
+            grads,
+            y,
+            y_private,
+            q_mean,
+            loss_shares,
+            ..
+        } = self;
+        let nets: Nets<'_, T> = online
+            .iter()
+            .zip(works.iter_mut())
+            .zip(grads.iter_mut())
+            .map(|((q, w), g)| q.pieces(w, rows, true, Some(g)))
+            .collect();
+        let q_mean = par::RowPieces::new(q_mean, rows, 1);
+        let count = q_mean.count();
+        let losses = par::Slots::new(&mut loss_shares[..count], 1, count);
+        let (y, y_private) = (&*y, &*y_private);
+        par::for_each_piece(count, &|p| {
+            // SAFETY: for_each_piece runs each index once, and piece p of every buffer belongs
+            // to index p alone.
+            let mut pieces: Pieces<'_, T> = nets.iter().map(|n| unsafe { n.piece(p) }).collect();
+            let (first, q_mean) = unsafe { q_mean.piece(p) };
+            let n = q_mean.len();
+            let x = inputs.row_band(first, n);
+            for piece in &mut pieces {
+                piece.forward_band(x);
+            }
+            let y = &y[first..first + n];
+            let mut loss = 0.0;
+            if single {
+                for piece in &mut pieces {
+                    let (q, dq) = piece.output_and_out_grad();
+                    for b in 0..n {
+                        let error = q[b] - y[b];
+                        loss += error.to_f64() * error.to_f64() * inv_b;
+                        dq[b] = two_over_b * error;
+                    }
+                }
+            } else {
+                // Q_mean = (Q_1 + … + Q_U) · (1/U), summed in critic order.
+                for (b, m) in q_mean.iter_mut().enumerate() {
+                    *m = pieces
+                        .iter()
+                        .fold(T::ZERO, |s, piece| s + piece.output()[b])
+                        * inv_u;
+                }
+                for b in 0..n {
+                    let error = (q_mean[b] - y[b]).to_f64();
+                    loss += shared * error * error * inv_b;
+                }
+                for (piece, y_j) in pieces.iter_mut().zip(y_private) {
+                    let y_j = &y_j[first..first + n];
+                    let (q, dq) = piece.output_and_out_grad();
+                    for b in 0..n {
+                        let error = q[b] - y_j[b];
+                        loss += (1.0 - phi) * error.to_f64() * error.to_f64() * inv_b;
+                        dq[b] = pc_weight * (q_mean[b] - y[b]) + own_weight * error;
+                    }
                 }
             }
-        } else {
-            // Q_mean = (Q_1 + … + Q_U) · (1/U), summed in critic order.
-            let inv_u = T::from_f64(1.0 / u as f64);
-            let q_mean = &mut self.q_mean[..rows];
-            q_mean.fill(T::ZERO);
-            for work in &self.works {
-                for (m, &q) in q_mean.iter_mut().zip(work.output(rows).as_slice()) {
-                    *m += q;
-                }
+            for piece in &mut pieces {
+                piece.backward_band(x, None);
             }
-            for m in q_mean.iter_mut() {
-                *m *= inv_u;
-            }
-            let phi = self.phi;
-            let shared = phi * self.shared_scale;
-            // d L_PC / d Q_j = 2/(B·U)·(Q_mean − y); d L_j / d Q_j = 2/B·(Q_j − y_j); the shared
-            // term carries φ (per critic) or φ·U (one summed objective).
-            let pc_weight = T::from_f64(shared * 2.0 * inv_b / u as f64);
-            let own_weight = T::from_f64((1.0 - phi) * 2.0 * inv_b);
-            for b in 0..rows {
-                let error = (self.q_mean[b] - self.y[b]).to_f64();
-                loss += shared * error * error * inv_b;
-            }
-            for (work, y_j) in self.works.iter_mut().zip(&self.y_private) {
-                let (q, dq) = work.output_and_out_grad(rows);
-                let (q, dq) = (q.as_slice(), dq.into_slice());
-                for b in 0..rows {
-                    let error = q[b] - y_j[b];
-                    loss += (1.0 - phi) * error.to_f64() * error.to_f64() * inv_b;
-                    dq[b] = pc_weight * (self.q_mean[b] - self.y[b]) + own_weight * error;
-                }
-            }
+            // SAFETY: as above.
+            let slot = unsafe { losses.slot(p) };
+            slot[0] = loss;
+        });
+        for net in nets {
+            net.finish();
         }
-        for j in 0..u {
-            self.online[j].backward(inputs, &mut self.works[j], Some(&mut self.grads[j]), None);
-        }
-        loss
+        loss_shares[..count].iter().sum()
     }
 }
 
 impl<T: Real> CriticSet<T> {
-    /// For the actor loss: evaluates the critics the actor ascends (all U for Mean, `Q_1` for
-    /// Min) on `inputs`, and writes `∇ₐ(−mean_b Q)` for the input columns `action` into `da`
-    /// (`rows × action.len()`). Returns `mean_b Q` of the combination.
-    pub(crate) fn actor_grad(
-        &mut self,
-        inputs: MatRef<'_, T>,
-        action: Range<usize>,
-        mut da: MatMut<'_, T>,
-    ) -> f64 {
-        let rows = inputs.rows();
+    /// For the actor loss: the critics the actor ascends (all U for Mean, `Q_1` for Min), cut
+    /// into the pieces of a parallel pass over `rows` rows ([`Ascent::piece`]).
+    pub(crate) fn ascent(&mut self, rows: usize) -> Ascent<'_, T> {
         let ascended = match self.combine {
             Combine::Mean => self.len(),
             Combine::Min => 1,
         };
-        let dq = T::from_f64(-1.0 / (rows as f64 * ascended as f64));
-        let mut q_sum = 0.0;
-        for j in 0..ascended {
-            self.online[j].forward(inputs, &mut self.works[j]);
-            let (q, out_grad) = self.works[j].output_and_out_grad(rows);
-            q_sum += q.as_slice().iter().map(|v| v.to_f64()).sum::<f64>();
-            out_grad.into_slice().fill(dq);
-            self.online[j].backward(
-                inputs,
-                &mut self.works[j],
-                None,
-                Some(InputGrad {
-                    out: da.rb_mut(),
-                    cols: action.clone(),
-                    accumulate: j > 0,
-                }),
-            );
+        let nets = self
+            .online
+            .iter()
+            .zip(self.works.iter_mut())
+            .take(ascended)
+            .map(|(q, w)| q.pieces(w, rows, true, None))
+            .collect();
+        Ascent {
+            nets,
+            dq: T::from_f64(-1.0 / (rows as f64 * ascended as f64)),
+            scale: 1.0 / (rows as f64 * ascended as f64),
         }
-        q_sum / (rows as f64 * ascended as f64)
     }
 
     /// Clips each gradient tensor to L2 norm `clip` and takes one Adam step per critic.
@@ -271,6 +294,109 @@ impl<T: Real> CriticSet<T> {
     pub(crate) fn soft_update(&mut self, tau: f64) {
         for (t, q) in self.target.iter_mut().zip(&self.online) {
             soft_update(t.params_mut(), q.params(), tau);
+        }
+    }
+}
+
+/// The critics an actor ascends, in pieces of rows ([`CriticSet::ascent`]).
+pub(crate) struct Ascent<'w, T> {
+    nets: Nets<'w, T>,
+    /// d(−mean Q)/dQ for each row and critic.
+    dq: T,
+    /// `1 / (rows · critics ascended)`.
+    scale: f64,
+}
+
+impl<T: Real> Ascent<'_, T> {
+    /// Piece `p`: evaluates the critics on its rows `x` and writes `∇ₐ(−mean_b Q)` for the
+    /// input columns `action` into `da` (its rows × `action.len()`); returns the sum of Q over
+    /// these rows and the critics.
+    ///
+    /// # Safety
+    /// Each `p` at most once while `self` lives.
+    pub(crate) unsafe fn piece(
+        &self,
+        p: usize,
+        x: MatRef<'_, T>,
+        action: Range<usize>,
+        mut da: MatMut<'_, T>,
+    ) -> f64 {
+        let mut q_sum = 0.0;
+        for (j, net) in self.nets.iter().enumerate() {
+            // SAFETY: the caller takes piece p once.
+            let mut piece = unsafe { net.piece(p) };
+            piece.forward_band(x);
+            let (q, out_grad) = piece.output_and_out_grad();
+            q_sum += q.iter().map(|v| v.to_f64()).sum::<f64>();
+            out_grad.fill(self.dq);
+            piece.backward_band(
+                x,
+                Some(InputGrad {
+                    out: da.rb_mut(),
+                    cols: action.clone(),
+                    accumulate: j > 0,
+                }),
+            );
+        }
+        q_sum
+    }
+
+    /// `mean_b Q` of the combination from the pieces' sums, added in piece order.
+    pub(crate) fn mean(&self, sums: impl Iterator<Item = f64>) -> f64 {
+        sums.sum::<f64>() * self.scale
+    }
+}
+
+/// The target critics of a set and its targets, in pieces of rows ([`CriticSet::target_pass`]).
+pub(crate) struct TargetPass<'w, T> {
+    nets: Nets<'w, T>,
+    y: par::RowPieces<T>,
+    y_private: SmallVec<[par::RowPieces<T>; INLINE]>,
+    combine: Combine,
+    inv_u: T,
+}
+
+// SAFETY: the raw row pieces are handed out one piece per index ([`TargetPass::piece`]'s
+// contract); everything else is shared read-only.
+unsafe impl<T: Send + Sync> Sync for TargetPass<'_, T> {}
+
+impl<T: Real> TargetPass<'_, T> {
+    /// Piece `p`: its rows `x_next` of the next inputs through every target critic, then its
+    /// rows of `y` and `y_j` from its rows of the rewards and discounts.
+    ///
+    /// # Safety
+    /// Each `p` at most once while `self` lives.
+    pub(crate) unsafe fn piece(
+        &self,
+        p: usize,
+        x_next: MatRef<'_, T>,
+        reward: &[T],
+        discount: &[T],
+    ) {
+        let u = self.nets.len();
+        // SAFETY: the caller takes piece p once.
+        let mut pieces: Pieces<'_, T> = self.nets.iter().map(|n| unsafe { n.piece(p) }).collect();
+        let (_, y) = unsafe { self.y.piece(p) };
+        let n = y.len();
+        assert!(x_next.rows() == n && reward.len() == n && discount.len() == n);
+        for piece in &mut pieces {
+            piece.forward_band(x_next);
+        }
+        let q = |j: usize, b: usize| pieces[j].output()[b];
+        for b in 0..n {
+            let q_next_combined = match self.combine {
+                Combine::Mean if u == 1 => q(0, b),
+                Combine::Mean => (0..u).fold(T::ZERO, |s, j| s + q(j, b)) * self.inv_u,
+                Combine::Min => (1..u).fold(q(0, b), |m, j| m.min(q(j, b))),
+            };
+            y[b] = reward[b] + discount[b] * q_next_combined;
+        }
+        for (j, y_j) in self.y_private.iter().enumerate() {
+            // SAFETY: as above.
+            let (_, y_j) = unsafe { y_j.piece(p) };
+            for b in 0..n {
+                y_j[b] = reward[b] + discount[b] * q(j, b);
+            }
         }
     }
 }

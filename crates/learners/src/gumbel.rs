@@ -17,18 +17,30 @@ pub(crate) fn soft_sample<T: Real>(
 ) {
     let z = logits.as_slice();
     let perturbed = &mut scratch[..z.len()];
-    for v in perturbed.iter_mut() {
-        *v = T::uniform_open(rng);
-    }
+    draw(rng, perturbed);
     // The draws above are sequential; the transforms are row by row, in pieces of rows.
     let dim = out.cols();
     let out = par::MatRows::new(out);
     par::rows(perturbed, dim, logits.rows(), |first, v| {
         let count = v.len() / dim;
-        gumbel_perturb(v, &z[first * dim..(first + count) * dim]);
         // SAFETY: each piece writes its own rows.
-        softmax_rows(v, unsafe { out.band(first, count) });
+        let out = unsafe { out.band(first, count) };
+        transform(v, &z[first * dim..(first + count) * dim], out);
     });
+}
+
+/// The uniforms `U` of [`soft_sample`], drawn in order into `u`.
+pub(crate) fn draw<T: Real>(rng: &mut Rng, u: &mut [T]) {
+    for v in u.iter_mut() {
+        *v = T::uniform_open(rng);
+    }
+}
+
+/// [`soft_sample`] from its uniforms `u` (overwritten) for some rows: `out_r = softmax(z_r +
+/// g_r)`, `z` the dense logits of the same rows.
+pub(crate) fn transform<T: Real>(u: &mut [T], z: &[T], out: MatMut<'_, T>) {
+    gumbel_perturb(u, z);
+    softmax_rows(u, out);
 }
 
 /// `out_r = softmax(z_r)` (deterministic; for evaluation); `scratch` as in [`soft_sample`].

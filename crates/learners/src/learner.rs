@@ -5,6 +5,8 @@ use crate::adam::{clip_tensor, soft_update, Adam};
 use crate::critics::{AdamConfig, CriticSet};
 use crate::error::{invalid, Error};
 use crate::gumbel;
+use smallvec::SmallVec;
+
 use crate::kernels::par;
 use crate::linalg::{MatMut, MatRef};
 use crate::mlp::{Mlp, MlpWork};
@@ -51,7 +53,15 @@ pub(crate) struct Batch<T> {
     one_obs: Vec<T>,
     one_action: Vec<T>,
     scratch: Vec<T>,
-    noise: noise::NoiseWork,
+    /// `B × A_k` per agent k, one after another: the uniforms of the target actions' soft
+    /// samples, their smoothing normals, and the normals of the noise on the replay actions.
+    target_uniforms: Vec<T>,
+    target_noise: Vec<f32>,
+    replay_noise: Vec<f32>,
+    /// The uniforms behind a batch of normals.
+    noise_scratch: Vec<f32>,
+    /// Per piece of rows of the actor step: its sum of Q and of the squared logits.
+    actor_sums: Vec<f64>,
 }
 
 /// Losses of one agent's last update.
@@ -205,7 +215,11 @@ impl<T: Real> Learner<T> {
             one_obs: vec![T::ZERO; max_o],
             one_action: vec![T::ZERO; max_a],
             scratch: vec![T::ZERO; b * max_a],
-            noise: noise::NoiseWork::new(b * max_a),
+            actor_sums: vec![0.0; 2 * b.div_ceil(par::ROW_CHUNK)],
+            target_uniforms: vec![T::ZERO; b * act_width],
+            target_noise: vec![0.0; b * act_width],
+            replay_noise: vec![0.0; b * act_width],
+            noise_scratch: vec![0.0; b * max_a + 1],
         };
         Ok(Learner {
             settings: settings.clone(),
@@ -425,127 +439,153 @@ impl<T: Real> Learner<T> {
     /// Steps 1–3 of agent `i`'s update: draws its indices, gathers its minibatch, computes
     /// every needed target action (fresh soft samples of the target actors on o′, then
     /// smoothing) and the targets y, y_j.
+    ///
+    /// Every random draw comes first, in the order of the steps; then one parallel call takes
+    /// each piece of rows through all of it: the gather, the target actors, the target critics.
     pub(crate) fn prepare(&mut self, i: usize, replay: &Replay) {
         let batch_size = self.settings.batch;
         let (width, _) = self.layout(i, i);
-        // 1. minibatch: B indices, uniform with replacement; rows of x = (o, a) and of the
-        //    observation columns of x′ = (o′, a′), agent i's reward and γ·(1 − done)
+        // The agents the critic sees: (k, column of o_k, column of a_k).
+        let seen: SmallVec<[(usize, usize, usize); 8]> = (0..self.agents.len())
+            .filter_map(|k| self.layout(i, k).1.map(|(o, a)| (k, o, a)))
+            .collect();
+        // 1. B indices, uniform with replacement
         replay.sample_indices(&mut self.rng, &mut self.batch.indices);
-        let gamma = self.settings.gamma;
-        let (obs_width, act_width) = (self.obs_width, self.act_width);
-        let local = self.agents[i].cfg.critic_input == CriticInput::Local;
-        let (obs_start, act_start) = (self.obs_off[i], self.act_off[i]);
-        let (obs_dim, act_dim) = (self.obs_dims[i], self.act_dims[i]);
-        let batch = &mut self.batch;
-        let indices = &batch.indices;
-        // Rows are independent: pieces of rows side by side, each hinting its rows a few
-        // ahead (the gather waits on memory, not on arithmetic).
-        const AHEAD: usize = 16;
-        par::rows2(
-            &mut batch.inputs,
-            width,
-            &mut batch.next_inputs,
-            width,
-            batch_size,
-            |first, inputs, next_inputs| {
-                let rows = &indices[first..first + inputs.len() / width];
-                for &t in rows.iter().take(AHEAD) {
-                    replay.prefetch(t);
-                }
-                for (row, &t) in rows.iter().enumerate() {
-                    if let Some(&ahead) = rows.get(row + AHEAD) {
-                        replay.prefetch(ahead);
-                    }
-                    let x = &mut inputs[row * width..(row + 1) * width];
-                    let x_next = &mut next_inputs[row * width..(row + 1) * width];
-                    let (obs, action, next_obs) =
-                        (replay.obs(t), replay.actions(t), replay.next_obs(t));
-                    if local {
-                        copy_into(&mut x[..obs_dim], &obs[obs_start..obs_start + obs_dim]);
-                        copy_into(&mut x[obs_dim..], &action[act_start..act_start + act_dim]);
-                        copy_into(
-                            &mut x_next[..obs_dim],
-                            &next_obs[obs_start..obs_start + obs_dim],
-                        );
-                    } else {
-                        copy_into(&mut x[..obs_width], obs);
-                        copy_into(&mut x[obs_width..obs_width + act_width], action);
-                        copy_into(&mut x_next[..obs_width], next_obs);
-                    }
-                }
-            },
-        );
-        par::rows2(
-            &mut batch.reward,
-            1,
-            &mut batch.discount,
-            1,
-            batch_size,
-            |first, reward, discount| {
-                for (row, (r, d)) in reward.iter_mut().zip(discount).enumerate() {
-                    let t = indices[first + row];
-                    *r = T::from_f32(replay.rewards(t)[i]);
-                    let done = replay.dones(t)[i] != 0;
-                    *d = T::from_f64(if done { 0.0 } else { gamma });
-                }
-            },
-        );
         let smoothing = self.agents[i].cfg.smoothing;
-        // 1b. only with `on_replay_actions`: the same kind of noise on the replay actions a_k
-        //     the critic is trained on, for every agent k it sees
-        if let Some(s) = smoothing.filter(|s| s.on_replay_actions) {
-            for k in 0..self.agents.len() {
-                let Some((_, act_col)) = self.layout(i, k).1 else {
-                    continue;
-                };
-                let act_dim_k = self.act_dims[k];
-                let batch = &mut self.batch;
-                let inputs =
-                    MatMut::dense(&mut batch.inputs[..batch_size * width], batch_size, width);
-                noise::smooth(
-                    inputs.columns(act_col..act_col + act_dim_k),
-                    &s,
-                    &mut self.rng,
-                    &mut batch.noise,
-                );
+        let replay_smoothing = smoothing.filter(|s| s.on_replay_actions);
+        let batch = &mut self.batch;
+        let region = |k: usize| {
+            batch_size * self.act_off[k]..batch_size * (self.act_off[k] + self.act_dims[k])
+        };
+        // 1b. (only with `on_replay_actions`) the normals of the noise on the replay actions
+        if replay_smoothing.is_some() {
+            for &(k, ..) in &seen {
+                let z = &mut batch.replay_noise[region(k)];
+                noise::normals(&mut self.rng, z, &mut batch.noise_scratch);
             }
         }
-        // 2. target actions on o′ (+ smoothing): a′_k = softmax(μ′_k(o′_k) + g) for every
-        //    agent k the critic sees, then a′_k + clip(N(0, ς), −λ, λ)
-        for k in 0..self.agents.len() {
-            let Some((obs_col, act_col)) = self.layout(i, k).1 else {
-                continue;
-            };
-            let (obs_dim_k, act_dim_k) = (self.obs_dims[k], self.act_dims[k]);
-            let agent_k = &mut self.agents[k];
-            let batch = &mut self.batch;
-            let next_inputs = MatMut::dense(
-                &mut batch.next_inputs[..batch_size * width],
+        // 2. for each agent seen, the uniforms of its soft sample, then its smoothing normals
+        for &(k, ..) in &seen {
+            gumbel::draw(&mut self.rng, &mut batch.target_uniforms[region(k)]);
+            if smoothing.is_some() {
+                let z = &mut batch.target_noise[region(k)];
+                noise::normals(&mut self.rng, z, &mut batch.noise_scratch);
+            }
+        }
+        let gamma = self.settings.gamma;
+        let Learner {
+            agents,
+            batch,
+            obs_width,
+            act_width,
+            obs_off,
+            act_off,
+            obs_dims,
+            act_dims,
+            ..
+        } = self;
+        let (obs_width, act_width) = (*obs_width, *act_width);
+        let local = agents[i].cfg.critic_input == CriticInput::Local;
+        let (obs_start, act_start) = (obs_off[i], act_off[i]);
+        let (obs_dim, act_dim) = (obs_dims[i], act_dims[i]);
+        let mut actors: SmallVec<[_; 8]> = SmallVec::new();
+        let mut targets = None;
+        for (k, agent) in agents.iter_mut().enumerate() {
+            let Agent {
+                actor_target,
+                target_work,
+                critics,
+                ..
+            } = agent;
+            if let Some(&(_, obs_col, act_col)) = seen.iter().find(|s| s.0 == k) {
+                let (o, a) = (obs_dims[k], act_dims[k]);
+                let region = batch_size * act_off[k]..batch_size * (act_off[k] + a);
+                actors.push((
+                    actor_target.pieces(target_work, batch_size, false, None),
+                    obs_col..obs_col + o,
+                    act_col..act_col + a,
+                    par::RowPieces::new(&mut batch.target_uniforms[region.clone()], batch_size, a),
+                    par::RowPieces::new(&mut batch.target_noise[region.clone()], batch_size, a),
+                    par::RowPieces::new(&mut batch.replay_noise[region], batch_size, a),
+                ));
+            }
+            if k == i {
+                targets = Some(critics.target_pass(batch_size));
+            }
+        }
+        let targets = targets.expect("agent i");
+        let dense = |v: &mut Vec<T>| {
+            par::MatRows::new(MatMut::dense(
+                &mut v[..batch_size * width],
                 batch_size,
                 width,
-            );
-            let logits = agent_k.actor_target.forward(
-                next_inputs.as_ref().columns(obs_col..obs_col + obs_dim_k),
-                &mut agent_k.target_work,
-            );
-            let mut target_action = next_inputs.columns(act_col..act_col + act_dim_k);
-            gumbel::soft_sample(
-                logits,
-                &mut self.rng,
-                target_action.rb_mut(),
-                &mut batch.scratch,
-            );
-            if let Some(s) = smoothing {
-                noise::smooth(target_action, &s, &mut self.rng, &mut batch.noise);
+            ))
+        };
+        let (inputs, next_inputs) = (dense(&mut batch.inputs), dense(&mut batch.next_inputs));
+        let reward = par::RowPieces::new(&mut batch.reward, batch_size, 1);
+        let discount = par::RowPieces::new(&mut batch.discount, batch_size, 1);
+        let indices = &batch.indices;
+        par::for_each_piece(reward.count(), &|p| {
+            // SAFETY: for_each_piece runs each index once, and piece p of every buffer belongs
+            // to index p alone (its rows).
+            let ((first, reward), (_, discount)) = unsafe { (reward.piece(p), discount.piece(p)) };
+            let n = reward.len();
+            let (mut x, mut x_next) =
+                unsafe { (inputs.band(first, n), next_inputs.band(first, n)) };
+            // 1. rows of x = (o, a) and of the observation columns of x′ = (o′, a′), agent i's
+            //    reward and γ·(1 − done); each row hints its successors a few ahead (the gather
+            //    waits on memory, not on arithmetic)
+            const AHEAD: usize = 16;
+            let rows = &indices[first..first + n];
+            for &t in rows.iter().take(AHEAD) {
+                replay.prefetch(t);
             }
-        }
-        // 3. y = r + γ(1 − done)·Q′_comb(x′) and y_j = r + γ(1 − done)·Q′_j(x′)
-        let batch = &self.batch;
-        let next_inputs =
-            MatRef::dense(&batch.next_inputs[..batch_size * width], batch_size, width);
-        self.agents[i]
-            .critics
-            .compute_targets(next_inputs, &batch.reward, &batch.discount);
+            for (row, &t) in rows.iter().enumerate() {
+                if let Some(&ahead) = rows.get(row + AHEAD) {
+                    replay.prefetch(ahead);
+                }
+                let xr = x.row_mut(row);
+                let (obs, action, next_obs) =
+                    (replay.obs(t), replay.actions(t), replay.next_obs(t));
+                if local {
+                    copy_into(&mut xr[..obs_dim], &obs[obs_start..obs_start + obs_dim]);
+                    copy_into(&mut xr[obs_dim..], &action[act_start..act_start + act_dim]);
+                    let xr_next = x_next.row_mut(row);
+                    copy_into(
+                        &mut xr_next[..obs_dim],
+                        &next_obs[obs_start..obs_start + obs_dim],
+                    );
+                } else {
+                    copy_into(&mut xr[..obs_width], obs);
+                    copy_into(&mut xr[obs_width..obs_width + act_width], action);
+                    copy_into(&mut x_next.row_mut(row)[..obs_width], next_obs);
+                }
+                reward[row] = T::from_f32(replay.rewards(t)[i]);
+                let done = replay.dones(t)[i] != 0;
+                discount[row] = T::from_f64(if done { 0.0 } else { gamma });
+            }
+            for (net, obs_cols, act_cols, uniforms, target_noise, replay_noise) in &actors {
+                // 1b. the noise on the replay actions a_k the critic is trained on
+                if let Some(s) = &replay_smoothing {
+                    // SAFETY: as above.
+                    let (_, z) = unsafe { replay_noise.piece(p) };
+                    noise::apply(x.rb_mut().columns(act_cols.clone()), z, s);
+                }
+                // 2. a′_k = softmax(μ′_k(o′_k) + g), then a′_k + clip(N(0, ς), −λ, λ)
+                // SAFETY: as above.
+                let mut piece = unsafe { net.piece(p) };
+                piece.forward_band(x_next.as_ref().columns(obs_cols.clone()));
+                let (_, u) = unsafe { uniforms.piece(p) };
+                gumbel::transform(u, piece.output(), x_next.rb_mut().columns(act_cols.clone()));
+                if let Some(s) = &smoothing {
+                    let (_, z) = unsafe { target_noise.piece(p) };
+                    noise::apply(x_next.rb_mut().columns(act_cols.clone()), z, s);
+                }
+            }
+            // 3. y = r + γ(1 − done)·Q′_comb(x′) and y_j = r + γ(1 − done)·Q′_j(x′)
+            // SAFETY: as above.
+            unsafe { targets.piece(p, x_next.as_ref(), reward, discount) };
+        });
     }
 
     /// Step 4: agent `i`'s critic objective and gradient on the prepared minibatch.
@@ -569,47 +609,76 @@ impl<T: Real> Learner<T> {
         let reg = self.settings.logits_reg;
         let agent = &mut self.agents[i];
         let batch = &mut self.batch;
-        let mut inputs = MatMut::dense(&mut batch.inputs[..batch_size * width], batch_size, width);
-        // a_i = softmax(z + g) with z = μ_i(o_i), over agent i's buffer action
-        let logits = agent.actor.forward(
-            inputs.as_ref().columns(own_obs.clone()),
-            &mut agent.actor_work,
-        );
-        gumbel::soft_sample(
-            logits,
-            &mut self.rng,
-            inputs.rb_mut().columns(own_action.clone()),
-            &mut batch.scratch,
-        );
-        // ∇_{a_i} of −mean Q over the critics ascended (Q_mean, or Q_1 for MATD3)
-        let action_grad = &mut batch.action_grad[..batch_size * act_dim];
-        let q_mean = agent.critics.actor_grad(
-            inputs.as_ref(),
-            own_action.clone(),
-            MatMut::dense(&mut *action_grad, batch_size, act_dim),
-        );
-        // back through the soft sample to the logits, plus the regulariser reg·mean(z²)
-        let logits_grad = &mut batch.logits_grad[..batch_size * act_dim];
-        gumbel::softmax_backward(
-            inputs.as_ref().columns(own_action),
-            MatRef::dense(action_grad, batch_size, act_dim),
-            MatMut::dense(&mut *logits_grad, batch_size, act_dim),
-        );
-        let (logits, out_grad) = agent.actor_work.output_and_out_grad(batch_size);
-        let (logits, out_grad) = (logits.as_slice(), out_grad.into_slice());
+        // The noise of a_i = softmax(z + g), z = μ_i(o_i), drawn first, in order.
+        let uniforms = &mut batch.scratch[..batch_size * act_dim];
+        gumbel::draw(&mut self.rng, uniforms);
         let scale = T::from_f64(2.0 * reg / (batch_size * act_dim) as f64);
-        let mut sum_sq = 0.0;
-        for ((g, &dz), &z) in out_grad.iter_mut().zip(&*logits_grad).zip(logits) {
-            *g = dz + scale * z;
-            sum_sq += z.to_f64() * z.to_f64();
-        }
-        // back through the actor to its parameters
-        agent.actor.backward(
-            inputs.as_ref().columns(own_obs),
+        // One parallel call: each piece of rows forward through the actor, its own action
+        // sampled over its buffer action, through the critic(s) to that action, back through
+        // the sample and the actor to the actor's share of the gradient.
+        let actor = agent.actor.pieces(
             &mut agent.actor_work,
+            batch_size,
+            true,
             Some(&mut agent.actor_grad),
-            None,
         );
+        let ascent = agent.critics.ascent(batch_size);
+        let inputs = par::MatRows::new(MatMut::dense(
+            &mut batch.inputs[..batch_size * width],
+            batch_size,
+            width,
+        ));
+        let uniforms = par::RowPieces::new(uniforms, batch_size, act_dim);
+        let action_grad = par::RowPieces::new(&mut batch.action_grad, batch_size, act_dim);
+        let logits_grad = par::RowPieces::new(&mut batch.logits_grad, batch_size, act_dim);
+        let count = actor.count();
+        let sums = par::Slots::new(&mut batch.actor_sums[..2 * count], 2, count);
+        par::for_each_piece(count, &|p| {
+            // SAFETY: for_each_piece runs each index once, and piece p of every buffer belongs
+            // to index p alone.
+            let mut piece = unsafe { actor.piece(p) };
+            let (first, n) = (piece.first(), piece.rows());
+            // SAFETY: as above (the piece's rows).
+            let mut x = unsafe { inputs.band(first, n) };
+            piece.forward_band(x.as_ref().columns(own_obs.clone()));
+            // SAFETY: as above.
+            let (_, u) = unsafe { uniforms.piece(p) };
+            gumbel::transform(u, piece.output(), x.rb_mut().columns(own_action.clone()));
+            // ∇_{a_i} of −mean Q over the critics ascended (Q_mean, or Q_1 for MATD3)
+            // SAFETY: as above.
+            let (_, da) = unsafe { action_grad.piece(p) };
+            let q_sum = unsafe {
+                ascent.piece(
+                    p,
+                    x.as_ref(),
+                    own_action.clone(),
+                    MatMut::dense(&mut *da, n, act_dim),
+                )
+            };
+            // back through the soft sample to the logits, plus the regulariser reg·mean(z²)
+            // SAFETY: as above.
+            let (_, dz) = unsafe { logits_grad.piece(p) };
+            gumbel::softmax_backward(
+                x.as_ref().columns(own_action.clone()),
+                MatRef::dense(da, n, act_dim),
+                MatMut::dense(&mut *dz, n, act_dim),
+            );
+            let (logits, out_grad) = piece.output_and_out_grad();
+            let mut sum_sq = 0.0;
+            for ((g, &d), &z) in out_grad.iter_mut().zip(&*dz).zip(logits) {
+                *g = d + scale * z;
+                sum_sq += z.to_f64() * z.to_f64();
+            }
+            // back through the actor to its share of the parameter gradient
+            piece.backward_band(x.as_ref().columns(own_obs.clone()), None);
+            // SAFETY: as above.
+            let slot = unsafe { sums.slot(p) };
+            slot.copy_from_slice(&[q_sum, sum_sq]);
+        });
+        actor.finish();
+        let sums = &batch.actor_sums[..2 * count];
+        let q_mean = ascent.mean(sums.iter().step_by(2).copied());
+        let sum_sq: f64 = sums.iter().skip(1).step_by(2).sum();
         -q_mean + reg * sum_sq / (batch_size * act_dim) as f64
     }
 

@@ -5,14 +5,14 @@ use std::ops::Range;
 
 use crate::kernels::gemm::{matmul, matmul_rows, matmul_then, NARROW};
 use crate::kernels::panel::Then;
-use crate::kernels::{par, simd};
+use crate::kernels::par::{self, ROW_CHUNK};
+use crate::kernels::simd;
 use crate::linalg::{MatMut, MatRef};
 use crate::real::Real;
 use crate::rng::Rng;
 
-/// Networks of at most this many layers run their forward pass piece by piece through all
-/// layers (deeper ones layer by layer, with the same results).
-const FUSED_LAYERS: usize = 8;
+/// The most Linear layers a network may have (the backward pass keeps one slot per layer).
+pub const MAX_LAYERS: usize = 16;
 
 /// A multilayer perceptron `Linear → ReLU → … → Linear` (no activation after the last layer).
 ///
@@ -32,8 +32,10 @@ pub struct MlpWork<T> {
     outs: Vec<Vec<T>>,
     deltas: Vec<Vec<T>>,
     tmp: Vec<T>,
-    /// A layer's weights transposed (`out × in`, row-major) for the backward pass.
+    /// The weights of layers 1… transposed (`out × in`, row-major) for the backward pass.
     transposed: Vec<T>,
+    /// Each piece's share of the parameter gradient ([`Mlp::backward`]).
+    shares: Vec<T>,
 }
 
 /// Where [`Mlp::backward`] writes the gradient with respect to (some columns of) the input.
@@ -78,7 +80,7 @@ impl<T: Real> Mlp<T> {
     /// `sizes` = `[input, hidden…, output]`, at least two entries, all positive.
     pub fn glorot(sizes: &[usize], rng: &mut Rng) -> Self {
         assert!(
-            sizes.len() >= 2 && sizes.iter().all(|&s| s > 0),
+            sizes.len() >= 2 && sizes.len() <= MAX_LAYERS + 1 && sizes.iter().all(|&s| s > 0),
             "bad MLP sizes {sizes:?}"
         );
         let mut params = Vec::with_capacity(Self::param_count(sizes));
@@ -165,63 +167,34 @@ impl<T: Real> Mlp<T> {
             outs: bufs(),
             deltas: bufs(),
             tmp: vec![T::ZERO; capacity * NARROW],
-            transposed: vec![T::ZERO; self.sizes.windows(2).map(|w| w[0] * w[1]).max().unwrap()],
+            transposed: vec![T::ZERO; self.sizes[1..].windows(2).map(|w| w[0] * w[1]).sum()],
+            shares: vec![T::ZERO; capacity.div_ceil(ROW_CHUNK) * self.params.len()],
         }
     }
 
     /// Forward pass of the rows of `x` (`rows × in_dim`); returns the `rows × out_dim`
     /// output, which stays in `work` for [`Mlp::backward`].
+    ///
+    /// Each piece of rows goes through every layer in one go (its activations stay in cache
+    /// from one layer to the next), and the pass is one parallel call: the products are those
+    /// of the layer-by-layer loop, piece for piece, the same bits.
     pub fn forward<'w>(&self, x: MatRef<'_, T>, work: &'w mut MlpWork<T>) -> MatRef<'w, T> {
         let rows = x.rows();
         assert_eq!(x.cols(), self.in_dim(), "input width");
-        assert!(rows <= work.capacity && work.outs.len() == self.layers());
-        let last = self.layers() - 1;
-        if self.layers() <= FUSED_LAYERS {
-            // Every layer of a piece of rows in one go: the piece's activations stay in cache
-            // from one layer to the next, and the pass is one parallel call. The products are
-            // those of the layer-by-layer loop below, piece for piece: the same bits.
-            let mut outs: [Option<par::RowPieces<T>>; FUSED_LAYERS] = std::array::from_fn(|_| None);
-            for (l, o) in work.outs.iter_mut().enumerate() {
-                outs[l] = Some(par::RowPieces::new(o, rows, self.sizes[l + 1]));
-            }
-            let tmp = par::RowPieces::new(&mut work.tmp, rows, NARROW);
-            par::for_each_piece(tmp.count(), &|p| {
-                // SAFETY: for_each_piece runs each index once, and piece p of every buffer
-                // belongs to index p alone.
-                let (first, tmp) = unsafe { tmp.piece(p) };
-                let mut below: Option<&[T]> = None;
-                for (l, out) in outs.iter().take(last + 1).enumerate() {
-                    let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
-                    let (w_range, b_range) = self.layer_ranges(l);
-                    // SAFETY: as above.
-                    let (_, out) = unsafe { out.as_ref().expect("one per layer").piece(p) };
-                    let count = out.len() / fan_out;
-                    let input = match below {
-                        None => x.row_band(first, count),
-                        Some(b) => MatRef::dense(b, count, fan_in),
-                    };
-                    matmul_then(
-                        MatMut::dense(&mut *out, count, fan_out),
-                        input,
-                        MatRef::dense(&self.params[w_range], fan_in, fan_out),
-                        Then::Bias {
-                            bias: &self.params[b_range],
-                            relu: l < last,
-                        },
-                        &mut *tmp,
-                    );
-                    below = Some(out);
-                }
+        {
+            let pieces = self.pieces(work, rows, false, None);
+            par::for_each_piece(pieces.count(), &|p| {
+                // SAFETY: for_each_piece runs each index once.
+                let mut piece = unsafe { pieces.piece(p) };
+                piece.forward(x);
             });
-        } else {
-            self.forward_by_layer(x, work);
         }
-        let out_dim = self.out_dim();
-        MatRef::dense(&work.outs[last][..rows * out_dim], rows, out_dim)
+        work.output(rows)
     }
 
     /// The forward pass layer after layer over all rows (each layer cut into the same pieces
-    /// of rows): [`Mlp::forward`]'s path for deep networks, and its reference in the tests.
+    /// of rows): [`Mlp::forward`]'s reference in the tests.
+    #[cfg(test)]
     fn forward_by_layer(&self, x: MatRef<'_, T>, work: &mut MlpWork<T>) {
         let rows = x.rows();
         let last = self.layers() - 1;
@@ -273,114 +246,315 @@ impl<T: Real> Mlp<T> {
     /// Backward pass after [`Mlp::forward`] on the same `x`, from the output gradient in
     /// [`Mlp::out_grad`]. Writes parameter gradients (overwriting) into `grad` when given and
     /// the input gradient of the requested columns into `dx` when given.
+    ///
+    /// Each piece of [`par::ROW_CHUNK`] rows goes back through every layer on its own (the
+    /// errors of a row depend on that row alone) and takes its share of the parameter gradient
+    /// over its rows; the shares are then summed in piece order. A piece's rows stay on one
+    /// core from the output to the input, and the pieces, like their sum, do not depend on the
+    /// number of threads.
     pub fn backward(
         &self,
         x: MatRef<'_, T>,
         work: &mut MlpWork<T>,
-        mut grad: Option<&mut [T]>,
-        mut dx: Option<InputGrad<'_, T>>,
+        grad: Option<&mut [T]>,
+        dx: Option<InputGrad<'_, T>>,
     ) {
         let rows = x.rows();
         assert_eq!(x.cols(), self.in_dim(), "input width");
-        assert!(rows <= work.capacity);
+        let pieces = self.pieces(work, rows, true, grad);
+        let dx = dx.map(|d| {
+            assert!(d.out.rows() == rows && d.out.cols() == d.cols.len() && d.cols.end <= x.cols());
+            (par::MatRows::new(d.out), d.cols, d.accumulate)
+        });
+        par::for_each_piece(pieces.count(), &|p| {
+            // SAFETY: for_each_piece runs each index once.
+            let mut piece = unsafe { pieces.piece(p) };
+            let dx = dx.as_ref().map(|(out, cols, accumulate)| InputGrad {
+                // SAFETY: each piece writes its own rows.
+                out: unsafe { out.band(piece.first(), piece.rows()) },
+                cols: cols.clone(),
+                accumulate: *accumulate,
+            });
+            piece.backward(x, dx);
+        });
+        pieces.finish();
+    }
+
+    /// `work` cut into the pieces of rows of a parallel pass over the first `rows` rows, for
+    /// the forward pass and, with `backward`, the backward pass too (the transposed weights
+    /// are then prepared); with `grad`, each piece takes its share of the parameter gradient
+    /// and [`NetPieces::finish`] sums them into `grad`.
+    pub(crate) fn pieces<'w>(
+        &'w self,
+        work: &'w mut MlpWork<T>,
+        rows: usize,
+        backward: bool,
+        grad: Option<&'w mut [T]>,
+    ) -> NetPieces<'w, T> {
+        let layers = self.layers();
+        assert!(
+            rows <= work.capacity && work.outs.len() == layers,
+            "workspace"
+        );
+        assert!(layers <= MAX_LAYERS, "at most {MAX_LAYERS} layers");
         if let Some(g) = grad.as_deref() {
+            assert!(backward);
             assert_eq!(g.len(), self.params.len());
         }
-        for l in (0..self.layers()).rev() {
+        if backward {
+            self.transpose_weights(&mut work.transposed);
+        }
+        let MlpWork {
+            outs,
+            deltas,
+            tmp,
+            transposed,
+            shares,
+            ..
+        } = work;
+        let mut out_pieces: [Option<par::RowPieces<T>>; MAX_LAYERS] = std::array::from_fn(|_| None);
+        let mut delta_pieces: [Option<par::RowPieces<T>>; MAX_LAYERS] =
+            std::array::from_fn(|_| None);
+        for (l, (o, d)) in outs.iter_mut().zip(deltas.iter_mut()).enumerate() {
+            let width = self.sizes[l + 1];
+            out_pieces[l] = Some(par::RowPieces::new(o, rows, width));
+            delta_pieces[l] = Some(par::RowPieces::new(d, rows, width));
+        }
+        let count = rows.div_ceil(ROW_CHUNK);
+        let np = self.params.len();
+        let shares = grad.map(|g| (par::Slots::new(&mut shares[..count * np], np, count), g));
+        NetPieces {
+            net: self,
+            rows,
+            count,
+            backward,
+            outs: out_pieces,
+            deltas: delta_pieces,
+            tmp: par::RowPieces::new(tmp, rows, NARROW),
+            transposed,
+            shares,
+        }
+    }
+
+    /// Every layer's weights but the first transposed (`out × in`, row-major: the backward
+    /// pass reads its right operand row by row), layer 1 first, one after another.
+    fn transpose_weights(&self, dst: &mut [T]) {
+        let mut off = 0;
+        for l in 1..self.layers() {
             let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
-            let (w_range, b_range) = self.layer_ranges(l);
-            let (earlier_deltas, later_deltas) = work.deltas.split_at_mut(l);
-            let delta = &later_deltas[0][..rows * fan_out];
-            let delta_view = MatRef::dense(delta, rows, fan_out);
-            let input = if l == 0 {
-                x
-            } else {
-                MatRef::dense(&work.outs[l - 1][..rows * fan_in], rows, fan_in)
-            };
-            // The error sent below multiplies by Wᵀ: a row-major copy of it (the products
-            // read their right operand row by row).
-            let transposed = if l > 0 {
-                let wt = &mut work.transposed[..fan_in * fan_out];
-                let w = &self.params[w_range.clone()];
-                for (o, row) in wt.chunks_exact_mut(fan_in).enumerate() {
-                    for (i, v) in row.iter_mut().enumerate() {
-                        *v = w[i * fan_out + o];
-                    }
+            let w = &self.params[self.layer_ranges(l).0];
+            let wt = &mut dst[off..off + fan_in * fan_out];
+            for (o, row) in wt.chunks_exact_mut(fan_in).enumerate() {
+                for (i, v) in row.iter_mut().enumerate() {
+                    *v = w[i * fan_out + o];
                 }
-                MatRef::dense(&*wt, fan_out, fan_in)
-            } else {
-                MatRef::dense(&[][..], 0, fan_in)
-            };
-            // One parallel call per layer, of independent pieces: the weight gradient in two
-            // bands of its rows (each a reduction over all batch rows, whole in its piece),
-            // the bias gradient with the second band, and the error sent to the layer below
-            // in pieces of rows (or the requested input gradient).
-            let (bands, band_rows) = match grad.as_deref() {
-                Some(_) => (2.min(fan_in), fan_in.div_ceil(2)),
-                None => (0, 0),
-            };
-            let (mut band0, mut band1, mut bias) = (None, None, None);
-            if let Some(g) = grad.as_deref_mut() {
-                let (grad_w, grad_b) = g[w_range.start..b_range.end].split_at_mut(fan_in * fan_out);
-                let (first, second) = grad_w.split_at_mut(band_rows.min(fan_in) * fan_out);
-                (band0, band1, bias) = (Some(first), Some(second), Some(grad_b));
             }
-            let (band0, band1, bias) = (
-                par::Once::new(band0),
-                par::Once::new(band1),
-                par::Once::new(bias),
-            );
-            let below = if l > 0 {
-                Some((
-                    par::RowPieces::new(&mut earlier_deltas[l - 1], rows, fan_in),
-                    &work.outs[l - 1],
-                ))
-            } else {
-                None
-            };
-            let delta_pieces = below.as_ref().map_or(0, |(p, _)| p.count());
-            let dx = par::Once::new(if l == 0 { dx.take() } else { None });
-            let dx_pieces = usize::from(l == 0 && delta_pieces == 0);
-            let tmp = par::Once::new(Some(&mut work.tmp));
-            par::for_each_piece(bands + delta_pieces + dx_pieces, &|i| {
-                if i < bands {
-                    let slot = if i == 0 { &band0 } else { &band1 };
-                    let Some(g) = slot.take() else { return };
-                    let first = i * band_rows;
-                    let count = g.len() / fan_out;
-                    matmul(
-                        MatMut::dense(g, count, fan_out),
-                        input.columns(first..first + count).t(),
-                        delta_view,
-                        false,
-                    );
-                    if i + 1 == bands {
-                        if let Some(b) = bias.take() {
-                            simd::column_sums(delta, b);
-                        }
-                    }
-                } else if i < bands + delta_pieces {
-                    let (pieces, outs_below) = below.as_ref().expect("a layer below");
-                    // SAFETY: for_each_piece runs each index once.
-                    let (first, prev) = unsafe { pieces.piece(i - bands) };
-                    let count = prev.len() / fan_in;
-                    matmul_then(
-                        MatMut::dense(&mut *prev, count, fan_in),
-                        delta_view.row_band(first, count),
-                        transposed,
-                        Then::Mask(&outs_below[first * fan_in..(first + count) * fan_in]),
-                        &mut [],
-                    );
-                } else if let Some(dx) = dx.take() {
-                    assert!(dx.out.rows() == rows && dx.out.cols() == dx.cols.len());
-                    // The rows of W that the requested input columns multiply.
-                    let (first, count) = (w_range.start + dx.cols.start * fan_out, dx.cols.len());
-                    let sub =
-                        MatRef::dense(&self.params[first..first + count * fan_out], count, fan_out);
-                    let tmp = tmp.take().expect("one input-gradient piece");
-                    matmul_rows(dx.out, delta_view, sub.t(), dx.accumulate, tmp);
+            off += fan_in * fan_out;
+        }
+    }
+}
+
+/// A network's workspace cut into pieces of [`ROW_CHUNK`] rows ([`Mlp::pieces`]): the pieces
+/// of a [`par::for_each_piece`] call each take theirs ([`NetPieces::piece`]) and run the
+/// forward and backward passes on their rows.
+pub(crate) struct NetPieces<'w, T> {
+    net: &'w Mlp<T>,
+    rows: usize,
+    count: usize,
+    backward: bool,
+    outs: [Option<par::RowPieces<T>>; MAX_LAYERS],
+    deltas: [Option<par::RowPieces<T>>; MAX_LAYERS],
+    tmp: par::RowPieces<T>,
+    transposed: &'w [T],
+    shares: Option<(par::Slots<T>, &'w mut [T])>,
+}
+
+// SAFETY: the raw row pieces are handed out one piece per index ([`NetPieces::piece`]'s
+// contract); everything else is shared read-only.
+unsafe impl<T: Send + Sync> Sync for NetPieces<'_, T> {}
+
+impl<'w, T: Real> NetPieces<'w, T> {
+    /// Number of pieces.
+    pub(crate) fn count(&self) -> usize {
+        self.count
+    }
+
+    /// Piece `p`: its rows of every activation, error and scratch buffer, and its share of
+    /// the gradient.
+    ///
+    /// # Safety
+    /// Each `p` at most once while `self` lives.
+    pub(crate) unsafe fn piece(&self, p: usize) -> NetPiece<'_, T> {
+        let layers = self.net.layers();
+        let mut outs: [Option<&mut [T]>; MAX_LAYERS] = std::array::from_fn(|_| None);
+        let mut deltas: [Option<&mut [T]>; MAX_LAYERS] = std::array::from_fn(|_| None);
+        for l in 0..layers {
+            // SAFETY: piece p is taken once (the caller's contract).
+            unsafe {
+                outs[l] = Some(self.outs[l].as_ref().expect("one per layer").piece(p).1);
+                deltas[l] = Some(self.deltas[l].as_ref().expect("one per layer").piece(p).1);
+            }
+        }
+        // SAFETY: as above.
+        let (first, tmp) = unsafe { self.tmp.piece(p) };
+        NetPiece {
+            net: self.net,
+            first,
+            count: ROW_CHUNK.min(self.rows - first),
+            backward: self.backward,
+            outs,
+            deltas,
+            tmp,
+            transposed: self.transposed,
+            // SAFETY: as above.
+            share: self.shares.as_ref().map(|(s, _)| unsafe { s.slot(p) }),
+        }
+    }
+
+    /// After the parallel call: the pieces' gradient shares summed in piece order into the
+    /// gradient given to [`Mlp::pieces`] (every piece must have run its backward pass).
+    pub(crate) fn finish(self) {
+        if let Some((slots, grad)) = self.shares {
+            // SAFETY: the call is over; nothing else refers to the shares now.
+            unsafe {
+                grad.copy_from_slice(slots.slot(0));
+                for p in 1..self.count {
+                    simd::add_assign(grad, slots.slot(p));
                 }
-            });
+            }
+        }
+    }
+}
+
+/// One piece of rows of a network's workspace ([`NetPieces::piece`]).
+pub(crate) struct NetPiece<'a, T> {
+    net: &'a Mlp<T>,
+    first: usize,
+    count: usize,
+    backward: bool,
+    outs: [Option<&'a mut [T]>; MAX_LAYERS],
+    deltas: [Option<&'a mut [T]>; MAX_LAYERS],
+    tmp: &'a mut [T],
+    transposed: &'a [T],
+    share: Option<&'a mut [T]>,
+}
+
+impl<T: Real> NetPiece<'_, T> {
+    /// The piece's first row.
+    pub(crate) fn first(&self) -> usize {
+        self.first
+    }
+
+    /// The piece's number of rows.
+    pub(crate) fn rows(&self) -> usize {
+        self.count
+    }
+
+    fn band<'b>(v: &'b Option<&mut [T]>) -> &'b [T] {
+        v.as_deref().expect("one per layer")
+    }
+
+    /// The piece's rows of the output of its last forward pass, `rows × out_dim`.
+    pub(crate) fn output(&self) -> &[T] {
+        Self::band(&self.outs[self.net.layers() - 1])
+    }
+
+    /// The output and where the caller writes d(loss)/d(output) for these rows.
+    pub(crate) fn output_and_out_grad(&mut self) -> (&[T], &mut [T]) {
+        let last = self.net.layers() - 1;
+        (
+            self.outs[last].as_deref().expect("one per layer"),
+            self.deltas[last].as_deref_mut().expect("one per layer"),
+        )
+    }
+
+    /// The forward pass of the piece's rows of `x` (all rows; the piece reads its own).
+    pub(crate) fn forward(&mut self, x: MatRef<'_, T>) {
+        self.forward_band(x.row_band(self.first, self.count));
+    }
+
+    /// The forward pass of `x`, the piece's rows alone.
+    pub(crate) fn forward_band(&mut self, x: MatRef<'_, T>) {
+        let net = self.net;
+        let last = net.layers() - 1;
+        let count = self.count;
+        assert!(x.rows() == count && x.cols() == net.in_dim());
+        for l in 0..=last {
+            let (fan_in, fan_out) = (net.sizes[l], net.sizes[l + 1]);
+            let (w_range, b_range) = net.layer_ranges(l);
+            let (below, here) = self.outs.split_at_mut(l);
+            let out = here[0].as_deref_mut().expect("one per layer");
+            let input = match l {
+                0 => x,
+                _ => MatRef::dense(Self::band(&below[l - 1]), count, fan_in),
+            };
+            matmul_then(
+                MatMut::dense(out, count, fan_out),
+                input,
+                MatRef::dense(&net.params[w_range], fan_in, fan_out),
+                Then::Bias {
+                    bias: &net.params[b_range],
+                    relu: l < last,
+                },
+                &mut *self.tmp,
+            );
+        }
+    }
+
+    /// The backward pass of the piece's rows after its forward pass on the same `x`, from the
+    /// output gradient written through [`NetPiece::output_and_out_grad`]: the piece's share of
+    /// the parameter gradient (when [`Mlp::pieces`] was given one) and, when asked, the
+    /// gradient of some input columns, `dx.out` holding the piece's rows alone.
+    pub(crate) fn backward(&mut self, x: MatRef<'_, T>, dx: Option<InputGrad<'_, T>>) {
+        self.backward_band(x.row_band(self.first, self.count), dx)
+    }
+
+    /// [`NetPiece::backward`] with `x` the piece's rows alone.
+    pub(crate) fn backward_band(&mut self, x: MatRef<'_, T>, dx: Option<InputGrad<'_, T>>) {
+        assert!(self.backward, "Mlp::pieces without the backward pass");
+        let net = self.net;
+        let count = self.count;
+        assert!(x.rows() == count && x.cols() == net.in_dim());
+        let mut t_off = self.transposed.len();
+        let mut dx = dx;
+        for l in (0..net.layers()).rev() {
+            let (fan_in, fan_out) = (net.sizes[l], net.sizes[l + 1]);
+            let (w_range, b_range) = net.layer_ranges(l);
+            let (below, here) = self.deltas.split_at_mut(l);
+            let delta = here[0].as_deref().expect("one per layer");
+            let delta_view = MatRef::dense(delta, count, fan_out);
+            let input = match l {
+                0 => x,
+                _ => MatRef::dense(Self::band(&self.outs[l - 1]), count, fan_in),
+            };
+            if let Some(g) = self.share.as_deref_mut() {
+                let (gw, gb) = g[w_range.start..b_range.end].split_at_mut(fan_in * fan_out);
+                matmul(
+                    MatMut::dense(gw, fan_in, fan_out),
+                    input.t(),
+                    delta_view,
+                    false,
+                );
+                simd::column_sums(delta, gb);
+            }
+            if l > 0 {
+                t_off -= fan_in * fan_out;
+                let wt = &self.transposed[t_off..t_off + fan_in * fan_out];
+                let prev = below[l - 1].as_deref_mut().expect("one per layer");
+                matmul_then(
+                    MatMut::dense(prev, count, fan_in),
+                    delta_view,
+                    MatRef::dense(wt, fan_out, fan_in),
+                    Then::Mask(Self::band(&self.outs[l - 1])),
+                    &mut [],
+                );
+            } else if let Some(dx) = dx.take() {
+                assert!(dx.out.rows() == count && dx.out.cols() == dx.cols.len());
+                // The rows of W that the requested input columns multiply.
+                let (start, n) = (w_range.start + dx.cols.start * fan_out, dx.cols.len());
+                let sub = MatRef::dense(&net.params[start..start + n * fan_out], n, fan_out);
+                matmul_rows(dx.out, delta_view, sub.t(), dx.accumulate, &mut *self.tmp);
+            }
         }
     }
 }

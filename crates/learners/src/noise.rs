@@ -20,12 +20,14 @@ pub(crate) fn normals(rng: &mut Rng, z: &mut [f32], scratch: &mut [f32]) {
 }
 
 /// Preallocated buffers of [`smooth`] for up to `n` entries.
+#[cfg(test)]
 #[derive(Clone, Debug)]
 pub(crate) struct NoiseWork {
     z: Vec<f32>,
     u: Vec<f32>,
 }
 
+#[cfg(test)]
 impl NoiseWork {
     /// Buffers for up to `n` noisy entries.
     pub(crate) fn new(n: usize) -> Self {
@@ -36,19 +38,27 @@ impl NoiseWork {
     }
 }
 
-/// Target policy smoothing: `a ← a + e` with `e = clip(σ·z, −λ, λ)`, `z ~ N(0, 1)` from
-/// [`normals`] drawn over the entries of `a` row after row — or, for
-/// [`NoiseGeometry::Simplex`], `e − mean(e)` over each row, so that every row keeps its sum;
-/// clamps the result to [0, 1] when the settings ask for it.
+/// [`normals`] for the entries of `a`, then [`apply`] (the tests' way to smooth in one go).
+#[cfg(test)]
 pub(crate) fn smooth<T: Real>(
-    mut a: MatMut<'_, T>,
+    a: MatMut<'_, T>,
     s: &Smoothing,
     rng: &mut Rng,
     work: &mut NoiseWork,
 ) {
-    let cols = a.cols();
-    let z = &mut work.z[..a.rows() * cols];
+    let z = &mut work.z[..a.rows() * a.cols()];
     normals(rng, z, &mut work.u);
+    apply(a, z, s);
+}
+
+/// Target policy smoothing: `a ← a + e` with `e = clip(σ·z, −λ, λ)`, `z ~ N(0, 1)` the
+/// [`normals`] drawn beforehand over the entries of `a` row after row (`z` is overwritten) —
+/// or, for [`NoiseGeometry::Simplex`], `e − mean(e)` over each row, so that every row keeps
+/// its sum; clamps the result to [0, 1] when the settings ask for it. Rows are independent: a
+/// piece of rows may be smoothed with its own rows of `z`.
+pub(crate) fn apply<T: Real>(mut a: MatMut<'_, T>, z: &mut [f32], s: &Smoothing) {
+    let cols = a.cols();
+    assert_eq!(z.len(), a.rows() * cols, "one normal sample per entry");
     let (sigma, clip) = (s.sigma as f32, s.noise_clip as f32);
     match s.geometry {
         NoiseGeometry::Elementwise => add_clipped_noise(a, z, sigma, clip, s.clamp_noisy_actions),

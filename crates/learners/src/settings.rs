@@ -512,6 +512,16 @@ impl Settings {
                 "need at least one hidden layer, each of width ≥ 1",
             ));
         }
+        if self.hidden.len() >= crate::mlp::MAX_LAYERS {
+            return Err(invalid(
+                "hidden",
+                format!(
+                    "{} hidden layers is too many; valid: at most {}",
+                    self.hidden.len(),
+                    crate::mlp::MAX_LAYERS - 1
+                ),
+            ));
+        }
         if self.update_every == 0 {
             return Err(invalid(
                 "update_every",

@@ -317,20 +317,6 @@ unsafe impl<T: Send> Send for SendPtr<T> {}
 // SAFETY: as above.
 unsafe impl<T: Send> Sync for SendPtr<T> {}
 
-/// A value a piece takes at most once (a `&mut` that one of several pieces writes through).
-pub(crate) struct Once<T>(std::sync::Mutex<Option<T>>);
-
-impl<T> Once<T> {
-    pub(crate) fn new(v: Option<T>) -> Self {
-        Once(std::sync::Mutex::new(v))
-    }
-
-    /// The value, the first time it is asked for.
-    pub(crate) fn take(&self) -> Option<T> {
-        self.0.lock().unwrap_or_else(|e| e.into_inner()).take()
-    }
-}
-
 /// A `rows × width` buffer cut into the pieces of [`ROW_CHUNK`] rows that a
 /// [`for_each_piece`] call hands out one per index.
 pub(crate) struct RowPieces<T> {
@@ -373,6 +359,37 @@ impl<T: Send> RowPieces<T> {
             std::slice::from_raw_parts_mut(ptr.0.add(first * self.width), count * self.width)
         };
         (first, rows)
+    }
+}
+
+/// A buffer cut into `count` slots of `len` values, one per index of a [`for_each_piece`]
+/// call.
+pub(crate) struct Slots<T> {
+    ptr: SendPtr<T>,
+    len: usize,
+    count: usize,
+}
+
+impl<T: Send> Slots<T> {
+    pub(crate) fn new(buffer: &mut [T], len: usize, count: usize) -> Self {
+        assert!(buffer.len() >= len * count);
+        Slots {
+            ptr: SendPtr(buffer.as_mut_ptr()),
+            len,
+            count,
+        }
+    }
+
+    /// Slot `i`.
+    ///
+    /// # Safety
+    /// Each `i` at most once while the buffer given to [`Slots::new`] is borrowed.
+    #[allow(clippy::mut_from_ref)]
+    pub(crate) unsafe fn slot(&self, i: usize) -> &mut [T] {
+        assert!(i < self.count);
+        let ptr = self.ptr;
+        // SAFETY: slot i lies inside the buffer (asserted in `new`); the caller takes it once.
+        unsafe { std::slice::from_raw_parts_mut(ptr.0.add(i * self.len), self.len) }
     }
 }
 

@@ -101,6 +101,16 @@ multiversion! {
 }
 
 multiversion! {
+    /// `acc ← acc + v`, element by element.
+    fn add_assign<T: Real>(acc: &mut [T], v: &[T]) {
+        assert_eq!(acc.len(), v.len());
+        for (a, &b) in acc.iter_mut().zip(v) {
+            *a += b;
+        }
+    }
+}
+
+multiversion! {
     /// `d ← d` where `a > 0`, else 0 (back-propagation through ReLU outputs `a`).
     fn relu_mask<T: Real>(d: &mut [T], a: &[T]) {
         for (d, &a) in d.iter_mut().zip(a) {
