@@ -248,9 +248,15 @@ fn wait_turn(spins: &mut u32) {
     }
 }
 
+/// How long a helper keeps spinning after an update round before it sleeps: training steps the
+/// environment for a millisecond or so between rounds, and a helper woken from sleep comes
+/// back tens of microseconds late (on a virtual machine, later still).
+const GRACE: std::time::Duration = std::time::Duration::from_millis(3);
+
 fn helper(s: &Shared, me: usize) {
     let mut seen = 0u64;
     let mut spins = 0;
+    let mut idle_since: Option<std::time::Instant> = None;
     loop {
         if s.shutdown.load(Ordering::Acquire) {
             return;
@@ -261,9 +267,17 @@ fn helper(s: &Shared, me: usize) {
             seen = call;
             spins = 0;
         } else if s.active.load(Ordering::Acquire) {
+            idle_since = None;
+            wait_turn(&mut spins);
+        } else if idle_since
+            .get_or_insert_with(std::time::Instant::now)
+            .elapsed()
+            < GRACE
+        {
             wait_turn(&mut spins);
         } else {
             spins = 0;
+            idle_since = None;
             std::thread::park();
         }
     }
