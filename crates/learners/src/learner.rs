@@ -64,6 +64,64 @@ pub(crate) struct Batch<T> {
     actor_sums: Vec<f64>,
 }
 
+/// The draws of an agent's update before its passes ([`Learner::draw_plan`]).
+#[derive(Clone, Debug)]
+pub(crate) struct DrawPlan {
+    /// For each agent the critic sees, its `B × A_k` region of the noise buffers.
+    regions: SmallVec<[std::ops::Range<usize>; 8]>,
+    /// Target policy smoothing.
+    smoothing: bool,
+    /// The same noise on the replay actions (`on_replay_actions`).
+    replay_smoothing: bool,
+}
+
+impl<T: Real> Batch<T> {
+    /// Steps 1–2's draws of an agent's update, in order: its B indices, uniform with
+    /// replacement; (only with `on_replay_actions`) the normals of the noise on each replay
+    /// action it sees; for each agent seen, the uniforms of its target action's soft sample,
+    /// then its smoothing normals.
+    pub(crate) fn draw(&mut self, plan: &DrawPlan, rng: &mut Rng, replay: &Replay) {
+        replay.sample_indices(rng, &mut self.indices);
+        if plan.replay_smoothing {
+            for r in &plan.regions {
+                noise::normals(
+                    rng,
+                    &mut self.replay_noise[r.clone()],
+                    &mut self.noise_scratch,
+                );
+            }
+        }
+        for r in &plan.regions {
+            gumbel::draw(rng, &mut self.target_uniforms[r.clone()]);
+            if plan.smoothing {
+                noise::normals(
+                    rng,
+                    &mut self.target_noise[r.clone()],
+                    &mut self.noise_scratch,
+                );
+            }
+        }
+    }
+
+    /// The `n` uniforms of the actor step's soft sample.
+    pub(crate) fn draw_actor(&mut self, rng: &mut Rng, n: usize) {
+        gumbel::draw(rng, &mut self.scratch[..n]);
+    }
+}
+
+impl<T: Real> Agent<T> {
+    /// Steps 7–8: clips each tensor of the actor's gradient, takes its Adam step, then the
+    /// soft updates θ′ ← (1 − τ)·θ′ + τ·θ of the target actor and the target critics.
+    fn actor_step(&mut self, clip: f64, tau: f64) {
+        let grad = &mut self.actor_grad;
+        self.actor.for_each_range(|r| clip_tensor(grad, r, clip));
+        self.actor_adam
+            .step(self.actor.params_mut(), &self.actor_grad);
+        soft_update(self.actor_target.params_mut(), self.actor.params(), tau);
+        self.critics.soft_update(tau);
+    }
+}
+
 /// Losses of one agent's last update.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct AgentLosses {
@@ -361,8 +419,11 @@ impl<T: Real> Learner<T> {
     }
 
     fn update_agents(&mut self, replay: &Replay) {
+        let plan = self.draw_plan(0);
+        self.batch.draw(&plan, &mut self.rng, replay);
         for i in 0..self.agents.len() {
-            self.update_agent(i, replay);
+            let next = (i + 1 < self.agents.len()).then(|| self.draw_plan(i + 1));
+            self.update_agent(i, replay, next.as_ref());
         }
     }
 
@@ -388,37 +449,69 @@ impl<T: Real> Learner<T> {
     /// The same update, one row at a time, without matrix products: `hand_critic` and
     /// `a_hand_computed_update_round_matches` in `learner_tests.rs`, which check this one
     /// against it.
-    pub(crate) fn update_agent(&mut self, i: usize, replay: &Replay) {
+    ///
+    /// Agent `i`'s draws are made before ([`Batch::draw`]); the next agent's (`next`) are made
+    /// beside its last step, and the actor's noise beside its critic step (two independent
+    /// tasks on two threads), so the random stream is drawn in the same order as one step
+    /// after another.
+    pub(crate) fn update_agent(&mut self, i: usize, replay: &Replay, next: Option<&DrawPlan>) {
         // 1. minibatch, 2. target actions on o′ (+ smoothing), 3. y, y_j
-        self.prepare(i, replay);
+        self.target_pass(i, replay);
         // 4. critic loss φ·L_PC + (1 − φ)·Σ_j L_j and its gradient
         let critic = self.critic_loss_grad(i);
-        // 5. critic step: clip each tensor's gradient, Adam
-        let clip = self.settings.grad_clip;
-        let agent = &mut self.agents[i];
-        agent.critics.apply_grads(clip);
+        let (clip, tau) = (self.settings.grad_clip, self.settings.tau);
+        let actor_noise = self.settings.batch * self.act_dims[i];
+        let Learner {
+            agents, rng, batch, ..
+        } = self;
+        let agent = &mut agents[i];
+        let actor_step = (agent.critic_updates + 1).is_multiple_of(agent.cfg.policy_delay as u64);
+        // 5. critic step: clip each tensor's gradient, Adam (beside the actor's noise)
+        let critics = &mut agent.critics;
+        par::join(
+            || critics.apply_grads(clip),
+            || {
+                if actor_step {
+                    batch.draw_actor(rng, actor_noise);
+                }
+            },
+        );
         agent.critic_updates += 1;
         let mut actor = None;
-        if agent
-            .critic_updates
-            .is_multiple_of(agent.cfg.policy_delay as u64)
-        {
+        if actor_step {
             // 6. actor loss −mean Q(o, a_i = softmax(μ_i(o_i) + g), a_−i) and its gradient
-            actor = Some(self.actor_loss_grad(i));
-            // 7. actor step: clip each tensor's gradient, Adam
-            let tau = self.settings.tau;
-            let agent = &mut self.agents[i];
-            agent
-                .actor
-                .for_each_range(|r| clip_tensor(&mut agent.actor_grad, r, clip));
-            agent
-                .actor_adam
-                .step(agent.actor.params_mut(), &agent.actor_grad);
-            // 8. soft updates θ′ ← (1 − τ)·θ′ + τ·θ of the target actor and target critics
-            soft_update(agent.actor_target.params_mut(), agent.actor.params(), tau);
-            agent.critics.soft_update(tau);
+            actor = Some(self.actor_pass(i));
+            // 7. actor step, 8. soft updates (beside the next agent's draws)
+            let Learner {
+                agents, rng, batch, ..
+            } = self;
+            let agent = &mut agents[i];
+            par::join(
+                || agent.actor_step(clip, tau),
+                || {
+                    if let Some(plan) = next {
+                        batch.draw(plan, rng, replay);
+                    }
+                },
+            );
+        } else if let Some(plan) = next {
+            self.batch.draw(plan, &mut self.rng, replay);
         }
         self.losses[i] = AgentLosses { critic, actor };
+    }
+
+    /// What agent `i`'s update draws before its passes ([`Batch::draw`]).
+    pub(crate) fn draw_plan(&self, i: usize) -> DrawPlan {
+        let b = self.settings.batch;
+        let smoothing = self.agents[i].cfg.smoothing;
+        DrawPlan {
+            regions: (0..self.agents.len())
+                .filter(|&k| self.layout(i, k).1.is_some())
+                .map(|k| b * self.act_off[k]..b * (self.act_off[k] + self.act_dims[k]))
+                .collect(),
+            smoothing: smoothing.is_some(),
+            replay_smoothing: smoothing.is_some_and(|s| s.on_replay_actions),
+        }
     }
 
     /// Critic input width of agent `i` and the column of agent `k`'s observation and action
@@ -440,38 +533,27 @@ impl<T: Real> Learner<T> {
     /// every needed target action (fresh soft samples of the target actors on o′, then
     /// smoothing) and the targets y, y_j.
     ///
-    /// Every random draw comes first, in the order of the steps; then one parallel call takes
-    /// each piece of rows through all of it: the gather, the target actors, the target critics.
+    /// Every random draw comes first, in the order of the steps ([`Batch::draw`]); then one
+    /// parallel call takes each piece of rows through all of it. (An update round makes the
+    /// draws beside the previous agent's last step, [`Learner::update_agent`].)
+    #[cfg(test)]
     pub(crate) fn prepare(&mut self, i: usize, replay: &Replay) {
+        let plan = self.draw_plan(i);
+        self.batch.draw(&plan, &mut self.rng, replay);
+        self.target_pass(i, replay);
+    }
+
+    /// [`Learner::prepare`] after its draws: one parallel call takes each piece of rows
+    /// through the gather, the target actors and the target critics.
+    fn target_pass(&mut self, i: usize, replay: &Replay) {
         let batch_size = self.settings.batch;
         let (width, _) = self.layout(i, i);
         // The agents the critic sees: (k, column of o_k, column of a_k).
         let seen: SmallVec<[(usize, usize, usize); 8]> = (0..self.agents.len())
             .filter_map(|k| self.layout(i, k).1.map(|(o, a)| (k, o, a)))
             .collect();
-        // 1. B indices, uniform with replacement
-        replay.sample_indices(&mut self.rng, &mut self.batch.indices);
         let smoothing = self.agents[i].cfg.smoothing;
         let replay_smoothing = smoothing.filter(|s| s.on_replay_actions);
-        let batch = &mut self.batch;
-        let region = |k: usize| {
-            batch_size * self.act_off[k]..batch_size * (self.act_off[k] + self.act_dims[k])
-        };
-        // 1b. (only with `on_replay_actions`) the normals of the noise on the replay actions
-        if replay_smoothing.is_some() {
-            for &(k, ..) in &seen {
-                let z = &mut batch.replay_noise[region(k)];
-                noise::normals(&mut self.rng, z, &mut batch.noise_scratch);
-            }
-        }
-        // 2. for each agent seen, the uniforms of its soft sample, then its smoothing normals
-        for &(k, ..) in &seen {
-            gumbel::draw(&mut self.rng, &mut batch.target_uniforms[region(k)]);
-            if smoothing.is_some() {
-                let z = &mut batch.target_noise[region(k)];
-                noise::normals(&mut self.rng, z, &mut batch.noise_scratch);
-            }
-        }
         let gamma = self.settings.gamma;
         let Learner {
             agents,
@@ -599,7 +681,15 @@ impl<T: Real> Learner<T> {
     /// Step 6: agent `i`'s actor loss and gradient on the prepared minibatch: its own action
     /// a fresh soft sample of its actor on o (written over its buffer action), the others'
     /// from the buffer, through the critic(s) it ascends; plus the logits regulariser.
+    #[cfg(test)]
     pub(crate) fn actor_loss_grad(&mut self, i: usize) -> f64 {
+        let n = self.settings.batch * self.act_dims[i];
+        self.batch.draw_actor(&mut self.rng, n);
+        self.actor_pass(i)
+    }
+
+    /// [`Learner::actor_loss_grad`] after its draws ([`Batch::draw_actor`]).
+    fn actor_pass(&mut self, i: usize) -> f64 {
         let (width, Some((obs_col, act_col))) = self.layout(i, i) else {
             unreachable!()
         };
@@ -609,9 +699,7 @@ impl<T: Real> Learner<T> {
         let reg = self.settings.logits_reg;
         let agent = &mut self.agents[i];
         let batch = &mut self.batch;
-        // The noise of a_i = softmax(z + g), z = μ_i(o_i), drawn first, in order.
         let uniforms = &mut batch.scratch[..batch_size * act_dim];
-        gumbel::draw(&mut self.rng, uniforms);
         let scale = T::from_f64(2.0 * reg / (batch_size * act_dim) as f64);
         // One parallel call: each piece of rows forward through the actor, its own action
         // sampled over its buffer action, through the critic(s) to that action, back through

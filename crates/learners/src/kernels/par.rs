@@ -318,6 +318,22 @@ pub(crate) fn for_each_piece(pieces: usize, run: &(dyn Fn(usize) + Sync)) {
     CURRENT.with(|c| c.set(team));
 }
 
+/// Runs `a` and `b`, two independent tasks, side by side in the current team (one after the
+/// other outside one, `a` first).
+pub(crate) fn join(a: impl FnOnce() + Send, b: impl FnOnce() + Send) {
+    let (a, b) = (
+        std::sync::Mutex::new(Some(a)),
+        std::sync::Mutex::new(Some(b)),
+    );
+    fn run(task: &std::sync::Mutex<Option<impl FnOnce()>>) {
+        let f = task.lock().unwrap_or_else(|e| e.into_inner()).take();
+        if let Some(f) = f {
+            f();
+        }
+    }
+    for_each_piece(2, &|i| if i == 0 { run(&a) } else { run(&b) });
+}
+
 /// A raw pointer that may cross threads (each piece touches its own rows only).
 struct SendPtr<T>(*mut T);
 impl<T> Clone for SendPtr<T> {
