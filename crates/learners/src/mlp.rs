@@ -415,6 +415,10 @@ impl<'w, T: Real> NetPieces<'w, T> {
     /// gradient given to [`Mlp::pieces`] (every piece must have run its backward pass).
     pub(crate) fn finish(self) {
         if let Some((slots, grad)) = self.shares {
+            if self.count == 0 {
+                grad.fill(T::ZERO);
+                return;
+            }
             // SAFETY: the call is over; nothing else refers to the shares now.
             unsafe {
                 grad.copy_from_slice(slots.slot(0));
@@ -618,6 +622,86 @@ mod tests {
             let by_layer = work3.output(rows).as_slice().to_vec();
             assert_eq!(bits(&got), bits(&by_layer), "sizes {sizes:?}");
         }
+    }
+
+    /// The backward pass over several pieces of rows (the last one short) sums the pieces'
+    /// gradient shares: the same bits on 1 or 2 threads, the f64 gradient up to rounding, and
+    /// a zero gradient for no rows.
+    #[test]
+    fn backward_in_pieces_is_the_same_on_any_thread_count_and_matches_f64() {
+        let mut rng = Rng::new(8);
+        let sizes = [13, 64, 64, 5];
+        let net: Mlp<f32> = Mlp::glorot(&sizes, &mut rng);
+        let net64 = Mlp::<f64> {
+            sizes: sizes.to_vec(),
+            params: net.params().iter().map(|&v| v as f64).collect(),
+        };
+        let rows = 3 * ROW_CHUNK + 57;
+        let x: Vec<f32> = (0..rows * 13)
+            .map(|_| rng.uniform(-1.0, 1.0) as f32)
+            .collect();
+        let c: Vec<f32> = (0..rows * 5)
+            .map(|_| rng.uniform(-1.0, 1.0) as f32)
+            .collect();
+        let run = |work: &mut MlpWork<f32>| {
+            let xm = MatRef::dense(&x, rows, 13);
+            net.forward(xm, work);
+            net.out_grad(rows, work).into_slice().copy_from_slice(&c);
+            let mut grad = vec![f32::NAN; net.params().len()];
+            let mut dx = vec![f32::NAN; rows * 4];
+            net.backward(
+                xm,
+                work,
+                Some(&mut grad),
+                Some(InputGrad {
+                    out: MatMut::dense(&mut dx, rows, 4),
+                    cols: 9..13,
+                    accumulate: false,
+                }),
+            );
+            (grad, dx)
+        };
+        let mut work = net.work(rows);
+        let (grad, dx) = run(&mut work);
+        let team = par::Team::new(2).unwrap();
+        let mut work2 = net.work(rows);
+        let (grad2, dx2) = team.run(|| run(&mut work2));
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&grad), bits(&grad2));
+        assert_eq!(bits(&dx), bits(&dx2));
+        let x64: Vec<f64> = x.iter().map(|&v| v as f64).collect();
+        let mut work64 = net64.work(rows);
+        net64.forward(MatRef::dense(&x64, rows, 13), &mut work64);
+        for (g, &v) in net64
+            .out_grad(rows, &mut work64)
+            .into_slice()
+            .iter_mut()
+            .zip(&c)
+        {
+            *g = v as f64;
+        }
+        let mut grad64 = vec![0.0; net64.params().len()];
+        net64.backward(
+            MatRef::dense(&x64, rows, 13),
+            &mut work64,
+            Some(&mut grad64),
+            None,
+        );
+        let scale = grad64.iter().fold(0.0f64, |m, g| m.max(g.abs()));
+        for (k, (&g, &want)) in grad.iter().zip(&grad64).enumerate() {
+            assert!(
+                (g as f64 - want).abs() <= 1e-4 * scale,
+                "parameter {k}: {g} vs {want}"
+            );
+        }
+        let mut none = vec![f32::NAN; net.params().len()];
+        net.backward(
+            MatRef::dense(&x[..0], 0, 13),
+            &mut work,
+            Some(&mut none),
+            None,
+        );
+        assert!(none.iter().all(|&g| g == 0.0));
     }
 
     /// Loss = Σ c ⊙ output, so d(loss)/d(output) = c; compared with central differences in
