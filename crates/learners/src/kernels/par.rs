@@ -2,19 +2,21 @@
 //! number of threads.
 //!
 //! A row-parallel pass cuts its rows into pieces of [`ROW_CHUNK`] rows whatever the thread
-//! count, and every reduction over rows (weight gradients, column sums, losses) runs whole on
-//! one thread, so the floating-point operations and their order are the same with 1 thread or
-//! 16: results are bit-identical for any thread count. Outside a team (or in a team of one
-//! thread) the same pieces run one after another on the calling thread.
+//! count; a reduction over rows (a weight gradient, a loss) is a share per piece, and the
+//! shares are added in piece order afterwards. So the floating-point operations and their order
+//! are the same with 1 thread or 16: results are bit-identical for any thread count. Outside a
+//! team (or in a team of one thread) the same pieces run one after another on the calling
+//! thread.
 //!
 //! Thread `t` of `T` takes pieces `t, t + T, …` of a call first and then helps with what is
 //! left, so the same rows tend to stay on the same core from one pass to the next (which thread
 //! runs a piece never changes its result).
 //!
-//! The team is a handful of threads that spin while an update round runs and sleep between
-//! rounds. Its pieces are tens of microseconds long; a pool whose idle workers sleep (rayon)
-//! spends about as long waking them as the pieces take, and ran an update round on two threads
-//! no faster than on one (`pcmarl bench update --threads 2`, see the README).
+//! The team is a handful of threads that spin while an update round runs, stay awake (yielding
+//! their core) for a few milliseconds after it, and sleep between rounds. Its pieces are tens of
+//! microseconds long; a pool whose idle workers sleep (rayon) spends about as long waking them
+//! as the pieces take, and ran an update round on two threads no faster than on one
+//! (`pcmarl bench update --threads 2`, see the README).
 
 use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering};
@@ -248,9 +250,9 @@ fn wait_turn(spins: &mut u32) {
     }
 }
 
-/// How long a helper keeps spinning after an update round before it sleeps: training steps the
-/// environment for a millisecond or so between rounds, and a helper woken from sleep comes
-/// back tens of microseconds late (on a virtual machine, later still).
+/// How long a helper keeps waiting awake after an update round before it sleeps: training
+/// steps the environment for a millisecond or so between rounds, and a helper woken from sleep
+/// comes back tens of microseconds late (on a virtual machine, later still).
 const GRACE: std::time::Duration = std::time::Duration::from_millis(3);
 
 fn helper(s: &Shared, me: usize) {
@@ -274,7 +276,9 @@ fn helper(s: &Shared, me: usize) {
             .elapsed()
             < GRACE
         {
-            wait_turn(&mut spins);
+            // Yield at every turn: a thread that has work (a checkpoint being written at low
+            // priority) gets the core, and this one is back within microseconds otherwise.
+            std::thread::yield_now();
         } else {
             spins = 0;
             idle_since = None;
