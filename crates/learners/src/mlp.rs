@@ -247,9 +247,9 @@ impl<T: Real> Mlp<T> {
     /// [`Mlp::out_grad`]. Writes parameter gradients (overwriting) into `grad` when given and
     /// the input gradient of the requested columns into `dx` when given.
     ///
-    /// Each piece of [`par::ROW_CHUNK`] rows goes back through every layer on its own (the
-    /// errors of a row depend on that row alone) and takes its share of the parameter gradient
-    /// over its rows; the shares are then summed in piece order. A piece's rows stay on one
+    /// Each piece of 256 rows goes back through every layer on its own (the errors of a row
+    /// depend on that row alone) and takes its share of the parameter gradient over its rows;
+    /// the shares are then summed in piece order. A piece's rows stay on one
     /// core from the output to the input, and the pieces, like their sum, do not depend on the
     /// number of threads.
     pub fn backward(
