@@ -1,0 +1,39 @@
+#!/bin/bash
+# Alternated measurements: fc685ff (b0), 933d1ef (mid), final.
+set -u
+BIN=${BIN:?set BIN to a folder holding pcmarl-b0 (fc685ff), pcmarl-mid (933d1ef) and pcmarl-final (66dea25), release builds}
+OUT=${OUT:-/tmp/speed}; rm -rf $OUT; mkdir -p $OUT; cd $OUT
+echo "== start $(date -u +%T)"
+for rep in 1 2; do
+  for b in b0 mid final; do
+    bin=$BIN/pcmarl-$b
+    for args in "--critics 1" "--critics 4" "--critics 1 --buffer 1000000"; do
+      for t in 1 2; do
+        if [ $b = b0 ] && [ $t = 2 ]; then continue; fi
+        th=""; [ $b != b0 ] && th="--threads $t"
+        echo "-- bench update $b $args threads $t rep $rep"
+        $bin bench update $args $th --rounds 200 2>&1 | tail -2
+      done
+    done
+  done
+done
+for rep in 1 2; do
+  for b in b0 final; do
+    echo "-- bench env $b rep $rep"; $BIN/pcmarl-$b bench env 2>&1 | tail -3
+  done
+done
+for rep in 1 2; do
+  for b in b0 mid final; do
+    echo "-- full maddpg $b rep $rep $(date -u +%T)"
+    $BIN/pcmarl-$b train --scenario simple_spread --flavour mpe2 --algorithm maddpg --quiet --out $OUT/maddpg-$b-$rep 2>&1 | tail -4
+    rm -f $OUT/maddpg-$b-$rep/*.ckpt $OUT/maddpg-$b-$rep/checkpoint* 2>/dev/null; du -sh $OUT/maddpg-$b-$rep | tail -1
+  done
+done
+for rep in 1 2; do
+  for b in b0 mid final; do
+    echo "-- default $b rep $rep $(date -u +%T)"
+    $BIN/pcmarl-$b train --quiet --out $OUT/default-$b-$rep 2>&1 | tail -4
+    rm -f $OUT/default-$b-$rep/*.ckpt $OUT/default-$b-$rep/checkpoint* 2>/dev/null
+  done
+done
+echo "== end $(date -u +%T)"
