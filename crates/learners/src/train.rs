@@ -37,7 +37,7 @@ pub struct Trainer<E> {
     global_step: u64,
     episodes: usize,
     update_time: Duration,
-    rounds_timed: u64,
+    round_micros: Vec<u32>,
 }
 
 impl<E: MultiAgentEnv> Trainer<E> {
@@ -63,7 +63,7 @@ impl<E: MultiAgentEnv> Trainer<E> {
             global_step: 0,
             episodes: 0,
             update_time: Duration::ZERO,
-            rounds_timed: 0,
+            round_micros: Vec::new(),
         })
     }
 
@@ -96,8 +96,10 @@ impl<E: MultiAgentEnv> Trainer<E> {
             if self.global_step.is_multiple_of(every) && self.replay.len() >= warmup {
                 let t = Instant::now();
                 self.learner.update_round(&self.replay)?;
-                self.update_time += t.elapsed();
-                self.rounds_timed += 1;
+                let took = t.elapsed();
+                self.update_time += took;
+                self.round_micros
+                    .push(u32::try_from(took.as_micros()).unwrap_or(u32::MAX));
             }
         }
         let report = EpisodeReport {
@@ -149,7 +151,13 @@ impl<E: MultiAgentEnv> Trainer<E> {
     /// Wall time spent in update rounds by this trainer, and the number of those rounds (the
     /// figure to hold against `pcmarl bench update`; not restored from checkpoints).
     pub fn update_time(&self) -> (Duration, u64) {
-        (self.update_time, self.rounds_timed)
+        (self.update_time, self.round_micros.len() as u64)
+    }
+
+    /// The wall time of each of those rounds in microseconds, in the order they ran: its
+    /// median and tail tell a machine's noise from a round that became slower.
+    pub fn round_micros(&self) -> &[u32] {
+        &self.round_micros
     }
 
     /// Environment steps taken so far.

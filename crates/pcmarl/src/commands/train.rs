@@ -61,12 +61,14 @@ pub fn train(args: &TrainArgs, out: &mut dyn Write) -> anyhow::Result<ExitCode> 
     );
     say!(
         out,
-        "time: {:.1} s (environment {:.1} s, learner {:.1} s of which update rounds {:.1} s at {:.2} ms each, logging {:.1} s), {:.0} episodes/s",
+        "time: {:.1} s (environment {:.1} s, learner {:.1} s of which update rounds {:.1} s at {:.2} ms each (median {:.2}, 95th percentile {:.2}), logging {:.1} s), {:.0} episodes/s",
         summary.timing.wall_s,
         summary.timing.env_s,
         summary.timing.learner_s,
         summary.timing.update_s,
         summary.timing.round_ms,
+        summary.timing.round_ms_median,
+        summary.timing.round_ms_p95,
         summary.timing.logging_s,
         summary.episodes_per_sec
     );

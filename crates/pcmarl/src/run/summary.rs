@@ -31,6 +31,25 @@ pub struct Timing {
     /// the figure to hold against `pcmarl bench update`.
     #[serde(default)]
     pub round_ms: f64,
+    /// Median wall time of one of those rounds, milliseconds (0 when none ran).
+    #[serde(default)]
+    pub round_ms_median: f64,
+    /// 95th percentile of the same, milliseconds: far above the median, rounds were slowed by
+    /// something outside them (another process, a noisy machine).
+    #[serde(default)]
+    pub round_ms_p95: f64,
+}
+
+/// The `q`-quantile (0 ≤ q ≤ 1, nearest rank) of round times given in microseconds, in
+/// milliseconds; 0 for no rounds.
+pub fn round_quantile_ms(micros: &[u32], q: f64) -> f64 {
+    if micros.is_empty() {
+        return 0.0;
+    }
+    let mut sorted = micros.to_vec();
+    sorted.sort_unstable();
+    let rank = (q.clamp(0.0, 1.0) * (sorted.len() - 1) as f64).round() as usize;
+    f64::from(sorted[rank]) / 1e3
 }
 
 /// The JSON summary written at the end of a run.
@@ -172,5 +191,16 @@ mod tests {
             vec![("adversaries".into(), 99.5), ("good".into(), 199.0)]
         );
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn round_quantiles_take_the_nearest_rank_of_the_sorted_times() {
+        assert_eq!(round_quantile_ms(&[], 0.5), 0.0);
+        let micros = [5000, 1000, 3000, 2000, 4000];
+        assert_eq!(round_quantile_ms(&micros, 0.5), 3.0);
+        assert_eq!(round_quantile_ms(&micros, 0.0), 1.0);
+        assert_eq!(round_quantile_ms(&micros, 1.0), 5.0);
+        let many: Vec<u32> = (1..=100).rev().collect();
+        assert_eq!(round_quantile_ms(&many, 0.95), 0.095);
     }
 }
