@@ -29,7 +29,8 @@ pub struct BenchResult {
     pub flops_per_round: f64,
     /// Achieved GFLOP/s (matrix products only, over the whole round's time, fastest block).
     pub gflops: f64,
-    /// Measured peak GFLOP/s of the same gemm setup on large square matrices.
+    /// Measured peak GFLOP/s of the same gemm setup on large square matrices, one thread: the
+    /// highest figure sampled during the benchmark.
     pub peak_gflops: f64,
     /// `gflops / peak_gflops`.
     pub fraction_of_peak: f64,
@@ -102,28 +103,51 @@ pub fn update_round_flops(settings: &Settings, obs_dims: &[usize], action_dims: 
 /// GFLOP/s of the fastest of `reps` products of two `n × n` f32 matrices, single-threaded
 /// (each product timed alone, so that other load on the machine rarely lowers the figure).
 pub fn gemm_peak_gflops(n: usize, reps: usize) -> f64 {
-    let mut rng = Rng::new(1);
-    let a: Vec<f32> = (0..n * n).map(|_| rng.uniform(-1.0, 1.0) as f32).collect();
-    let b: Vec<f32> = (0..n * n).map(|_| rng.uniform(-1.0, 1.0) as f32).collect();
-    let mut c = vec![0.0f32; n * n];
-    matmul(
-        MatMut::new(&mut c, n, n, n),
-        MatRef::new(&a, n, n, n),
-        MatRef::new(&b, n, n, n),
-        false,
-    );
-    let mut best = f64::MAX;
-    for _ in 0..reps.max(1) {
-        let t = Instant::now();
-        matmul(
-            MatMut::new(&mut c, n, n, n),
-            MatRef::new(&a, n, n, n),
-            MatRef::new(&b, n, n, n),
-            true,
-        );
-        best = best.min(t.elapsed().as_secs_f64());
+    let mut probe = PeakProbe::new(n);
+    (0..reps.max(1)).map(|_| probe.sample()).fold(0.0, f64::max)
+}
+
+/// Two random `n × n` f32 matrices and their product's buffer, kept for timing the product
+/// again and again (the peak sampled between blocks of a benchmark).
+pub struct PeakProbe {
+    n: usize,
+    a: Vec<f32>,
+    b: Vec<f32>,
+    c: Vec<f32>,
+}
+
+impl PeakProbe {
+    /// Random operands of size `n × n`, multiplied once to warm up.
+    pub fn new(n: usize) -> Self {
+        let mut rng = Rng::new(1);
+        let a: Vec<f32> = (0..n * n).map(|_| rng.uniform(-1.0, 1.0) as f32).collect();
+        let b: Vec<f32> = (0..n * n).map(|_| rng.uniform(-1.0, 1.0) as f32).collect();
+        let mut probe = PeakProbe {
+            n,
+            a,
+            b,
+            c: vec![0.0; n * n],
+        };
+        probe.product(false);
+        probe
     }
-    2.0 * (n as f64).powi(3) / best / 1e9
+
+    /// GFLOP/s of one more product, single-threaded.
+    pub fn sample(&mut self) -> f64 {
+        let t = Instant::now();
+        self.product(true);
+        2.0 * (self.n as f64).powi(3) / t.elapsed().as_secs_f64() / 1e9
+    }
+
+    fn product(&mut self, accumulate: bool) {
+        let n = self.n;
+        matmul(
+            MatMut::new(&mut self.c, n, n, n),
+            MatRef::new(&self.a, n, n, n),
+            MatRef::new(&self.b, n, n, n),
+            accumulate,
+        );
+    }
 }
 
 /// Seconds for the first layer of `u` critics at simple_spread shapes (`[1024 × 69]·[69 × 64]`
@@ -200,12 +224,18 @@ const BLOCK: usize = 10;
 /// Times `rounds` update rounds (after 3 warm-up rounds, in blocks of 10) of a learner with `agent` settings
 /// for all agents and otherwise default settings (batch 1024, hidden 64-64) on `threads`
 /// threads, on a buffer of `buffer_len` random transitions of simple_spread shapes.
+///
+/// `peak` measures the matrix-product peak in GFLOP/s (e.g. [`PeakProbe::sample`]): it is
+/// called three times before the first block and once after every block (followed by one
+/// untimed round, so that the next block does not start with caches the probe emptied), and
+/// the result holds the highest figure: a spell in which the machine runs slower lowers
+/// neither the peak nor the fastest block.
 pub fn bench_update_round(
     agent: AgentSettings,
     rounds: usize,
     buffer_len: usize,
     threads: usize,
-    peak_gflops: f64,
+    peak: &mut dyn FnMut() -> f64,
 ) -> BenchResult {
     let settings = Settings {
         agents: vec![agent],
@@ -229,6 +259,7 @@ pub fn bench_update_round(
     for _ in 0..3 {
         learner.update_round(&replay).expect("shapes match");
     }
+    let mut peak_gflops = (0..3).map(|_| peak()).fold(0.0, f64::max);
     let blocks = rounds.div_ceil(BLOCK).max(1);
     let (mut best, mut total) = (f64::MAX, 0.0);
     for _ in 0..blocks {
@@ -239,6 +270,8 @@ pub fn bench_update_round(
         let s = t.elapsed().as_secs_f64();
         best = best.min(s);
         total += s;
+        peak_gflops = peak_gflops.max(peak());
+        learner.update_round(&replay).expect("shapes match");
     }
     let seconds_per_round = best / BLOCK as f64;
     let mean_seconds_per_round = total / (blocks * BLOCK) as f64;
@@ -261,7 +294,7 @@ pub fn bench_update_round(
 
 /// MADDPG-UPC (U = 1 is MADDPG with smoothing off) for U = 1..=`max_critics`: one result each.
 pub fn bench_simple_spread(max_critics: usize, rounds: usize) -> Vec<BenchResult> {
-    let peak = gemm_peak_gflops(1024, 20);
+    let mut probe = PeakProbe::new(1024);
     (1..=max_critics)
         .map(|u| {
             let agent = if u == 1 {
@@ -269,7 +302,7 @@ pub fn bench_simple_spread(max_critics: usize, rounds: usize) -> Vec<BenchResult
             } else {
                 AgentSettings::maddpg_pc(u)
             };
-            bench_update_round(agent, rounds, 100_000, 1, peak)
+            bench_update_round(agent, rounds, 100_000, 1, &mut || probe.sample())
         })
         .collect()
 }
@@ -301,7 +334,7 @@ mod tests {
 
     #[test]
     fn a_tiny_bench_runs() {
-        let r = bench_update_round(AgentSettings::maddpg_pc(2), 1, 2000, 2, 1.0);
+        let r = bench_update_round(AgentSettings::maddpg_pc(2), 1, 2000, 2, &mut || 1.0);
         assert!(r.seconds_per_round > 0.0 && r.gflops > 0.0);
         assert!(gemm_peak_gflops(64, 1) > 0.0);
         let (a, b) = first_layer_stacking(2, 1);

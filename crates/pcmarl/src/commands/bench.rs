@@ -15,13 +15,15 @@ pub fn update(
     threads: usize,
     out: &mut dyn Write,
 ) -> anyhow::Result<ExitCode> {
-    let peak = learners::bench::gemm_peak_gflops(1024, 4);
     let agent = if critics == 1 {
         learners::AgentSettings::maddpg()
     } else {
         learners::AgentSettings::maddpg_pc(critics)
     };
-    let r = learners::bench::bench_update_round(agent, rounds, buffer, threads, peak);
+    // The peak is sampled between the blocks of rounds (one 1024³ product, about 13 ms).
+    let mut probe = learners::bench::PeakProbe::new(1024);
+    let r =
+        learners::bench::bench_update_round(agent, rounds, buffer, threads, &mut || probe.sample());
     say!(
         out,
         "simple_spread shapes, {} agents, U = {}, batch 1024, hidden 64-64, {} rounds, buffer of {buffer} transitions, {} thread(s)",
