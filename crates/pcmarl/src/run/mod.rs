@@ -481,6 +481,8 @@ fn execute(
 
     let env_s = (run.trainer.env().time - started_env_time).as_secs_f64();
     let (update_time, rounds_timed) = run.trainer.update_time();
+    let [round_ms_median, round_ms_p95] =
+        summary::round_quantiles_ms(run.trainer.round_micros(), [0.5, 0.95]);
     let timing = Timing {
         wall_s: wall.elapsed().as_secs_f64(),
         env_s,
@@ -488,8 +490,8 @@ fn execute(
         logging_s: logging.as_secs_f64(),
         update_s: update_time.as_secs_f64(),
         round_ms: 1e3 * update_time.as_secs_f64() / rounds_timed.max(1) as f64,
-        round_ms_median: summary::round_quantile_ms(run.trainer.round_micros(), 0.5),
-        round_ms_p95: summary::round_quantile_ms(run.trainer.round_micros(), 0.95),
+        round_ms_median,
+        round_ms_p95,
     };
     let means = summary::final_means(&csv_path, &run.names, &run.adversary)?;
     let update_rounds = run

@@ -40,16 +40,18 @@ pub struct Timing {
     pub round_ms_p95: f64,
 }
 
-/// The `q`-quantile (0 ≤ q ≤ 1, nearest rank) of round times given in microseconds, in
-/// milliseconds; 0 for no rounds.
-pub fn round_quantile_ms(micros: &[u32], q: f64) -> f64 {
+/// The `qs`-quantiles (each 0 ≤ q ≤ 1, nearest rank) of round times given in microseconds,
+/// in milliseconds, from one sort; all 0 for no rounds.
+pub fn round_quantiles_ms<const N: usize>(micros: &[u32], qs: [f64; N]) -> [f64; N] {
     if micros.is_empty() {
-        return 0.0;
+        return [0.0; N];
     }
     let mut sorted = micros.to_vec();
     sorted.sort_unstable();
-    let rank = (q.clamp(0.0, 1.0) * (sorted.len() - 1) as f64).round() as usize;
-    f64::from(sorted[rank]) / 1e3
+    qs.map(|q| {
+        let rank = (q.clamp(0.0, 1.0) * (sorted.len() - 1) as f64).round() as usize;
+        f64::from(sorted[rank]) / 1e3
+    })
 }
 
 /// The JSON summary written at the end of a run.
@@ -195,12 +197,13 @@ mod tests {
 
     #[test]
     fn round_quantiles_take_the_nearest_rank_of_the_sorted_times() {
-        assert_eq!(round_quantile_ms(&[], 0.5), 0.0);
+        assert_eq!(round_quantiles_ms(&[], [0.5]), [0.0]);
         let micros = [5000, 1000, 3000, 2000, 4000];
-        assert_eq!(round_quantile_ms(&micros, 0.5), 3.0);
-        assert_eq!(round_quantile_ms(&micros, 0.0), 1.0);
-        assert_eq!(round_quantile_ms(&micros, 1.0), 5.0);
+        assert_eq!(
+            round_quantiles_ms(&micros, [0.5, 0.0, 1.0]),
+            [3.0, 1.0, 5.0]
+        );
         let many: Vec<u32> = (1..=100).rev().collect();
-        assert_eq!(round_quantile_ms(&many, 0.95), 0.095);
+        assert_eq!(round_quantiles_ms(&many, [0.95]), [0.095]);
     }
 }
