@@ -225,12 +225,26 @@ mod x86 {
         // SAFETY (whole body): forwarded from the caller.
         unsafe {
             if op.a_cs == 1 && n <= DOT_COLS && op.k <= DOT_INNER && op.c_cs == 1 {
+                macro_rules! by_width {
+                    ($e:ident) => {
+                        match n {
+                            1 => dots::<$e, 1, 16>(op, m, aux),
+                            2 => dots::<$e, 2, 8>(op, m, aux),
+                            3 => dots::<$e, 3, 5>(op, m, aux),
+                            4 => dots::<$e, 4, 4>(op, m, aux),
+                            5 => dots::<$e, 5, 3>(op, m, aux),
+                            6 => dots::<$e, 6, 2>(op, m, aux),
+                            7 => dots::<$e, 7, 2>(op, m, aux),
+                            _ => dots::<$e, 8, 2>(op, m, aux),
+                        }
+                    };
+                }
                 return match e {
-                    STORE => dots::<STORE>(op, m, n, aux),
-                    ADD => dots::<ADD>(op, m, n, aux),
-                    BIAS => dots::<BIAS>(op, m, n, aux),
-                    BIAS_RELU => dots::<BIAS_RELU>(op, m, n, aux),
-                    _ => dots::<MASK>(op, m, n, aux),
+                    STORE => by_width!(STORE),
+                    ADD => by_width!(ADD),
+                    BIAS => by_width!(BIAS),
+                    BIAS_RELU => by_width!(BIAS_RELU),
+                    _ => by_width!(MASK),
                 };
             }
             let mut n0 = 0;
@@ -376,63 +390,194 @@ mod x86 {
 
     /// Narrow outputs (`n ≤ DOT_COLS`) of a row-major left operand: each element a dot
     /// product along `k` in 16 lanes (one multiply-add chain per lane, over the 16-wide
-    /// chunks of `k` in order), then summed across the lanes; the right operand's columns are
-    /// first copied into rows.
+    /// chunks of `k` in order), then summed across the lanes as `_mm512_reduce_add_ps` sums
+    /// them ([`sum_lanes`]). `R` rows go through together (`R·N ≤ 16` dot products, their
+    /// lanes summed eight vectors at a time), the rows left over one by one. The right
+    /// operand's columns are read in place when it is column-major (a transposed view:
+    /// `b_rs == 1`), else first gathered into rows.
     #[target_feature(enable = "avx512f")]
     #[inline]
-    unsafe fn dots<const E: u8>(op: &Operands, m: usize, n: usize, aux: *const f32) {
+    unsafe fn dots<const E: u8, const N: usize, const R: usize>(
+        op: &Operands,
+        m: usize,
+        aux: *const f32,
+    ) {
+        let n = N;
         let k = op.k;
         let chunks = k.div_ceil(16);
         let tail: __mmask16 = match k % 16 {
             0 => 0xFFFF,
             w => (1u16 << w) - 1,
         };
-        let mut cols = [0.0f32; DOT_COLS * DOT_INNER];
+        let mut copy = std::mem::MaybeUninit::<[f32; DOT_COLS * DOT_INNER]>::uninit();
         // SAFETY (whole body): the caller's bounds checks cover rows 0..m, columns 0..n
-        // and k = 0..op.k.
+        // and k = 0..op.k; the last chunk of every column is read under `tail`, so neither
+        // an in-place column nor the copy is read past its k elements.
         unsafe {
-            for c in 0..n {
-                for kk in 0..k {
-                    cols[c * DOT_INNER + kk] = *op.b.add(kk * op.b_rs + c * op.b_cs);
-                }
-            }
-            for r in 0..m {
-                let ar = op.a.add(r * op.a_rs);
-                let mut acc = [_mm512_setzero_ps(); DOT_COLS];
-                for ch in 0..chunks {
-                    let mk = if ch + 1 == chunks { tail } else { 0xFFFF };
-                    let x = _mm512_maskz_loadu_ps(mk, ar.add(16 * ch));
-                    for (c, acc) in acc.iter_mut().enumerate().take(n) {
-                        let w = _mm512_loadu_ps(cols.as_ptr().add(c * DOT_INNER + 16 * ch));
-                        *acc = _mm512_fmadd_ps(x, w, *acc);
+            let (cols, col_stride) = if op.b_rs == 1 {
+                (op.b, op.b_cs)
+            } else {
+                // Sixteen elements of a column at a time, by gathers (32-bit offsets).
+                let dst = copy.as_mut_ptr() as *mut f32;
+                assert!(
+                    op.b_rs < 1 << 26,
+                    "panel: row stride too large for a gather"
+                );
+                let step = _mm512_set1_epi32(op.b_rs as i32);
+                let lanes = _mm512_mullo_epi32(
+                    _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+                    step,
+                );
+                for c in 0..n {
+                    for ch in 0..chunks {
+                        let mk = if ch + 1 == chunks { tail } else { 0xFFFF };
+                        let from = op.b.add(16 * ch * op.b_rs + c * op.b_cs);
+                        let v = _mm512_mask_i32gather_ps::<4>(_mm512_setzero_ps(), mk, lanes, from);
+                        _mm512_mask_storeu_ps(dst.add(c * DOT_INNER + 16 * ch), mk, v);
                     }
                 }
-                for (c, acc) in acc.iter().enumerate().take(n) {
-                    let p = op.c.add(r * op.c_rs + c);
-                    let y = _mm512_reduce_add_ps(*acc);
-                    *p = match E {
-                        ADD => *p + y,
-                        BIAS => y + *aux.add(c),
-                        BIAS_RELU => {
-                            let v = y + *aux.add(c);
-                            if v > 0.0 {
-                                v
-                            } else {
-                                0.0
+                (dst as *const f32, DOT_INNER)
+            };
+            let mut r0 = 0;
+            while r0 < m {
+                // R rows at a time (R·N ≤ 16 sums), then one at a time.
+                let rows = if m - r0 >= R { R } else { 1 };
+                let a = op.a.add(r0 * op.a_rs);
+                let sums = if rows == R {
+                    dot_sums::<N, R>(a, op.a_rs, cols, col_stride, chunks, tail)
+                } else {
+                    dot_sums::<N, 1>(a, op.a_rs, cols, col_stride, chunks, tail)
+                };
+                for i in 0..rows {
+                    let r = r0 + i;
+                    for c in 0..n {
+                        let p = op.c.add(r * op.c_rs + c);
+                        let y = sums[i * n + c];
+                        *p = match E {
+                            ADD => *p + y,
+                            BIAS => y + *aux.add(c),
+                            BIAS_RELU => {
+                                let v = y + *aux.add(c);
+                                if v > 0.0 {
+                                    v
+                                } else {
+                                    0.0
+                                }
                             }
-                        }
-                        MASK => {
-                            if *aux.add(r * op.c_rs + c) > 0.0 {
-                                y
-                            } else {
-                                0.0
+                            MASK => {
+                                if *aux.add(r * op.c_rs + c) > 0.0 {
+                                    y
+                                } else {
+                                    0.0
+                                }
                             }
-                        }
-                        _ => y,
-                    };
+                            _ => y,
+                        };
+                    }
+                }
+                r0 += rows;
+            }
+        }
+    }
+
+    /// The lane sums of the dot products of `R` rows of a left operand (from `a`, `a_rs`
+    /// apart) with `N` columns (from `cols`, `col_stride` apart) over `chunks` chunks of 16,
+    /// the last under `tail`: element `i·N + c` for row `i` and column `c` (`R·N ≤ 16`).
+    ///
+    /// # Safety
+    /// The caller's bounds cover the rows, the columns and the chunks.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn dot_sums<const N: usize, const R: usize>(
+        a: *const f32,
+        a_rs: usize,
+        cols: *const f32,
+        col_stride: usize,
+        chunks: usize,
+        tail: __mmask16,
+    ) -> [f32; 16] {
+        let mut acc = [_mm512_setzero_ps(); 16];
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            // Whole chunks with plain loads (which the multiply-adds take as operands), then
+            // the last one under its mask.
+            let whole = if tail == 0xFFFF { chunks } else { chunks - 1 };
+            for ch in 0..whole {
+                let w: [__m512; N] =
+                    std::array::from_fn(|c| _mm512_loadu_ps(cols.add(c * col_stride + 16 * ch)));
+                for i in 0..R {
+                    let x = _mm512_loadu_ps(a.add(i * a_rs + 16 * ch));
+                    for c in 0..N {
+                        acc[i * N + c] = _mm512_fmadd_ps(x, w[c], acc[i * N + c]);
+                    }
+                }
+            }
+            if whole < chunks {
+                let ch = whole;
+                let w: [__m512; N] = std::array::from_fn(|c| {
+                    _mm512_maskz_loadu_ps(tail, cols.add(c * col_stride + 16 * ch))
+                });
+                for i in 0..R {
+                    let x = _mm512_maskz_loadu_ps(tail, a.add(i * a_rs + 16 * ch));
+                    for c in 0..N {
+                        acc[i * N + c] = _mm512_fmadd_ps(x, w[c], acc[i * N + c]);
+                    }
                 }
             }
         }
+        let mut sums = [0.0f32; 16];
+        let (lo, hi) = acc.split_at(8);
+        sums[..8].copy_from_slice(&sum_lanes(lo.try_into().unwrap()));
+        if R * N > 8 {
+            sums[8..].copy_from_slice(&sum_lanes(hi.try_into().unwrap()));
+        }
+        sums
+    }
+
+    /// The sums of the 16 lanes of each of eight vectors, each added in the order of
+    /// `_mm512_reduce_add_ps` (lane `i` with `i + 8`, then `i + 4`, `i + 2`, `i + 1`), so the
+    /// same bits; the vectors are interleaved so that each step of shuffles and additions
+    /// serves several of them.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(super) fn sum_lanes(v: &[__m512; 8]) -> [f32; 8] {
+        // Lanes i and i + 8 of two vectors: (a lo, b lo) + (a hi, b hi).
+        let halves = |a, b| {
+            _mm512_add_ps(
+                _mm512_shuffle_f32x4::<0x44>(a, b),
+                _mm512_shuffle_f32x4::<0xEE>(a, b),
+            )
+        };
+        let s01 = halves(v[0], v[1]);
+        let s23 = halves(v[2], v[3]);
+        let s45 = halves(v[4], v[5]);
+        let s67 = halves(v[6], v[7]);
+        // Lanes i and i + 4: four vectors in 128-bit quarters.
+        let quarters = |x, y| {
+            _mm512_add_ps(
+                _mm512_shuffle_f32x4::<0x88>(x, y),
+                _mm512_shuffle_f32x4::<0xDD>(x, y),
+            )
+        };
+        let q0 = quarters(s01, s23);
+        let q1 = quarters(s45, s67);
+        // Lanes i and i + 2, then i and i + 1, inside each quarter: vectors j and j + 4 in
+        // quarter j.
+        let pairs = _mm512_add_ps(
+            _mm512_shuffle_ps::<0x44>(q0, q1),
+            _mm512_shuffle_ps::<0xEE>(q0, q1),
+        );
+        let ones = _mm512_add_ps(pairs, _mm512_shuffle_ps::<0xB1>(pairs, pairs));
+        let mut out = [0.0f32; 16];
+        // SAFETY: `out` holds 16 floats.
+        unsafe { _mm512_storeu_ps(out.as_mut_ptr(), ones) };
+        std::array::from_fn(|j| {
+            if j < 4 {
+                out[4 * j]
+            } else {
+                out[4 * (j - 4) + 2]
+            }
+        })
     }
 }
 
@@ -463,6 +608,10 @@ mod tests {
             (29, 150, 18),
             (1, 64, 64),
             (27, 5, 33),
+            (29, 5, 64),
+            (37, 1, 64),
+            (11, 3, 20),
+            (9, 8, 256),
             (40, 1, 300),
             (35, 64, 1030),
         ];
@@ -481,13 +630,15 @@ mod tests {
                 let rhs = MatRef::dense(&b, k, n);
                 let bias = fill(n, &mut rng);
                 let act = fill(m * (n + 1), &mut rng);
-                let want = |r: usize, c: usize| -> f64 {
-                    (0..k)
+                // The exact product, and k·ε·Σ|terms|, a bound on an f32 sum's error.
+                let want = |r: usize, c: usize| -> (f64, f64) {
+                    let (sum, size) = (0..k)
                         .map(|i| {
                             let a = lhs.data[r * lhs.row_stride + i * lhs.col_stride];
                             a as f64 * b[i * n + c] as f64
                         })
-                        .sum()
+                        .fold((0.0, 0.0), |(s, e), t| (s + t, e + t.abs()));
+                    (sum, size * k as f64 * f32::EPSILON as f64)
                 };
                 let thens = [
                     Then::Store,
@@ -520,22 +671,33 @@ mod tests {
                     for r in 0..m {
                         for c in 0..n {
                             let (got, p) = (out[r * (n + 1) + c], plain[r * (n + 1) + c]);
-                            let w = want(r, c);
-                            assert!((p as f64 - w).abs() < 1e-5 * (1.0 + w.abs()), "{p} vs {w}");
+                            let (w, bound) = want(r, c);
+                            assert!((p as f64 - w).abs() <= bound, "{p} vs {w}");
                             // Outside the dot-product path every element is one multiply-add
                             // chain over k in order (also across the chunks of a long k).
                             let dot = n <= DOT_COLS && k <= DOT_INNER && !transposed;
-                            if !dot {
-                                let chain = (0..k).fold(0.0f32, |acc, i| {
-                                    let a = lhs.data[r * lhs.row_stride + i * lhs.col_stride];
-                                    a.mul_add(b[i * n + c], acc)
-                                });
-                                assert_eq!(
-                                    p.to_bits(),
-                                    chain.to_bits(),
-                                    "({r}, {c}) of {m}×{n}×{k}"
-                                );
-                            }
+                            let a = |i: usize| lhs.data[r * lhs.row_stride + i * lhs.col_stride];
+                            let exact = if dot {
+                                // Inside the dot-product path: one chain per lane over the
+                                // chunks of 16, then lane i + 8 added to lane i, then i + 4,
+                                // i + 2 and i + 1 (the order of `_mm512_reduce_add_ps`).
+                                let mut lanes: Vec<f32> = (0..16)
+                                    .map(|l| {
+                                        (l..k)
+                                            .step_by(16)
+                                            .fold(0.0f32, |acc, i| a(i).mul_add(b[i * n + c], acc))
+                                    })
+                                    .collect();
+                                for half in [8, 4, 2, 1] {
+                                    for l in 0..half {
+                                        lanes[l] += lanes[l + half];
+                                    }
+                                }
+                                lanes[0]
+                            } else {
+                                (0..k).fold(0.0f32, |acc, i| a(i).mul_add(b[i * n + c], acc))
+                            };
+                            assert_eq!(p.to_bits(), exact.to_bits(), "({r}, {c}) of {m}×{n}×{k}");
                             let expect = match then {
                                 Then::Store => p,
                                 Then::Add => 0.5 + p,
@@ -573,6 +735,40 @@ mod tests {
                             assert_eq!(part[(r - 2) * n..(r - 1) * n], out[r * (n + 1)..][..n]);
                         }
                     }
+                }
+            }
+        }
+    }
+
+    /// Eight lane sums at a time give the bits of `_mm512_reduce_add_ps`, one vector at a time,
+    /// also where the order of the additions matters (magnitudes 2⁻²⁰ to 2²⁰ that cancel).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn lane_sums_add_in_the_order_of_reduce_add() {
+        use std::arch::x86_64::*;
+        if !available::<f32>() {
+            return;
+        }
+        let mut rng = Rng::new(12);
+        for _ in 0..2000 {
+            let lanes: Vec<f32> = (0..128)
+                .map(|_| {
+                    let e = rng.uniform(-20.0, 20.0).round() as i32;
+                    rng.uniform(-1.0, 1.0) as f32 * 2f32.powi(e)
+                })
+                .collect();
+            // SAFETY: the kernel's target feature is present (`available`), and every load
+            // reads 16 of the 128 floats.
+            unsafe {
+                let v: [__m512; 8] =
+                    std::array::from_fn(|j| _mm512_loadu_ps(lanes[16 * j..].as_ptr()));
+                let sums = x86::sum_lanes(&v);
+                for (j, &s) in sums.iter().enumerate() {
+                    assert_eq!(
+                        s.to_bits(),
+                        _mm512_reduce_add_ps(v[j]).to_bits(),
+                        "vector {j}"
+                    );
                 }
             }
         }
