@@ -643,7 +643,7 @@ impl<T: Real> Learner<T> {
                     copy_into(&mut x_next.row_mut(row)[..obs_width], next_obs);
                 }
                 reward[row] = T::from_f32(replay.rewards(t)[i]);
-                let done = replay.dones(t)[i] != 0;
+                let done = replay.dones(t)[i] != 0.0;
                 discount[row] = T::from_f64(if done { 0.0 } else { gamma });
             }
             for (net, obs_cols, act_cols, uniforms, target_noise, replay_noise) in &actors {

@@ -294,7 +294,7 @@ fn hand_critic(snap: &Learner<f64>, i: usize, replay: &Replay, rng: &mut Rng) ->
             xn.extend(target_act[row][k].iter());
         }
         let r = replay.rewards(t)[i] as f64;
-        let notdone = if replay.dones(t)[i] != 0 { 0.0 } else { 1.0 };
+        let notdone = if replay.dones(t)[i] != 0.0 { 0.0 } else { 1.0 };
         let qn: Vec<f64> = snap.agents[i]
             .critics
             .target

@@ -61,7 +61,7 @@ pub use learner::{AgentLosses, Learner, LearnerState};
 pub use linalg::{MatMut, MatRef};
 pub use mlp::{InputGrad, Mlp, MlpWork};
 pub use real::Real;
-pub use replay::{Replay, ReplayArrays};
+pub use replay::{Replay, ReplayArrays, ReplayColumns};
 pub use rng::Rng;
 pub use settings::{
     AgentSettings, Algorithm, Combine, CriticInput, CriticLoss, NoiseGeometry, Settings, Smoothing,

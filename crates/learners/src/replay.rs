@@ -6,13 +6,14 @@ use crate::rng::Rng;
 
 /// A FIFO buffer of joint transitions `(o, a, r, o', done)` for all agents at once.
 ///
-/// Each array holds one row per transition: all agents' observations concatenated in agent
-/// order (f32), all actions (f32), one reward per agent (f32), all next observations (f32) and
-/// one done flag per agent (u8). Bytes per transition:
-/// `4 · (2·Σ obs_dim + Σ action_dim + N) + N`; for simple_spread (N = 3, obs 18, action 5)
-/// that is `4 · (108 + 15 + 3) + 3 = 507` bytes, so a full buffer of 10⁶ takes 507 MB.
-/// Rows are allocated zeroed up front (pages are touched only when written), on 2 MiB pages
-/// where the kernel allows.
+/// Each transition is one record of f32: all agents' observations concatenated in agent
+/// order, all actions, one reward per agent, all next observations and one done flag per
+/// agent (0 or 1). A minibatch gathers scattered records from hundreds of megabytes, so it
+/// waits on memory: one record of 516 bytes spans 9 cache lines, where five arrays (one per
+/// field) spanned 12 to 13. Bytes per transition: `4 · (2·Σ obs_dim + Σ action_dim + 2·N)`;
+/// for simple_spread (N = 3, obs 18, action 5) that is `4 · (108 + 15 + 6) = 516` bytes, so a
+/// full buffer of 10⁶ takes 516 MB. Records are allocated zeroed up front (pages are touched
+/// only when written), on 2 MiB pages where the kernel allows.
 #[derive(Clone, Debug)]
 pub struct Replay {
     capacity: usize,
@@ -21,37 +22,69 @@ pub struct Replay {
     agents: usize,
     obs_width: usize,
     act_width: usize,
-    obs: Vec<f32>,
-    actions: Vec<f32>,
-    rewards: Vec<f32>,
-    next_obs: Vec<f32>,
-    dones: Vec<u8>,
+    /// Floats per record.
+    width: usize,
+    records: Vec<f32>,
 }
 
-/// Read-only views of a buffer's arrays and cursor, for checkpoints.
+/// A buffer's stored rows `0..len` as one array per field, the form checkpoints hold.
 #[derive(Clone, Copy, Debug)]
 pub struct ReplayArrays<'a> {
     /// Number of stored transitions.
     pub len: usize,
     /// Row the next transition is written to.
     pub pos: usize,
-    /// `capacity × Σ obs_dim`.
+    /// `len × Σ obs_dim`.
     pub obs: &'a [f32],
-    /// `capacity × Σ action_dim`.
+    /// `len × Σ action_dim`.
     pub actions: &'a [f32],
-    /// `capacity × N`.
+    /// `len × N`.
     pub rewards: &'a [f32],
-    /// `capacity × Σ obs_dim`.
+    /// `len × Σ obs_dim`.
     pub next_obs: &'a [f32],
-    /// `capacity × N`.
+    /// `len × N`, 0 or 1.
     pub dones: &'a [u8],
+}
+
+/// The arrays of [`ReplayArrays`], copied out of a buffer ([`Replay::columns`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReplayColumns {
+    /// Number of stored transitions.
+    pub len: usize,
+    /// Row the next transition is written to.
+    pub pos: usize,
+    /// `len × Σ obs_dim`.
+    pub obs: Vec<f32>,
+    /// `len × Σ action_dim`.
+    pub actions: Vec<f32>,
+    /// `len × N`.
+    pub rewards: Vec<f32>,
+    /// `len × Σ obs_dim`.
+    pub next_obs: Vec<f32>,
+    /// `len × N`, 0 or 1.
+    pub dones: Vec<u8>,
+}
+
+impl ReplayColumns {
+    /// Borrowed views, for [`Replay::restore`].
+    pub fn view(&self) -> ReplayArrays<'_> {
+        ReplayArrays {
+            len: self.len,
+            pos: self.pos,
+            obs: &self.obs,
+            actions: &self.actions,
+            rewards: &self.rewards,
+            next_obs: &self.next_obs,
+            dones: &self.dones,
+        }
+    }
 }
 
 impl Replay {
     /// Bytes one joint transition occupies.
     pub fn bytes_per_transition(obs_dims: &[usize], action_dims: &[usize]) -> usize {
         let n = obs_dims.len();
-        4 * (2 * obs_dims.iter().sum::<usize>() + action_dims.iter().sum::<usize>() + n) + n
+        4 * (2 * obs_dims.iter().sum::<usize>() + action_dims.iter().sum::<usize>() + 2 * n)
     }
 
     /// An empty buffer of `capacity` joint transitions for agents with these dimensions.
@@ -74,6 +107,7 @@ impl Replay {
         let agents = obs_dims.len();
         let obs_width: usize = obs_dims.iter().sum();
         let act_width: usize = action_dims.iter().sum();
+        let width = 2 * obs_width + act_width + 2 * agents;
         let mut replay = Replay {
             capacity,
             len: 0,
@@ -81,18 +115,21 @@ impl Replay {
             agents,
             obs_width,
             act_width,
-            obs: vec![0.0; capacity * obs_width],
-            actions: vec![0.0; capacity * act_width],
-            rewards: vec![0.0; capacity * agents],
-            next_obs: vec![0.0; capacity * obs_width],
-            dones: vec![0; capacity * agents],
+            width,
+            records: vec![0.0; capacity * width],
         };
-        advise_huge_pages(&mut replay.obs);
-        advise_huge_pages(&mut replay.actions);
-        advise_huge_pages(&mut replay.rewards);
-        advise_huge_pages(&mut replay.next_obs);
-        advise_huge_pages(&mut replay.dones);
+        advise_huge_pages(&mut replay.records);
         Ok(replay)
+    }
+
+    /// Where the fields start in a record: actions, rewards, next observations, dones.
+    fn offsets(&self) -> [usize; 4] {
+        let (ow, aw, n) = (self.obs_width, self.act_width, self.agents);
+        [ow, ow + aw, ow + aw + n, 2 * ow + aw + n]
+    }
+
+    fn record(&self, i: usize) -> &[f32] {
+        &self.records[i * self.width..(i + 1) * self.width]
     }
 
     /// Stores one joint transition, overwriting the oldest when full.
@@ -107,14 +144,16 @@ impl Replay {
         let (ow, aw, n, p) = (self.obs_width, self.act_width, self.agents, self.pos);
         assert!(obs.len() == ow && next_obs.len() == ow && actions.len() == aw);
         assert!(rewards.len() == n && dones.len() == n);
-        self.obs[p * ow..(p + 1) * ow].copy_from_slice(obs);
-        self.next_obs[p * ow..(p + 1) * ow].copy_from_slice(next_obs);
-        self.actions[p * aw..(p + 1) * aw].copy_from_slice(actions);
-        for (dst, &r) in self.rewards[p * n..(p + 1) * n].iter_mut().zip(rewards) {
-            *dst = r as f32;
+        let [a, r, o, d] = self.offsets();
+        let rec = &mut self.records[p * self.width..(p + 1) * self.width];
+        rec[..a].copy_from_slice(obs);
+        rec[a..r].copy_from_slice(actions);
+        for (dst, &v) in rec[r..o].iter_mut().zip(rewards) {
+            *dst = v as f32;
         }
-        for (dst, &d) in self.dones[p * n..(p + 1) * n].iter_mut().zip(dones) {
-            *dst = d as u8;
+        rec[o..d].copy_from_slice(next_obs);
+        for (dst, &v) in rec[d..].iter_mut().zip(dones) {
+            *dst = if v { 1.0 } else { 0.0 };
         }
         self.pos = (p + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
@@ -132,12 +171,7 @@ impl Replay {
     /// hundreds of megabytes, so gathering a minibatch is bound by memory latency).
     #[inline]
     pub fn prefetch(&self, i: usize) {
-        let (ow, aw, n) = (self.obs_width, self.act_width, self.agents);
-        prefetch(&self.obs[i * ow..(i + 1) * ow]);
-        prefetch(&self.next_obs[i * ow..(i + 1) * ow]);
-        prefetch(&self.actions[i * aw..(i + 1) * aw]);
-        prefetch(&self.rewards[i * n..(i + 1) * n]);
-        prefetch(&self.dones[i * n..(i + 1) * n]);
+        prefetch(self.record(i));
     }
 
     /// Number of stored transitions.
@@ -155,71 +189,76 @@ impl Replay {
         self.capacity
     }
 
+    /// Row the next transition is written to.
+    pub fn position(&self) -> usize {
+        self.pos
+    }
+
     /// Number of agents.
     pub fn agents(&self) -> usize {
         self.agents
     }
 
-    /// Bytes held by the arrays.
+    /// Bytes held by the records.
     pub fn allocated_bytes(&self) -> usize {
-        4 * (self.obs.capacity()
-            + self.actions.capacity()
-            + self.rewards.capacity()
-            + self.next_obs.capacity())
-            + self.dones.capacity()
+        4 * self.records.capacity()
     }
 
     /// All agents' observations of transition `i`.
     pub fn obs(&self, i: usize) -> &[f32] {
-        &self.obs[i * self.obs_width..(i + 1) * self.obs_width]
+        &self.record(i)[..self.obs_width]
     }
 
     /// All agents' actions of transition `i`.
     pub fn actions(&self, i: usize) -> &[f32] {
-        &self.actions[i * self.act_width..(i + 1) * self.act_width]
+        let [a, r, ..] = self.offsets();
+        &self.record(i)[a..r]
     }
 
     /// All agents' rewards of transition `i`.
     pub fn rewards(&self, i: usize) -> &[f32] {
-        &self.rewards[i * self.agents..(i + 1) * self.agents]
+        let [_, r, o, _] = self.offsets();
+        &self.record(i)[r..o]
     }
 
     /// All agents' next observations of transition `i`.
     pub fn next_obs(&self, i: usize) -> &[f32] {
-        &self.next_obs[i * self.obs_width..(i + 1) * self.obs_width]
+        let [.., o, d] = self.offsets();
+        &self.record(i)[o..d]
     }
 
     /// All agents' done flags of transition `i` (0 or 1).
-    pub fn dones(&self, i: usize) -> &[u8] {
-        &self.dones[i * self.agents..(i + 1) * self.agents]
+    pub fn dones(&self, i: usize) -> &[f32] {
+        let [.., d] = self.offsets();
+        &self.record(i)[d..]
     }
 
-    /// The whole arrays and cursor.
-    pub fn arrays(&self) -> ReplayArrays<'_> {
-        ReplayArrays {
-            len: self.len,
+    /// The stored rows copied out field by field, with the cursor.
+    pub fn columns(&self) -> ReplayColumns {
+        let (ow, aw, n, len) = (self.obs_width, self.act_width, self.agents, self.len);
+        let mut c = ReplayColumns {
+            len,
             pos: self.pos,
-            obs: &self.obs,
-            actions: &self.actions,
-            rewards: &self.rewards,
-            next_obs: &self.next_obs,
-            dones: &self.dones,
+            obs: Vec::with_capacity(len * ow),
+            actions: Vec::with_capacity(len * aw),
+            rewards: Vec::with_capacity(len * n),
+            next_obs: Vec::with_capacity(len * ow),
+            dones: Vec::with_capacity(len * n),
+        };
+        let [a, r, o, d] = self.offsets();
+        for rec in self.records.chunks_exact(self.width).take(len) {
+            c.obs.extend_from_slice(&rec[..a]);
+            c.actions.extend_from_slice(&rec[a..r]);
+            c.rewards.extend_from_slice(&rec[r..o]);
+            c.next_obs.extend_from_slice(&rec[o..d]);
+            c.dones.extend(rec[d..].iter().map(|&v| (v != 0.0) as u8));
         }
+        c
     }
 
-    /// Replaces the contents with arrays of the same shapes (as returned by [`Replay::arrays`]).
+    /// Replaces the contents with rows of the same sizes (as [`Replay::columns`] gives them).
     pub fn restore(&mut self, a: ReplayArrays<'_>) -> Result<(), Error> {
-        let same = a.obs.len() == self.obs.len()
-            && a.actions.len() == self.actions.len()
-            && a.rewards.len() == self.rewards.len()
-            && a.next_obs.len() == self.next_obs.len()
-            && a.dones.len() == self.dones.len();
-        if !same {
-            return Err(invalid(
-                "replay",
-                "arrays do not match this buffer's capacity and dimensions",
-            ));
-        }
+        let (ow, aw, n, len) = (self.obs_width, self.act_width, self.agents, a.len);
         if a.len > self.capacity
             || a.pos >= self.capacity
             || (a.len < self.capacity && a.pos != a.len)
@@ -229,11 +268,33 @@ impl Replay {
                 "length and position are inconsistent with the capacity",
             ));
         }
-        self.obs.copy_from_slice(a.obs);
-        self.actions.copy_from_slice(a.actions);
-        self.rewards.copy_from_slice(a.rewards);
-        self.next_obs.copy_from_slice(a.next_obs);
-        self.dones.copy_from_slice(a.dones);
+        let same = a.obs.len() == len * ow
+            && a.actions.len() == len * aw
+            && a.rewards.len() == len * n
+            && a.next_obs.len() == len * ow
+            && a.dones.len() == len * n;
+        if !same {
+            return Err(invalid(
+                "replay",
+                "arrays do not match this buffer's dimensions and the stored length",
+            ));
+        }
+        let [ac, r, o, d] = self.offsets();
+        self.records[len * self.width..].fill(0.0);
+        for (i, rec) in self
+            .records
+            .chunks_exact_mut(self.width)
+            .take(len)
+            .enumerate()
+        {
+            rec[..ac].copy_from_slice(&a.obs[i * ow..(i + 1) * ow]);
+            rec[ac..r].copy_from_slice(&a.actions[i * aw..(i + 1) * aw]);
+            rec[r..o].copy_from_slice(&a.rewards[i * n..(i + 1) * n]);
+            rec[o..d].copy_from_slice(&a.next_obs[i * ow..(i + 1) * ow]);
+            for (dst, &v) in rec[d..].iter_mut().zip(&a.dones[i * n..(i + 1) * n]) {
+                *dst = if v != 0 { 1.0 } else { 0.0 };
+            }
+        }
         self.len = a.len;
         self.pos = a.pos;
         Ok(())
@@ -264,8 +325,8 @@ mod tests {
         assert_eq!(r.actions(2), &[-2.0, -2.5, 1.0]);
         assert_eq!(r.rewards(1), &[4.0, 8.0]);
         assert_eq!(r.next_obs(2), &[3.0; 3]);
-        assert_eq!(r.dones(0), &[0, 0]);
-        assert_eq!(r.dones(1), &[1, 0]);
+        assert_eq!(r.dones(0), &[0.0, 0.0]);
+        assert_eq!(r.dones(1), &[1.0, 0.0]);
     }
 
     #[test]
@@ -288,18 +349,18 @@ mod tests {
     #[test]
     fn a_full_simple_spread_buffer_fits_in_600_mb() {
         let (obs, act) = ([18; 3], [5; 3]);
-        assert_eq!(Replay::bytes_per_transition(&obs, &act), 507);
+        assert_eq!(Replay::bytes_per_transition(&obs, &act), 516);
         let r = Replay::new(1_000_000, &obs, &act).unwrap();
         assert!(
             r.allocated_bytes() <= 600_000_000,
             "{}",
             r.allocated_bytes()
         );
-        assert_eq!(r.allocated_bytes(), 507_000_000);
+        assert_eq!(r.allocated_bytes(), 516_000_000);
     }
 
     #[test]
-    fn arrays_restore_into_a_fresh_buffer() {
+    fn columns_restore_into_a_fresh_buffer() {
         let mut a = Replay::new(4, &[1, 2], &[2, 1]).unwrap();
         for t in 0..6 {
             let f = t as f32;
@@ -312,7 +373,7 @@ mod tests {
             );
         }
         let mut b = Replay::new(4, &[1, 2], &[2, 1]).unwrap();
-        b.restore(a.arrays()).unwrap();
+        b.restore(a.columns().view()).unwrap();
         for i in 0..4 {
             assert_eq!(
                 (
@@ -345,9 +406,27 @@ mod tests {
             &[9.0; 3],
             &[false, false],
         );
-        assert_eq!(a.arrays().obs, b.arrays().obs);
+        assert_eq!(a.columns(), b.columns());
         let mut c = Replay::new(5, &[1, 2], &[2, 1]).unwrap();
-        assert!(c.restore(a.arrays()).is_err());
+        assert!(c.restore(a.columns().view()).is_err());
+        // A partly filled buffer: only its rows, and the cursor after them.
+        let mut d = Replay::new(6, &[1, 2], &[2, 1]).unwrap();
+        for t in 0..2 {
+            d.push(
+                &[t as f32; 3],
+                &[1.0; 3],
+                &[1.0, 2.0],
+                &[2.0; 3],
+                &[true, false],
+            );
+        }
+        let cols = d.columns();
+        assert_eq!((cols.len, cols.pos, cols.obs.len()), (2, 2, 6));
+        assert_eq!(cols.dones, [1, 0, 1, 0]);
+        let mut e = Replay::new(6, &[1, 2], &[2, 1]).unwrap();
+        e.restore(cols.view()).unwrap();
+        assert_eq!(e.columns(), cols);
+        assert_eq!(e.obs(1), &[1.0; 3]);
     }
 
     #[test]

@@ -102,7 +102,7 @@ fn loop_cadence_and_reports() {
     assert_eq!(t.global_step(), 250);
     assert_eq!(t.replay().len(), 250);
     assert!(
-        t.replay().dones(17).iter().all(|&d| d == 0),
+        t.replay().dones(17).iter().all(|&d| d == 0.0),
         "time limits are not terminal"
     );
     assert_eq!(reports.len(), 10);

@@ -3,7 +3,6 @@
 //! load), written atomically (temporary file, fsync, rename), with a BLAKE3 digest of every
 //! tensor and of the metadata that each load verifies.
 
-use std::borrow::Cow;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -171,53 +170,37 @@ pub fn save(
     Snapshot::of(meta, learner, replay).save(dir)
 }
 
-/// Everything a checkpoint file holds: the learner's tensors copied, the replay buffer's
-/// borrowed ([`Snapshot::of`]) or copied too ([`Snapshot::into_owned`], so that the file can
-/// be written while training goes on).
-pub struct Snapshot<'a> {
+/// Everything a checkpoint file holds, copied out of the learner and the replay buffer (so
+/// that the file can be written on another thread while training goes on).
+pub struct Snapshot {
     meta: Meta,
     learner: Vec<(String, Vec<f32>)>,
     /// Stored rows, and the widths of an observation row, an action row and a reward row.
     rows: usize,
     widths: [usize; 3],
-    replay: [Cow<'a, [f32]>; 4],
-    dones: Cow<'a, [u8]>,
+    replay: [Vec<f32>; 4],
+    dones: Vec<u8>,
 }
 
-impl<'a> Snapshot<'a> {
-    /// The state to checkpoint, as it is now.
-    pub fn of(meta: &Meta, learner: &Learner<f32>, replay: &'a Replay) -> Snapshot<'a> {
+impl Snapshot {
+    /// The state to checkpoint, as it is now (the replay rows copied out field by field).
+    pub fn of(meta: &Meta, learner: &Learner<f32>, replay: &Replay) -> Snapshot {
         let mut tensors = Vec::new();
         learner.visit_tensors(|name, t| tensors.push((format!("learner.{name}"), t.to_vec())));
-        let a = replay.arrays();
-        let rows = a.len;
-        let ow = a.obs.len() / replay.capacity();
-        let aw = a.actions.len() / replay.capacity();
-        let n = replay.agents();
+        let c = replay.columns();
+        let rows = c.len;
+        let widths = [
+            replay.obs(0).len(),
+            replay.actions(0).len(),
+            replay.agents(),
+        ];
         Snapshot {
             meta: meta.clone(),
             learner: tensors,
             rows,
-            widths: [ow, aw, n],
-            replay: [
-                Cow::Borrowed(&a.obs[..rows * ow]),
-                Cow::Borrowed(&a.actions[..rows * aw]),
-                Cow::Borrowed(&a.rewards[..rows * n]),
-                Cow::Borrowed(&a.next_obs[..rows * ow]),
-            ],
-            dones: Cow::Borrowed(&a.dones[..rows * n]),
-        }
-    }
-
-    /// The same snapshot with its own copy of the replay rows.
-    pub fn into_owned(self) -> Snapshot<'static> {
-        Snapshot {
-            meta: self.meta,
-            learner: self.learner,
-            rows: self.rows,
-            widths: self.widths,
-            replay: self.replay.map(|r| Cow::Owned(r.into_owned())),
-            dones: Cow::Owned(self.dones.into_owned()),
+            widths,
+            replay: [c.obs, c.actions, c.rewards, c.next_obs],
+            dones: c.dones,
         }
     }
 
@@ -425,48 +408,42 @@ impl Checkpoint {
                 replay.capacity()
             );
         }
-        let cap = replay.capacity();
-        let full = |name: &str, width_total: usize| -> anyhow::Result<Vec<f32>> {
+        let field = |name: &str, width: usize| -> anyhow::Result<&[f32]> {
             let rows = self
                 .replay_f32
                 .get(name)
                 .ok_or_else(|| anyhow::anyhow!("checkpoint does not fit: no {name}"))?;
-            let w = width_total / cap;
-            if rows.len() != m.replay_len * w {
+            if rows.len() != m.replay_len * width {
                 bail!(
                     "checkpoint does not fit: {name} has {} values, expected {}",
                     rows.len(),
-                    m.replay_len * w
+                    m.replay_len * width
                 );
             }
-            let mut v = vec![0.0f32; width_total];
-            v[..rows.len()].copy_from_slice(rows);
-            Ok(v)
+            Ok(rows)
         };
-        let a = replay.arrays();
+        let (ow, aw) = (replay.obs(0).len(), replay.actions(0).len());
         let (obs, actions, rewards, next_obs) = (
-            full("replay.obs", a.obs.len())?,
-            full("replay.actions", a.actions.len())?,
-            full("replay.rewards", a.rewards.len())?,
-            full("replay.next_obs", a.next_obs.len())?,
+            field("replay.obs", ow)?,
+            field("replay.actions", aw)?,
+            field("replay.rewards", replay.agents())?,
+            field("replay.next_obs", ow)?,
         );
-        let mut dones = vec![0u8; a.dones.len()];
         if self.replay_dones.len() != m.replay_len * replay.agents() {
             bail!(
                 "checkpoint does not fit: replay.dones has {} values",
                 self.replay_dones.len()
             );
         }
-        dones[..self.replay_dones.len()].copy_from_slice(&self.replay_dones);
         replay
             .restore(ReplayArrays {
                 len: m.replay_len,
                 pos: m.replay_pos,
-                obs: &obs,
-                actions: &actions,
-                rewards: &rewards,
-                next_obs: &next_obs,
-                dones: &dones,
+                obs,
+                actions,
+                rewards,
+                next_obs,
+                dones: &self.replay_dones,
             })
             .map_err(|e| anyhow::anyhow!("checkpoint does not fit: {e}"))?;
         Ok(())

@@ -37,10 +37,9 @@ impl std::fmt::Display for Bytes {
 
 /// The estimate for these settings and sizes: (replay, networks) in bytes.
 pub fn estimate(settings: &Settings, obs_dims: &[usize], action_dims: &[usize]) -> (u128, u128) {
-    let n = obs_dims.len() as u128;
     let obs: u128 = obs_dims.iter().map(|&d| d as u128).sum();
     let act: u128 = action_dims.iter().map(|&d| d as u128).sum();
-    let row = 4 * (2 * obs + act + n) + n;
+    let row = learners::Replay::bytes_per_transition(obs_dims, action_dims) as u128;
     // The buffer itself, plus the copies a checkpoint holds: one while it is written in the
     // background (run::Writer), two while it is read back.
     let replay = 3 * settings.buffer as u128 * row;
@@ -112,8 +111,8 @@ mod tests {
     fn the_default_run_is_about_a_gigabyte_and_fits() {
         let s = Settings::default();
         let (replay, networks) = estimate(&s, &[18; 3], &[5; 3]);
-        // 10⁶ rows of 507 bytes, three times.
-        assert_eq!(replay, 3 * 1_000_000 * (4 * (2 * 54 + 15 + 3) + 3));
+        // 10⁶ rows of 516 bytes, three times.
+        assert_eq!(replay, 3 * 1_000_000 * 4 * (2 * 54 + 15 + 2 * 3));
         assert!(networks < 100 << 20, "{networks}");
         check(&s, &[18; 3], &[5; 3]).unwrap();
     }

@@ -258,7 +258,7 @@ impl Prepared {
 
     fn meta(&self, config: &TrainConfig, episodes_done: usize) -> Meta {
         let state = self.trainer.learner().state();
-        let a = self.trainer.replay().arrays();
+        let replay = self.trainer.replay();
         Meta {
             format: checkpoint::FORMAT.into(),
             version: env!("CARGO_PKG_VERSION").into(),
@@ -278,9 +278,9 @@ impl Prepared {
             critic_updates: state.critic_updates,
             adam_steps: state.adam_steps,
             env: EnvState::of(&self.trainer.env().env),
-            replay_len: a.len,
-            replay_pos: a.pos,
-            replay_capacity: self.trainer.replay().capacity(),
+            replay_len: replay.len(),
+            replay_pos: replay.position(),
+            replay_capacity: replay.capacity(),
         }
     }
 
@@ -290,7 +290,7 @@ impl Prepared {
         config: &TrainConfig,
         dir: &Path,
         episodes_done: usize,
-    ) -> anyhow::Result<checkpoint::Snapshot<'_>> {
+    ) -> anyhow::Result<checkpoint::Snapshot> {
         let learner = self.trainer.learner();
         let mut finite = true;
         learner.visit_tensors(|_, t| finite &= t.iter().all(|x| x.is_finite()));
@@ -338,7 +338,7 @@ impl Writer {
     /// Writes `snapshot` into `dir`: on a thread of its own, or here when `now`.
     fn write(
         &mut self,
-        snapshot: checkpoint::Snapshot<'_>,
+        snapshot: checkpoint::Snapshot,
         dir: &Path,
         now: bool,
     ) -> anyhow::Result<()> {
@@ -347,7 +347,7 @@ impl Writer {
             snapshot.save(dir)?;
             return Ok(());
         }
-        let (snapshot, dir) = (snapshot.into_owned(), dir.to_path_buf());
+        let dir = dir.to_path_buf();
         let spawned = std::thread::Builder::new()
             .name("checkpoint".into())
             .spawn(move || {
