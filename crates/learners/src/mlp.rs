@@ -3,7 +3,7 @@
 
 use std::ops::Range;
 
-use crate::kernels::gemm::{matmul, matmul_rows, matmul_then, NARROW};
+use crate::kernels::gemm::{matmul_rows, matmul_then, weight_gradient, NARROW};
 use crate::kernels::panel::Then;
 use crate::kernels::par::{self, ROW_CHUNK};
 use crate::kernels::simd;
@@ -533,13 +533,12 @@ impl<T: Real> NetPiece<'_, T> {
             };
             if let Some(g) = self.share.as_deref_mut() {
                 let (gw, gb) = g[w_range.start..b_range.end].split_at_mut(fan_in * fan_out);
-                matmul(
+                weight_gradient(
                     MatMut::dense(gw, fan_in, fan_out),
                     input.t(),
                     delta_view,
-                    false,
+                    gb,
                 );
-                simd::column_sums(delta, gb);
             }
             if l > 0 {
                 t_off -= fan_in * fan_out;

@@ -73,6 +73,29 @@ pub(crate) fn matmul_then<T: Real>(
     }
 }
 
+/// A weight gradient `dst = lhs · rhs` (`lhs` a transposed input, `rhs` the dense
+/// d(loss)/d(output) of a layer) and its bias gradient `sums = Σ_rows rhs`: in one pass in
+/// [`panel`]'s kernel where it applies, else [`matmul`] then `simd::column_sums` (the same
+/// bits either way).
+pub(crate) fn weight_gradient<T: Real>(
+    dst: MatMut<'_, T>,
+    lhs: MatRef<'_, T>,
+    rhs: MatRef<'_, T>,
+    sums: &mut [T],
+) {
+    let mut dst = dst;
+    if panel::gradient(&mut dst, lhs, rhs, sums) {
+        return;
+    }
+    assert!(
+        rhs.col_stride == 1 && rhs.row_stride == rhs.cols,
+        "weight_gradient: dense right operand"
+    );
+    let values = &rhs.data[..rhs.rows * rhs.cols];
+    matmul(dst, lhs, rhs, false);
+    simd::column_sums(values, sums);
+}
+
 /// The epilogue of a plain product.
 fn plain<'a, T>(accumulate: bool) -> Then<'a, T> {
     if accumulate {

@@ -38,6 +38,9 @@ const PANEL: usize = 64;
 const DOT_COLS: usize = 8;
 /// See [`DOT_COLS`].
 const DOT_INNER: usize = 256;
+/// Values of the inner dimension per block of a weight gradient ([`gradient`]): 64 rows of a
+/// 64-wide operand are 16 KiB, so both operands' blocks stay in L1.
+const GRADIENT_BLOCK: usize = 64;
 /// Outputs narrower than this are computed transposed when the left operand allows it
 /// (most lanes of a vector would be idle otherwise).
 const NARROW: usize = 16;
@@ -173,11 +176,64 @@ pub(crate) fn product<T: Real>(
     unreachable!("available() is false off x86_64")
 }
 
+/// A weight gradient and its bias gradient in one pass: `dst = lhs · rhs` and `sums = Σ_k
+/// rhs[k]` (the column sums of `rhs`), the same bits as [`product`] with [`Then::Store`]
+/// followed by `simd::column_sums(rhs, sums)`; see `x86::gradient`. Returns `false` and
+/// leaves both alone where [`product`] would not take the shape as it is (outputs narrower
+/// than 16 columns included) or `rhs` is not row-major.
+pub(crate) fn gradient<T: Real>(
+    dst: &mut MatMut<'_, T>,
+    lhs: MatRef<'_, T>,
+    rhs: MatRef<'_, T>,
+    sums: &mut [T],
+) -> bool {
+    let (m, n, k) = (dst.rows, dst.cols, lhs.cols);
+    assert!(
+        lhs.rows == m && rhs.rows == k && rhs.cols == n && sums.len() == n,
+        "panel: gradient shapes"
+    );
+    let direct = dst.col_stride == 1 && rhs.col_stride == 1 && n >= NARROW;
+    if m == 0 || !available::<T>() || !direct || !short(m, k) {
+        return false;
+    }
+    use crate::linalg::extent;
+    assert!(extent(m, n, dst.row_stride, dst.col_stride) <= dst.data.len());
+    assert!(extent(m, k, lhs.row_stride, lhs.col_stride) <= lhs.data.len());
+    assert!(extent(k, n, rhs.row_stride, rhs.col_stride) <= rhs.data.len());
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: `available` checked that T is f32.
+        let cast = |s: &[T]| unsafe { &*(s as *const [T] as *const [f32]) };
+        let op = Operands {
+            a: cast(lhs.data).as_ptr(),
+            a_rs: lhs.row_stride,
+            a_cs: lhs.col_stride,
+            b: cast(rhs.data).as_ptr(),
+            b_rs: rhs.row_stride,
+            b_cs: 1,
+            // SAFETY: as above.
+            c: unsafe { &mut *(dst.data as *mut [T] as *mut [f32]) }.as_mut_ptr(),
+            c_rs: dst.row_stride,
+            c_cs: 1,
+            k,
+        };
+        // SAFETY: as above.
+        let sums = unsafe { &mut *(sums as *mut [T] as *mut [f32]) };
+        // SAFETY: `available` checked the processor's features; the assertions above keep
+        // every access inside the slices, and `dst` and `sums` are borrowed mutably.
+        unsafe { x86::gradient(&op, m, n, sums.as_mut_ptr()) };
+        true
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    unreachable!("available() is false off x86_64")
+}
+
 /// Raw operands of one product: element (r, c) of the left operand is `a[r·a_rs + c·a_cs]`,
 /// of the right one `b[r·b_rs + c·b_cs]`, of the output `c[r·c_rs + c·c_cs]`; `k` is the inner
 /// dimension. An output with `c_cs ≠ 1` takes only [`Then::Store`] and [`Then::Add`]; a right
 /// operand with `b_cs ≠ 1` only the dot-product path.
 #[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
 struct Operands {
     a: *const f32,
     a_rs: usize,
@@ -193,7 +249,7 @@ struct Operands {
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::{rows_for, Operands, Then, DOT_COLS, DOT_INNER, PANEL};
+    use super::{rows_for, Operands, Then, DOT_COLS, DOT_INNER, GRADIENT_BLOCK, PANEL};
     use std::arch::x86_64::*;
 
     // Epilogues, as const parameters so that each block's code is straight-line.
@@ -204,6 +260,9 @@ mod x86 {
     const MASK: u8 = 4;
     const STRIDED_STORE: u8 = 5;
     const STRIDED_ADD: u8 = 6;
+    /// `dst = dst`'s partial chains continued over this block of `k` (a weight gradient's
+    /// later blocks of rows, [`gradient`]).
+    const RESUME: u8 = 7;
 
     /// The epilogue's constant and its operand (bias or activations), if any.
     fn epilogue(then: Then<'_, f32>, strided: bool) -> (u8, *const f32) {
@@ -247,6 +306,16 @@ mod x86 {
                     _ => by_width!(MASK),
                 };
             }
+            panels(op, m, n, e, aux);
+        }
+    }
+
+    /// The column panels of one product with epilogue `e`.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn panels(op: &Operands, m: usize, n: usize, e: u8, aux: *const f32) {
+        // SAFETY (whole body): forwarded from the caller.
+        unsafe {
             let mut n0 = 0;
             while n0 < n {
                 let width = (n - n0).min(PANEL);
@@ -263,6 +332,7 @@ mod x86 {
                             BIAS_RELU => rows::<$v, BIAS_RELU>(op, m, n0, tail, aux),
                             MASK => rows::<$v, MASK>(op, m, n0, tail, aux),
                             STRIDED_STORE => rows::<$v, STRIDED_STORE>(op, m, n0, tail, aux),
+                            RESUME => rows::<$v, RESUME>(op, m, n0, tail, aux),
                             _ => rows::<$v, STRIDED_ADD>(op, m, n0, tail, aux),
                         }
                     };
@@ -274,6 +344,54 @@ mod x86 {
                     _ => by_epilogue!(4),
                 }
                 n0 += PANEL;
+            }
+        }
+    }
+
+    /// A weight gradient `dst = lhs · rhs` and its bias gradient `sums = Σ_k rhs[k]` (the
+    /// column sums of `rhs`), in blocks of [`GRADIENT_BLOCK`] values of `k`: each block of
+    /// both operands stays in L1 while every row block of `dst` uses it (a 256-row piece of a
+    /// 64-wide layer is 64 KiB per operand, more than L1 holds), and each element's chain of
+    /// multiply-adds goes on from the block before (stored and reloaded: the same bits as one
+    /// pass over `k`). The sums are added row by row in order, as `simd::column_sums` adds
+    /// them. `sums` has `n` elements; row-major `dst` and `rhs`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn gradient(op: &Operands, m: usize, n: usize, sums: *mut f32) {
+        let blocks = op.k.div_ceil(GRADIENT_BLOCK).max(1);
+        // SAFETY (whole body): forwarded from the caller; each block's operands are the
+        // caller's shifted by whole rows of `k` that it covers.
+        unsafe {
+            for kb in 0..blocks {
+                let k0 = kb * GRADIENT_BLOCK;
+                let sub = Operands {
+                    a: op.a.add(k0 * op.a_cs),
+                    b: op.b.add(k0 * op.b_rs),
+                    k: (op.k - k0).min(GRADIENT_BLOCK),
+                    ..*op
+                };
+                let mut c0 = 0;
+                while c0 < n {
+                    let mk: __mmask16 = match n - c0 {
+                        w if w >= 16 => 0xFFFF,
+                        w => (1u16 << w) - 1,
+                    };
+                    let at = sums.add(c0);
+                    let mut s = if kb == 0 {
+                        _mm512_setzero_ps()
+                    } else {
+                        _mm512_maskz_loadu_ps(mk, at)
+                    };
+                    for kk in 0..sub.k {
+                        s = _mm512_add_ps(
+                            s,
+                            _mm512_maskz_loadu_ps(mk, sub.b.add(kk * sub.b_rs + c0)),
+                        );
+                    }
+                    _mm512_mask_storeu_ps(at, mk, s);
+                    c0 += 16;
+                }
+                let e = if kb == 0 { STORE } else { RESUME };
+                panels(&sub, m, n, e, std::ptr::null());
             }
         }
     }
@@ -329,6 +447,14 @@ mod x86 {
         // SAFETY (whole body): the caller's bounds checks cover rows r0..r0+R, columns
         // n0..n0+16·V under the masks, and k = 0..op.k.
         unsafe {
+            if E == RESUME {
+                for (r, acc) in acc.iter_mut().enumerate() {
+                    let at = op.c.add((r0 + r) * op.c_rs + n0);
+                    for (v, acc) in acc.iter_mut().enumerate() {
+                        *acc = _mm512_maskz_loadu_ps(mask(v), at.add(16 * v));
+                    }
+                }
+            }
             let a0 = op.a.add(r0 * op.a_rs);
             let b0 = op.b.add(n0);
             for kk in 0..op.k {
@@ -772,6 +898,69 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A weight gradient in blocks of k, with its bias gradient, gives the bits of one product
+    /// and of `column_sums`, for every block count and tail (k = 0 included: zeros).
+    #[test]
+    fn gradients_in_blocks_of_k_are_one_product_and_its_column_sums() {
+        if !available::<f32>() {
+            return;
+        }
+        let mut rng = Rng::new(13);
+        for (m, n, k) in [
+            (64, 64, 256),
+            (69, 64, 200),
+            (18, 64, 65),
+            (13, 70, 64),
+            (6, 150, 130),
+            (1, 16, 1),
+            (5, 32, 0),
+        ] {
+            for transposed in [false, true] {
+                let x = fill(k * m + 3, &mut rng);
+                let lhs = if transposed {
+                    MatRef::dense(&x[..k * m], k, m).t()
+                } else {
+                    MatRef::dense(&x[..k * m], m, k)
+                };
+                let d = fill(k * n, &mut rng);
+                let rhs = MatRef::dense(&d, k, n);
+                let mut want = vec![0.5f32; m * n];
+                let mut want_sums = vec![0.5f32; n];
+                assert!(product(
+                    &mut MatMut::dense(&mut want, m, n),
+                    lhs,
+                    rhs,
+                    Then::Store
+                ));
+                simd::column_sums(&d, &mut want_sums);
+                let mut got = vec![0.25f32; m * n];
+                let mut sums = vec![0.25f32; n];
+                assert!(gradient(
+                    &mut MatMut::dense(&mut got, m, n),
+                    lhs,
+                    rhs,
+                    &mut sums
+                ));
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&got),
+                    bits(&want),
+                    "{m}×{n}×{k} transposed {transposed}"
+                );
+                assert_eq!(bits(&sums), bits(&want_sums), "{m}×{n}×{k}");
+            }
+        }
+        // Narrow outputs are left to the plain path.
+        let (x, d) = (vec![1.0f32; 64 * 8], vec![1.0f32; 64 * 8]);
+        let mut out = vec![0.0f32; 64];
+        assert!(!gradient(
+            &mut MatMut::dense(&mut out, 8, 8),
+            MatRef::dense(&x, 64, 8).t(),
+            MatRef::dense(&d, 64, 8),
+            &mut [0.0; 8]
+        ));
     }
 
     /// Narrow weight gradients computed transposed, into a row-major or a column-major output.
