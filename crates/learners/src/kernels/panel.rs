@@ -564,6 +564,14 @@ mod x86 {
                 }
                 (dst as *const f32, DOT_INNER)
             };
+            // The bias of each output in a group of rows (column j mod N), and zero.
+            let zero = _mm512_setzero_ps();
+            let biases = if E == BIAS || E == BIAS_RELU {
+                let pattern: [f32; 16] = std::array::from_fn(|j| *aux.add(j % n));
+                _mm512_loadu_ps(pattern.as_ptr())
+            } else {
+                zero
+            };
             let mut r0 = 0;
             while r0 < m {
                 // R rows at a time (R·N ≤ 16 sums), then one at a time.
@@ -574,31 +582,50 @@ mod x86 {
                 } else {
                     dot_sums::<N, 1>(a, op.a_rs, cols, col_stride, chunks, tail)
                 };
-                for i in 0..rows {
-                    let r = r0 + i;
-                    for c in 0..n {
-                        let p = op.c.add(r * op.c_rs + c);
-                        let y = sums[i * n + c];
-                        *p = match E {
-                            ADD => *p + y,
-                            BIAS => y + *aux.add(c),
-                            BIAS_RELU => {
-                                let v = y + *aux.add(c);
-                                if v > 0.0 {
-                                    v
-                                } else {
-                                    0.0
+                let at = r0 * op.c_rs;
+                if op.c_rs == n {
+                    // Dense rows: the sums are the outputs in order, one vector.
+                    let mk: __mmask16 = ((1u32 << (rows * n)) - 1) as __mmask16;
+                    let y = match E {
+                        ADD => _mm512_add_ps(_mm512_maskz_loadu_ps(mk, op.c.add(at)), sums),
+                        BIAS => _mm512_add_ps(sums, biases),
+                        BIAS_RELU => _mm512_max_ps(_mm512_add_ps(sums, biases), zero),
+                        MASK => {
+                            let act = _mm512_maskz_loadu_ps(mk, aux.add(at));
+                            _mm512_maskz_mov_ps(_mm512_cmp_ps_mask::<_CMP_GT_OQ>(act, zero), sums)
+                        }
+                        _ => sums,
+                    };
+                    _mm512_mask_storeu_ps(op.c.add(at), mk, y);
+                } else {
+                    let mut y = [0.0f32; 16];
+                    _mm512_storeu_ps(y.as_mut_ptr(), sums);
+                    for i in 0..rows {
+                        let r = r0 + i;
+                        for c in 0..n {
+                            let p = op.c.add(r * op.c_rs + c);
+                            let y = y[i * n + c];
+                            *p = match E {
+                                ADD => *p + y,
+                                BIAS => y + *aux.add(c),
+                                BIAS_RELU => {
+                                    let v = y + *aux.add(c);
+                                    if v > 0.0 {
+                                        v
+                                    } else {
+                                        0.0
+                                    }
                                 }
-                            }
-                            MASK => {
-                                if *aux.add(r * op.c_rs + c) > 0.0 {
-                                    y
-                                } else {
-                                    0.0
+                                MASK => {
+                                    if *aux.add(r * op.c_rs + c) > 0.0 {
+                                        y
+                                    } else {
+                                        0.0
+                                    }
                                 }
-                            }
-                            _ => y,
-                        };
+                                _ => y,
+                            };
+                        }
                     }
                 }
                 r0 += rows;
@@ -608,7 +635,7 @@ mod x86 {
 
     /// The lane sums of the dot products of `R` rows of a left operand (from `a`, `a_rs`
     /// apart) with `N` columns (from `cols`, `col_stride` apart) over `chunks` chunks of 16,
-    /// the last under `tail`: element `i·N + c` for row `i` and column `c` (`R·N ≤ 16`).
+    /// the last under `tail`: lane `i·N + c` for row `i` and column `c` (`R·N ≤ 16`).
     ///
     /// # Safety
     /// The caller's bounds cover the rows, the columns and the chunks.
@@ -621,7 +648,7 @@ mod x86 {
         col_stride: usize,
         chunks: usize,
         tail: __mmask16,
-    ) -> [f32; 16] {
+    ) -> __m512 {
         let mut acc = [_mm512_setzero_ps(); 16];
         // SAFETY: forwarded from the caller.
         unsafe {
@@ -651,22 +678,26 @@ mod x86 {
                 }
             }
         }
-        let mut sums = [0.0f32; 16];
         let (lo, hi) = acc.split_at(8);
-        sums[..8].copy_from_slice(&sum_lanes(lo.try_into().unwrap()));
-        if R * N > 8 {
-            sums[8..].copy_from_slice(&sum_lanes(hi.try_into().unwrap()));
-        }
-        sums
+        let lo = sum_lanes(lo.try_into().unwrap());
+        let hi = if R * N > 8 {
+            sum_lanes(hi.try_into().unwrap())
+        } else {
+            _mm512_setzero_ps()
+        };
+        // Sum j of a group of eight sits in lane 4j (j < 4) or 4(j − 4) + 2.
+        let order = _mm512_setr_epi32(0, 4, 8, 12, 2, 6, 10, 14, 16, 20, 24, 28, 18, 22, 26, 30);
+        _mm512_permutex2var_ps(lo, order, hi)
     }
 
     /// The sums of the 16 lanes of each of eight vectors, each added in the order of
     /// `_mm512_reduce_add_ps` (lane `i` with `i + 8`, then `i + 4`, `i + 2`, `i + 1`), so the
     /// same bits; the vectors are interleaved so that each step of shuffles and additions
-    /// serves several of them.
+    /// serves several of them. The sum of vector `j` is in lane `4j` for `j < 4` and in lane
+    /// `4(j − 4) + 2` for the others.
     #[target_feature(enable = "avx512f")]
     #[inline]
-    pub(super) fn sum_lanes(v: &[__m512; 8]) -> [f32; 8] {
+    pub(super) fn sum_lanes(v: &[__m512; 8]) -> __m512 {
         // Lanes i and i + 8 of two vectors: (a lo, b lo) + (a hi, b hi).
         let halves = |a, b| {
             _mm512_add_ps(
@@ -693,17 +724,7 @@ mod x86 {
             _mm512_shuffle_ps::<0x44>(q0, q1),
             _mm512_shuffle_ps::<0xEE>(q0, q1),
         );
-        let ones = _mm512_add_ps(pairs, _mm512_shuffle_ps::<0xB1>(pairs, pairs));
-        let mut out = [0.0f32; 16];
-        // SAFETY: `out` holds 16 floats.
-        unsafe { _mm512_storeu_ps(out.as_mut_ptr(), ones) };
-        std::array::from_fn(|j| {
-            if j < 4 {
-                out[4 * j]
-            } else {
-                out[4 * (j - 4) + 2]
-            }
-        })
+        _mm512_add_ps(pairs, _mm512_shuffle_ps::<0xB1>(pairs, pairs))
     }
 }
 
@@ -843,6 +864,24 @@ mod tests {
                         // The padding column is never written.
                         assert_eq!(out[r * (n + 1) + n], 0.5);
                     }
+                    // A dense output (rows n apart) gets the same bits.
+                    let act_dense: Vec<f32> =
+                        (0..m * n).map(|i| act[(i / n) * (n + 1) + i % n]).collect();
+                    let dense_then = match then {
+                        Then::Mask(_) => Then::Mask(&act_dense),
+                        t => t,
+                    };
+                    let mut dense = vec![0.5f32; m * n];
+                    assert!(product(
+                        &mut MatMut::dense(&mut dense, m, n),
+                        lhs,
+                        rhs,
+                        dense_then
+                    ));
+                    for (i, d) in dense.iter().enumerate() {
+                        let o = out[(i / n) * (n + 1) + i % n];
+                        assert_eq!(d.to_bits(), o.to_bits(), "dense {m}×{n}×{k} {then:?}");
+                    }
                     // Rows 2.. alone give the same bits as inside the whole product.
                     if m > 2 && matches!(then, Then::Store) {
                         let mut part = vec![0.0f32; (m - 2) * n];
@@ -888,11 +927,13 @@ mod tests {
             unsafe {
                 let v: [__m512; 8] =
                     std::array::from_fn(|j| _mm512_loadu_ps(lanes[16 * j..].as_ptr()));
-                let sums = x86::sum_lanes(&v);
-                for (j, &s) in sums.iter().enumerate() {
+                let mut sums = [0.0f32; 16];
+                _mm512_storeu_ps(sums.as_mut_ptr(), x86::sum_lanes(&v));
+                for (j, v) in v.iter().enumerate() {
+                    let lane = if j < 4 { 4 * j } else { 4 * (j - 4) + 2 };
                     assert_eq!(
-                        s.to_bits(),
-                        _mm512_reduce_add_ps(v[j]).to_bits(),
+                        sums[lane].to_bits(),
+                        _mm512_reduce_add_ps(*v).to_bits(),
                         "vector {j}"
                     );
                 }
