@@ -1,11 +1,15 @@
 #!/bin/bash
-# Alternated measurements: fc685ff (b0), 933d1ef (mid), final.
+# Alternated measurements of release builds, one after the other on one machine: BIN holds
+# pcmarl-NAME for every NAME in BUILDS; pcmarl-b0 (fc685ff) has no --threads option and runs on
+# one thread. 2026-12-15 (first log): BUILDS="b0 mid final" (fc685ff, 933d1ef, 66dea25);
+# 2026-12-15 (second log): BUILDS="b0 final new" (fc685ff, 66dea25, 804349d).
 set -u
-BIN=${BIN:?set BIN to a folder holding pcmarl-b0 (fc685ff), pcmarl-mid (933d1ef) and pcmarl-final (66dea25), release builds}
+BIN=${BIN:?set BIN to a folder holding pcmarl-NAME for each NAME of BUILDS}
+BUILDS=${BUILDS:-b0 mid final}
 OUT=${OUT:-/tmp/speed}; rm -rf $OUT; mkdir -p $OUT; cd $OUT
 echo "== start $(date -u +%T)"
 for rep in 1 2; do
-  for b in b0 mid final; do
+  for b in $BUILDS; do
     bin=$BIN/pcmarl-$b
     for args in "--critics 1" "--critics 4" "--critics 1 --buffer 1000000"; do
       for t in 1 2; do
@@ -18,19 +22,19 @@ for rep in 1 2; do
   done
 done
 for rep in 1 2; do
-  for b in b0 final; do
+  for b in b0 ${BUILDS##* }; do
     echo "-- bench env $b rep $rep"; $BIN/pcmarl-$b bench env 2>&1 | tail -3
   done
 done
 for rep in 1 2; do
-  for b in b0 mid final; do
+  for b in $BUILDS; do
     echo "-- full maddpg $b rep $rep $(date -u +%T)"
     $BIN/pcmarl-$b train --scenario simple_spread --flavour mpe2 --algorithm maddpg --quiet --out $OUT/maddpg-$b-$rep 2>&1 | tail -4
     rm -f $OUT/maddpg-$b-$rep/*.ckpt $OUT/maddpg-$b-$rep/checkpoint* 2>/dev/null; du -sh $OUT/maddpg-$b-$rep | tail -1
   done
 done
 for rep in 1 2; do
-  for b in b0 mid final; do
+  for b in $BUILDS; do
     echo "-- default $b rep $rep $(date -u +%T)"
     $BIN/pcmarl-$b train --quiet --out $OUT/default-$b-$rep 2>&1 | tail -4
     rm -f $OUT/default-$b-$rep/*.ckpt $OUT/default-$b-$rep/checkpoint* 2>/dev/null
