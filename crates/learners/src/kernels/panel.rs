@@ -260,8 +260,9 @@ mod x86 {
     const MASK: u8 = 4;
     const STRIDED_STORE: u8 = 5;
     const STRIDED_ADD: u8 = 6;
-    /// `dst = dst`'s partial chains continued over this block of `k` (a weight gradient's
-    /// later blocks of rows, [`gradient`]).
+    /// Like `STORE`, but each element's chain starts from the value in `dst` (its partial
+    /// chain over the earlier blocks of `k`) instead of zero: a weight gradient's later
+    /// blocks ([`gradient`]).
     const RESUME: u8 = 7;
 
     /// The epilogue's constant and its operand (bias or activations), if any.
