@@ -529,7 +529,6 @@ mod x86 {
         m: usize,
         aux: *const f32,
     ) {
-        let n = N;
         let k = op.k;
         let chunks = k.div_ceil(16);
         let tail: __mmask16 = match k % 16 {
@@ -555,7 +554,7 @@ mod x86 {
                     _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
                     step,
                 );
-                for c in 0..n {
+                for c in 0..N {
                     for ch in 0..chunks {
                         let mk = if ch + 1 == chunks { tail } else { 0xFFFF };
                         let from = op.b.add(16 * ch * op.b_rs + c * op.b_cs);
@@ -568,7 +567,7 @@ mod x86 {
             // The bias of each output in a group of rows (column j mod N), and zero.
             let zero = _mm512_setzero_ps();
             let biases = if E == BIAS || E == BIAS_RELU {
-                let pattern: [f32; 16] = std::array::from_fn(|j| *aux.add(j % n));
+                let pattern: [f32; 16] = std::array::from_fn(|j| *aux.add(j % N));
                 _mm512_loadu_ps(pattern.as_ptr())
             } else {
                 zero
@@ -584,9 +583,9 @@ mod x86 {
                     dot_sums::<N, 1>(a, op.a_rs, cols, col_stride, chunks, tail)
                 };
                 let at = r0 * op.c_rs;
-                if op.c_rs == n {
+                if op.c_rs == N {
                     // Dense rows: the sums are the outputs in order, one vector.
-                    let mk: __mmask16 = ((1u32 << (rows * n)) - 1) as __mmask16;
+                    let mk: __mmask16 = ((1u32 << (rows * N)) - 1) as __mmask16;
                     let y = match E {
                         ADD => _mm512_add_ps(_mm512_maskz_loadu_ps(mk, op.c.add(at)), sums),
                         BIAS => _mm512_add_ps(sums, biases),
@@ -603,9 +602,9 @@ mod x86 {
                     _mm512_storeu_ps(y.as_mut_ptr(), sums);
                     for i in 0..rows {
                         let r = r0 + i;
-                        for c in 0..n {
+                        for c in 0..N {
                             let p = op.c.add(r * op.c_rs + c);
-                            let y = y[i * n + c];
+                            let y = y[i * N + c];
                             *p = match E {
                                 ADD => *p + y,
                                 BIAS => y + *aux.add(c),
