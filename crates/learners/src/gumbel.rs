@@ -1,6 +1,5 @@
 //! Soft Gumbel-softmax samples (temperature 1, no straight-through) and their backward pass.
 
-use crate::kernels::par;
 use crate::kernels::simd::{gumbel_perturb, softmax_rows};
 use crate::linalg::{MatMut, MatRef};
 use crate::real::Real;
@@ -8,7 +7,9 @@ use crate::rng::Rng;
 
 /// `out_r = softmax(z_r + g_r)` with `g = −ln(−ln U)`, `U ~ Uniform(0, 1)`
 /// ([`Real::uniform_open`]), for each row `z_r` of the dense `logits`. Noise is drawn row by
-/// row, component by component; `scratch` holds at least `rows × dim` values.
+/// row, component by component; `scratch` holds at least `rows × dim` values. On the calling
+/// thread: this is acting's sample, a row per agent (an update round's samples are pieces of
+/// its parallel passes, through [`draw`] and [`transform`]).
 pub(crate) fn soft_sample<T: Real>(
     logits: MatRef<'_, T>,
     rng: &mut Rng,
@@ -18,15 +19,7 @@ pub(crate) fn soft_sample<T: Real>(
     let z = logits.as_slice();
     let perturbed = &mut scratch[..z.len()];
     draw(rng, perturbed);
-    // The draws above are sequential; the transforms are row by row, in pieces of rows.
-    let dim = out.cols();
-    let out = par::MatRows::new(out);
-    par::rows(perturbed, dim, logits.rows(), |first, v| {
-        let count = v.len() / dim;
-        // SAFETY: each piece writes its own rows.
-        let out = unsafe { out.band(first, count) };
-        transform(v, &z[first * dim..(first + count) * dim], out);
-    });
+    transform(perturbed, z, out);
 }
 
 /// The uniforms `U` of [`soft_sample`], drawn in order into `u`.

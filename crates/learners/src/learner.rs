@@ -364,10 +364,9 @@ impl<T: Real> Learner<T> {
             let (obs_start, act_start) = (self.obs_off[i], self.act_off[i]);
             let own_obs = &mut self.batch.one_obs[..obs_dim];
             copy_into(own_obs, &obs[obs_start..obs_start + obs_dim]);
-            let logits = agent
-                .actor
-                .forward(MatRef::dense(own_obs, 1, obs_dim), &mut agent.act_work);
+            let logits = agent.actor.forward_row(own_obs, &mut agent.act_work);
             let action = MatMut::dense(&mut self.batch.one_action[..act_dim], 1, act_dim);
+            let logits = MatRef::dense(logits, 1, act_dim);
             if sample {
                 gumbel::soft_sample(logits, &mut self.rng, action, &mut self.batch.scratch);
             } else {

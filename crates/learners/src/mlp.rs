@@ -192,6 +192,38 @@ impl<T: Real> Mlp<T> {
         work.output(rows)
     }
 
+    /// [`Mlp::forward`] of a single row (`x` holds `in_dim` values), the same bits, without
+    /// the machinery of pieces and parallel calls: acting calls it once per agent and step,
+    /// where that machinery cost as much as the products. Returns the `out_dim` outputs.
+    pub fn forward_row<'w>(&self, x: &[T], work: &'w mut MlpWork<T>) -> &'w [T] {
+        assert_eq!(x.len(), self.in_dim(), "input width");
+        assert!(
+            work.capacity >= 1 && work.outs.len() == self.layers(),
+            "workspace"
+        );
+        let last = self.layers() - 1;
+        for l in 0..=last {
+            let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (w_range, b_range) = self.layer_ranges(l);
+            let (below, here) = work.outs.split_at_mut(l);
+            let input = match l {
+                0 => x,
+                _ => &below[l - 1][..fan_in],
+            };
+            matmul_then(
+                MatMut::dense(&mut here[0][..fan_out], 1, fan_out),
+                MatRef::dense(input, 1, fan_in),
+                MatRef::dense(&self.params[w_range], fan_in, fan_out),
+                Then::Bias {
+                    bias: &self.params[b_range],
+                    relu: l < last,
+                },
+                &mut work.tmp,
+            );
+        }
+        &work.outs[last][..self.out_dim()]
+    }
+
     /// The forward pass layer after layer over all rows (each layer cut into the same pieces
     /// of rows): [`Mlp::forward`]'s reference in the tests.
     #[cfg(test)]
@@ -620,6 +652,13 @@ mod tests {
             net.forward_by_layer(MatRef::dense(&x, rows, sizes[0]), &mut work3);
             let by_layer = work3.output(rows).as_slice().to_vec();
             assert_eq!(bits(&got), bits(&by_layer), "sizes {sizes:?}");
+            // Acting's one-row pass: each row alone has the bits it has in the batch.
+            let mut one = net.work(1);
+            let out = sizes[3];
+            for r in 0..rows {
+                let row = net.forward_row(&x[r * sizes[0]..(r + 1) * sizes[0]], &mut one);
+                assert_eq!(bits(row), bits(&got[r * out..(r + 1) * out]), "row {r}");
+            }
         }
     }
 

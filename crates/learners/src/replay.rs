@@ -25,6 +25,9 @@ pub struct Replay {
     /// Floats per record.
     width: usize,
     records: Vec<f32>,
+    /// Transitions pushed since the buffer was made, a restore counting as `capacity`
+    /// ([`Replay::pushes`]).
+    pushes: u64,
 }
 
 /// A buffer's stored rows `0..len` as one array per field, the form checkpoints hold.
@@ -117,6 +120,7 @@ impl Replay {
             act_width,
             width,
             records: vec![0.0; capacity * width],
+            pushes: 0,
         };
         advise_huge_pages(&mut replay.records);
         Ok(replay)
@@ -157,6 +161,7 @@ impl Replay {
         }
         self.pos = (p + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
+        self.pushes += 1;
     }
 
     /// Fills `idx` with uniform indices of stored transitions, with replacement.
@@ -233,18 +238,90 @@ impl Replay {
         &self.record(i)[d..]
     }
 
+    /// Transitions pushed since the buffer was made; a [`Replay::restore`] counts as
+    /// `capacity` pushes (every row replaced). [`Replay::refresh_columns`] reads it.
+    pub fn pushes(&self) -> u64 {
+        self.pushes
+    }
+
     /// The stored rows copied out field by field, with the cursor.
     pub fn columns(&self) -> ReplayColumns {
-        let (ow, aw, n, len) = (self.obs_width, self.act_width, self.agents, self.len);
         let mut c = ReplayColumns {
-            len,
-            pos: self.pos,
-            obs: Vec::with_capacity(len * ow),
-            actions: Vec::with_capacity(len * aw),
-            rewards: Vec::with_capacity(len * n),
-            next_obs: Vec::with_capacity(len * ow),
-            dones: Vec::with_capacity(len * n),
+            len: 0,
+            pos: 0,
+            obs: Vec::new(),
+            actions: Vec::new(),
+            rewards: Vec::new(),
+            next_obs: Vec::new(),
+            dones: Vec::new(),
         };
+        self.copy_columns(&mut c, self.len);
+        c
+    }
+
+    /// Makes `c` what [`Replay::columns`] would give now, where `c` is what it gave (or
+    /// what this call made of it) when [`Replay::pushes`] was `then`: only the rows pushed
+    /// since are copied (a checkpoint every 10,000 episodes of a full 10⁶-row buffer copies a
+    /// quarter of it, into memory already mapped). Columns of another shape, and a `then`
+    /// ahead of the buffer, from before a restore or `capacity` or more pushes ago, get a copy
+    /// of every row instead, into the same allocations.
+    pub fn refresh_columns(&self, c: &mut ReplayColumns, then: u64) {
+        let (ow, aw, n) = (self.obs_width, self.act_width, self.agents);
+        let shaped = c.len <= self.len
+            && (c.pos == c.len || c.len == self.capacity)
+            && c.obs.len() == c.len * ow
+            && c.actions.len() == c.len * aw
+            && c.rewards.len() == c.len * n
+            && c.next_obs.len() == c.len * ow
+            && c.dones.len() == c.len * n;
+        let since = self.pushes.checked_sub(then);
+        let Some(since) = since.filter(|&d| shaped && d < self.capacity as u64) else {
+            // Room for a full buffer (address space only until rows arrive), so that later
+            // refreshes of a growing buffer never move the arrays.
+            self.copy_columns(c, self.capacity);
+            return;
+        };
+        let len = self.len;
+        c.obs.resize(len * ow, 0.0);
+        c.actions.resize(len * aw, 0.0);
+        c.rewards.resize(len * n, 0.0);
+        c.next_obs.resize(len * ow, 0.0);
+        c.dones.resize(len * n, 0);
+        let [a, r, o, d] = self.offsets();
+        let mut p = c.pos;
+        for _ in 0..since {
+            let rec = self.record(p);
+            c.obs[p * ow..(p + 1) * ow].copy_from_slice(&rec[..a]);
+            c.actions[p * aw..(p + 1) * aw].copy_from_slice(&rec[a..r]);
+            c.rewards[p * n..(p + 1) * n].copy_from_slice(&rec[r..o]);
+            c.next_obs[p * ow..(p + 1) * ow].copy_from_slice(&rec[o..d]);
+            for (dst, &v) in c.dones[p * n..(p + 1) * n].iter_mut().zip(&rec[d..]) {
+                *dst = (v != 0.0) as u8;
+            }
+            p = (p + 1) % self.capacity;
+        }
+        debug_assert_eq!(p, self.pos);
+        c.len = len;
+        c.pos = self.pos;
+    }
+
+    /// Every stored row into `c`, keeping its allocations and making room for at least
+    /// `room` rows.
+    fn copy_columns(&self, c: &mut ReplayColumns, room: usize) {
+        let (ow, aw, n, len) = (self.obs_width, self.act_width, self.agents, self.len);
+        c.len = len;
+        c.pos = self.pos;
+        for (v, w) in [
+            (&mut c.obs, ow),
+            (&mut c.actions, aw),
+            (&mut c.rewards, n),
+            (&mut c.next_obs, ow),
+        ] {
+            v.clear();
+            v.reserve_exact(room * w);
+        }
+        c.dones.clear();
+        c.dones.reserve_exact(room * n);
         let [a, r, o, d] = self.offsets();
         for rec in self.records.chunks_exact(self.width).take(len) {
             c.obs.extend_from_slice(&rec[..a]);
@@ -253,7 +330,6 @@ impl Replay {
             c.next_obs.extend_from_slice(&rec[o..d]);
             c.dones.extend(rec[d..].iter().map(|&v| (v != 0.0) as u8));
         }
-        c
     }
 
     /// Replaces the contents with rows of the same sizes (as [`Replay::columns`] gives them).
@@ -297,6 +373,7 @@ impl Replay {
         }
         self.len = a.len;
         self.pos = a.pos;
+        self.pushes = self.pushes.saturating_add(self.capacity as u64);
         Ok(())
     }
 }
@@ -357,6 +434,41 @@ mod tests {
             r.allocated_bytes()
         );
         assert_eq!(r.allocated_bytes(), 516_000_000);
+    }
+
+    /// Refreshed columns equal fresh ones after any number of pushes: before the buffer is
+    /// full, across its wrap, after more than `capacity` pushes, after a restore, and from
+    /// columns of another shape.
+    #[test]
+    fn refreshed_columns_equal_fresh_ones() {
+        let (obs, act) = ([2, 1], [1, 2]);
+        let mut r = Replay::new(7, &obs, &act).unwrap();
+        let mut rng = Rng::new(9);
+        let mut push = |r: &mut Replay| {
+            let mut v = || rng.uniform(-1.0, 1.0) as f32;
+            let (o, a, o2) = ([v(), v(), v()], [v(), v(), v()], [v(), v(), v()]);
+            let rw = [v() as f64, v() as f64];
+            r.push(&o, &a, &rw, &o2, &[v() > 0.0, v() > 0.5]);
+        };
+        let mut c = r.columns();
+        let mut then = r.pushes();
+        for step in [0, 1, 3, 2, 1, 4, 6, 7, 9, 0, 5] {
+            for _ in 0..step {
+                push(&mut r);
+            }
+            r.refresh_columns(&mut c, then);
+            then = r.pushes();
+            assert_eq!(c, r.columns(), "after {then} pushes");
+        }
+        let mut other = Replay::new(7, &obs, &act).unwrap();
+        push(&mut other);
+        let mut c2 = other.columns();
+        r.refresh_columns(&mut c2, other.pushes());
+        assert_eq!(c2, r.columns(), "columns of another shape");
+        let before = r.pushes();
+        r.restore(other.columns().view()).unwrap();
+        r.refresh_columns(&mut c, before);
+        assert_eq!(c, r.columns(), "after a restore");
     }
 
     #[test]

@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use learners::{Learner, LearnerState, Replay, ReplayArrays};
+use learners::{Learner, LearnerState, Replay, ReplayArrays, ReplayColumns};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
 
@@ -175,11 +175,11 @@ pub fn save(
 pub struct Snapshot {
     meta: Meta,
     learner: Vec<(String, Vec<f32>)>,
-    /// Stored rows, and the widths of an observation row, an action row and a reward row.
-    rows: usize,
+    /// The widths of an observation row, an action row and a reward row.
     widths: [usize; 3],
-    replay: [Vec<f32>; 4],
-    dones: Vec<u8>,
+    replay: ReplayColumns,
+    /// [`Replay::pushes`] when `replay` was copied.
+    pushes: u64,
 }
 
 impl Snapshot {
@@ -187,28 +187,56 @@ impl Snapshot {
     pub fn of(meta: &Meta, learner: &Learner<f32>, replay: &Replay) -> Snapshot {
         let mut tensors = Vec::new();
         learner.visit_tensors(|name, t| tensors.push((format!("learner.{name}"), t.to_vec())));
-        let c = replay.columns();
-        let rows = c.len;
-        let widths = [
-            replay.obs(0).len(),
-            replay.actions(0).len(),
-            replay.agents(),
-        ];
         Snapshot {
             meta: meta.clone(),
             learner: tensors,
-            rows,
-            widths,
-            replay: [c.obs, c.actions, c.rewards, c.next_obs],
-            dones: c.dones,
+            widths: Self::widths(replay),
+            replay: replay.columns(),
+            pushes: replay.pushes(),
         }
+    }
+
+    /// Makes this snapshot what [`Snapshot::of`] would give now, in its own memory: of the
+    /// replay only the rows pushed since it was taken are copied ([`Replay::refresh_columns`]),
+    /// so a run's later checkpoints cost the main thread a fraction of the first one's copy.
+    pub fn refresh(&mut self, meta: &Meta, learner: &Learner<f32>, replay: &Replay) {
+        self.meta = meta.clone();
+        let mut i = 0;
+        let mut same = true;
+        learner.visit_tensors(|name, t| {
+            match self.learner.get_mut(i) {
+                Some((n, v)) if same && n.strip_prefix("learner.") == Some(name) => {
+                    v.clear();
+                    v.extend_from_slice(t);
+                }
+                _ => same = false,
+            }
+            i += 1;
+        });
+        if !same || i != self.learner.len() {
+            self.learner.clear();
+            learner.visit_tensors(|name, t| {
+                self.learner.push((format!("learner.{name}"), t.to_vec()))
+            });
+        }
+        self.widths = Self::widths(replay);
+        replay.refresh_columns(&mut self.replay, self.pushes);
+        self.pushes = replay.pushes();
+    }
+
+    fn widths(replay: &Replay) -> [usize; 3] {
+        [
+            replay.obs(0).len(),
+            replay.actions(0).len(),
+            replay.agents(),
+        ]
     }
 
     /// Writes it to `dir/checkpoint.safetensors` atomically (temporary file, fsync, rename);
     /// on failure the previous checkpoint is kept.
     pub fn save(&self, dir: &Path) -> anyhow::Result<PathBuf> {
         let [ow, aw, n] = self.widths;
-        let rows = self.rows;
+        let rows = self.replay.len;
         let mut views: Vec<(String, TensorView<'_>)> = Vec::new();
         for (name, t) in &self.learner {
             views.push((
@@ -216,7 +244,14 @@ impl Snapshot {
                 TensorView::new(Dtype::F32, vec![t.len()], f32_bytes(t))?,
             ));
         }
-        let [obs, actions, rewards, next_obs] = &self.replay;
+        let ReplayColumns {
+            obs,
+            actions,
+            rewards,
+            next_obs,
+            dones,
+            ..
+        } = &self.replay;
         let replay_parts: [(&str, &[f32], usize); 4] = [
             ("replay.obs", obs, ow),
             ("replay.actions", actions, aw),
@@ -231,7 +266,7 @@ impl Snapshot {
         }
         views.push((
             "replay.dones".to_string(),
-            TensorView::new(Dtype::U8, vec![rows, n], &self.dones)?,
+            TensorView::new(Dtype::U8, vec![rows, n], dones)?,
         ));
         let meta_json = serde_json::to_string(&self.meta)?;
         let hash = digest(

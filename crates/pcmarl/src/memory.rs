@@ -40,8 +40,9 @@ pub fn estimate(settings: &Settings, obs_dims: &[usize], action_dims: &[usize]) 
     let obs: u128 = obs_dims.iter().map(|&d| d as u128).sum();
     let act: u128 = action_dims.iter().map(|&d| d as u128).sum();
     let row = learners::Replay::bytes_per_transition(obs_dims, action_dims) as u128;
-    // The buffer itself, plus the copies a checkpoint holds: one while it is written in the
-    // background (run::Writer), two while it is read back.
+    // The buffer itself, plus the copies a checkpoint holds: one kept from the first
+    // checkpoint on (run::Writer writes it in the background and refreshes it for the next),
+    // two while one is read back.
     let replay = 3 * settings.buffer as u128 * row;
     let hidden: Vec<u128> = settings.hidden.iter().map(|&h| h as u128).collect();
     let layers = |input: u128, output: u128| -> (u128, u128) {

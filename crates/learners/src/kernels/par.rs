@@ -205,7 +205,7 @@ impl Team {
     }
 
     /// Runs `f` on the calling thread with the team's helpers spinning, ready for the
-    /// [`join`] and [`rows`] calls inside it.
+    /// [`join`] and [`for_each_piece`] calls inside it.
     pub(crate) fn run<R>(&self, f: impl FnOnce() -> R) -> R {
         let s = &self.shared.0;
         s.active.store(true, Ordering::Release);
@@ -467,19 +467,11 @@ impl<T: Send> MatRows<T> {
     }
 }
 
-/// Calls `f(first_row, rows_a)` for every piece of the first `rows` rows of `a` (rows of
-/// `a_width` elements), pieces in parallel inside a team.
-pub(crate) fn rows<T, F>(a: &mut [T], a_width: usize, rows: usize, f: F)
-where
-    T: Send,
-    F: Fn(usize, &mut [T]) + Sync,
-{
-    let mut none: [u8; 0] = [];
-    rows2(a, a_width, &mut none, 0, rows, |first, x, _| f(first, x));
-}
-
-/// Like [`rows`] over two buffers cut at the same rows: `f(first_row, rows_a, rows_b)`
-/// (`b_width` may be 0: `rows_b` is then empty).
+/// Calls `f(first_row, rows_a, rows_b)` for every piece of the first `rows` rows of two
+/// buffers cut at the same rows (rows of `a_width` and `b_width` elements; `b_width` may be 0:
+/// `rows_b` is then empty), pieces in parallel inside a team. The tests' layer-by-layer
+/// reference passes use it.
+#[cfg(test)]
 pub(crate) fn rows2<T, U, F>(
     a: &mut [T],
     a_width: usize,

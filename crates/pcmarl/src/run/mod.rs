@@ -284,12 +284,14 @@ impl Prepared {
         }
     }
 
-    /// The state to checkpoint, after checking that every parameter is finite.
+    /// The state to checkpoint, after checking that every parameter is finite: `spare` (the
+    /// last checkpoint's snapshot) refreshed, or a new one.
     fn snapshot(
         &self,
         config: &TrainConfig,
         dir: &Path,
         episodes_done: usize,
+        spare: Option<checkpoint::Snapshot>,
     ) -> anyhow::Result<checkpoint::Snapshot> {
         let learner = self.trainer.learner();
         let mut finite = true;
@@ -300,39 +302,63 @@ impl Prepared {
                 dir.display()
             );
         }
-        Ok(checkpoint::Snapshot::of(
-            &self.meta(config, episodes_done),
-            learner,
-            self.trainer.replay(),
-        ))
+        let meta = self.meta(config, episodes_done);
+        Ok(match spare {
+            Some(mut s) => {
+                s.refresh(&meta, learner, self.trainer.replay());
+                s
+            }
+            None => checkpoint::Snapshot::of(&meta, learner, self.trainer.replay()),
+        })
     }
 }
 
 /// The checkpoint being written on a thread of its own while training goes on (a 60,000-episode
 /// run writes six of up to 0.5 GB, each fsynced). At most one is in flight: the next checkpoint,
 /// the end of the run and every early return wait for it first, so its error surfaces and the
-/// run directory is never left to another process while a write is under way.
-struct Writer(Option<std::thread::JoinHandle<anyhow::Result<PathBuf>>>);
+/// run directory is never left to another process while a write is under way. A written
+/// snapshot comes back as `spare`, for the next checkpoint to refresh in place: copying only
+/// what changed into memory already mapped costs the training thread a fraction of a fresh
+/// copy (the replay buffer's copy is kept between checkpoints, which the memory estimate
+/// counts).
+struct Writer {
+    in_flight: Option<std::thread::JoinHandle<anyhow::Result<checkpoint::Snapshot>>>,
+    spare: Option<checkpoint::Snapshot>,
+}
 
 impl Writer {
+    fn new() -> Writer {
+        Writer {
+            in_flight: None,
+            spare: None,
+        }
+    }
+
     /// Waits for the checkpoint in flight, if any; its error, if it failed.
     fn wait(&mut self) -> anyhow::Result<()> {
-        match self.0.take() {
-            Some(h) => h
+        if let Some(h) = self.in_flight.take() {
+            let written = h
                 .join()
-                .map_err(|_| anyhow::anyhow!("the checkpoint writer panicked"))?
-                .map(|_| ()),
-            None => Ok(()),
+                .map_err(|_| anyhow::anyhow!("the checkpoint writer panicked"))??;
+            self.spare = Some(written);
         }
+        Ok(())
     }
 
     /// The error of the checkpoint in flight if it has failed already (so that a full disk
     /// stops the run at once, not one checkpoint later).
     fn poll(&mut self) -> anyhow::Result<()> {
-        if self.0.as_ref().is_some_and(|h| h.is_finished()) {
+        if self.in_flight.as_ref().is_some_and(|h| h.is_finished()) {
             self.wait()?;
         }
         Ok(())
+    }
+
+    /// Waits for the checkpoint in flight, then hands over the snapshot it wrote (if any),
+    /// for [`Run::snapshot`] to refresh.
+    fn take_spare(&mut self) -> anyhow::Result<Option<checkpoint::Snapshot>> {
+        self.wait()?;
+        Ok(self.spare.take())
     }
 
     /// Writes `snapshot` into `dir`: on a thread of its own, or here when `now`.
@@ -345,6 +371,7 @@ impl Writer {
         self.wait()?;
         if now {
             snapshot.save(dir)?;
+            self.spare = Some(snapshot);
             return Ok(());
         }
         let dir = dir.to_path_buf();
@@ -352,9 +379,9 @@ impl Writer {
             .name("checkpoint".into())
             .spawn(move || {
                 yield_to_training();
-                snapshot.save(&dir)
+                snapshot.save(&dir).map(|_| snapshot)
             });
-        self.0 =
+        self.in_flight =
             Some(spawned.map_err(|e| anyhow::anyhow!("cannot start the checkpoint writer: {e}"))?);
         Ok(())
     }
@@ -419,7 +446,7 @@ fn execute(
     let mut recent: std::collections::VecDeque<f64> = Default::default();
     let mut learner_time = Duration::ZERO;
     let mut logging = Duration::ZERO;
-    let mut writer = Writer(None);
+    let mut writer = Writer::new();
     let started_env_time = run.trainer.env().time;
     for ep in run.done..config.episodes {
         let t = Instant::now();
@@ -461,7 +488,8 @@ fn execute(
             csv.sync()?;
             // The last one (end of the run, or a signal) is written before returning.
             let last = finished == config.episodes || stop.is_some();
-            writer.write(run.snapshot(config, dir, finished)?, dir, last)?;
+            let spare = writer.take_spare()?;
+            writer.write(run.snapshot(config, dir, finished, spare)?, dir, last)?;
         }
         if let Some(signal) = stop {
             bar.abandon();
@@ -546,4 +574,56 @@ pub fn default_dir(config: &TrainConfig) -> PathBuf {
         })
         .collect();
     PathBuf::from("runs").join(format!("{}-{}-seed{}", config.scenario, label, config.seed))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A snapshot refreshed from the last checkpoint's, while the replay buffer grows, wraps
+    /// and is overwritten more than once, writes the same bytes as a fresh one.
+    #[test]
+    fn refreshed_snapshots_write_the_bytes_of_fresh_ones() {
+        let root = std::env::temp_dir().join(format!("pcmarl-snapshot-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let config = TrainConfig {
+            batch: 8,
+            buffer: 600,
+            episodes: 60,
+            threads: 1,
+            ..TrainConfig::default()
+        }
+        .resolved();
+        let (_, settings) = config.validate().unwrap();
+        let mut run = Prepared::new(&config, &settings, None).unwrap();
+        let mut spare = None;
+        let mut episodes = 0;
+        for (k, more) in [3, 10, 14, 30, 1].into_iter().enumerate() {
+            for _ in 0..more {
+                run.trainer.run_episode().unwrap();
+            }
+            episodes += more;
+            let (a, b) = (
+                root.join(format!("refreshed{k}")),
+                root.join(format!("fresh{k}")),
+            );
+            for d in [&a, &b] {
+                std::fs::create_dir_all(d).unwrap();
+            }
+            let refreshed = run.snapshot(&config, &a, episodes, spare.take()).unwrap();
+            refreshed.save(&a).unwrap();
+            run.snapshot(&config, &b, episodes, None)
+                .unwrap()
+                .save(&b)
+                .unwrap();
+            let read = |d: &Path| std::fs::read(d.join(checkpoint::FILE)).unwrap();
+            assert!(
+                read(&a) == read(&b),
+                "checkpoint {k} after {episodes} episodes"
+            );
+            spare = Some(refreshed);
+        }
+        assert_eq!(run.trainer.replay().len(), 600);
+        std::fs::remove_dir_all(&root).unwrap();
+    }
 }
