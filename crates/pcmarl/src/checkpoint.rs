@@ -8,11 +8,12 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use learners::{Learner, LearnerState, Replay, ReplayArrays, ReplayColumns};
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use safetensors::tensor::{Dtype, Metadata, SafeTensors, TensorInfo, TensorView};
 use serde::{Deserialize, Serialize};
 
 use crate::config::TrainConfig;
 use crate::run::files;
+use crate::run::unbuffered::SequentialFile;
 
 /// Format tag stored in every checkpoint.
 pub const FORMAT: &str = "pcmarl-checkpoint/2";
@@ -283,9 +284,16 @@ impl Snapshot {
         info.insert("pcmarl".to_string(), meta_json);
         let path = dir.join(FILE);
         let tmp = files::temporary(&path);
-        let written = safetensors::serialize_to_file(views, Some(info), &tmp)
-            .map_err(|e| anyhow::anyhow!("{e}"))
-            .and_then(|_| Ok(std::fs::File::open(&tmp)?.sync_all()?));
+        let written = (|| -> anyhow::Result<()> {
+            let (head, tensors) = safetensors_layout(views, info)?;
+            let mut file = SequentialFile::create(&tmp)?;
+            file.write_all(&head)?;
+            for t in &tensors {
+                file.write_all(t.data())?;
+            }
+            file.finish()?;
+            Ok(())
+        })();
         if let Err(e) = written {
             let _ = std::fs::remove_file(&tmp);
             bail!(
@@ -296,6 +304,40 @@ impl Snapshot {
         files::rename_durably(&tmp, &path)?;
         Ok(path)
     }
+}
+
+/// What `safetensors::serialize` writes for these tensors, in two parts: the bytes before
+/// the data (the header's length as a little-endian u64, then the JSON header padded with
+/// spaces to a multiple of 8) and the tensors in the order their data follows (descending
+/// alignment of their type, then name). Written out one after the other, they are the file
+/// the crate would write, byte for byte (the test `layout_is_the_bytes_of_safetensors`), so
+/// that the checkpoint can go to disk in large direct writes ([`SequentialFile`]).
+fn safetensors_layout<'a>(
+    views: Vec<(String, TensorView<'a>)>,
+    info: HashMap<String, String>,
+) -> anyhow::Result<(Vec<u8>, Vec<TensorView<'a>>)> {
+    let mut views = views;
+    views.sort_by(|(a, l), (b, r)| r.dtype().cmp(&l.dtype()).then(a.cmp(b)));
+    let mut offset = 0;
+    let mut entries = Vec::with_capacity(views.len());
+    for (name, v) in &views {
+        let n = v.data().len();
+        entries.push((
+            name.clone(),
+            TensorInfo {
+                dtype: v.dtype(),
+                shape: v.shape().to_vec(),
+                data_offsets: (offset, offset + n),
+            },
+        ));
+        offset += n;
+    }
+    let metadata = Metadata::new(Some(info), entries).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut json = serde_json::to_string(&metadata)?.into_bytes();
+    json.resize(json.len().next_multiple_of(8), b' ');
+    let mut head = (json.len() as u64).to_le_bytes().to_vec();
+    head.extend(json);
+    Ok((head, views.into_iter().map(|(_, v)| v).collect()))
 }
 
 /// The digest of a checkpoint: its metadata text and every other tensor (name, type, shape,
@@ -482,5 +524,39 @@ impl Checkpoint {
             })
             .map_err(|e| anyhow::anyhow!("checkpoint does not fit: {e}"))?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layout_is_the_bytes_of_safetensors() {
+        let floats: Vec<f32> = (0..37).map(|i| i as f32 * 0.5 - 3.0).collect();
+        let more: Vec<f32> = vec![1.5; 6];
+        let bytes: Vec<u8> = (0..11).collect();
+        let views = || {
+            vec![
+                (
+                    "b.floats".to_string(),
+                    TensorView::new(Dtype::F32, vec![37], f32_bytes(&floats)).unwrap(),
+                ),
+                (
+                    "a.bytes".to_string(),
+                    TensorView::new(Dtype::U8, vec![11], &bytes).unwrap(),
+                ),
+                (
+                    "a.more".to_string(),
+                    TensorView::new(Dtype::F32, vec![2, 3], f32_bytes(&more)).unwrap(),
+                ),
+            ]
+        };
+        let info = HashMap::from([("pcmarl".to_string(), "{\"x\": 1}".to_string())]);
+        let (mut file, tensors) = safetensors_layout(views(), info.clone()).unwrap();
+        for t in &tensors {
+            file.extend_from_slice(t.data());
+        }
+        assert_eq!(file, safetensors::serialize(views(), Some(info)).unwrap());
     }
 }

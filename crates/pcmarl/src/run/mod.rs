@@ -17,6 +17,7 @@ pub mod csv_log;
 pub mod files;
 pub mod lock;
 pub mod summary;
+pub mod unbuffered;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
