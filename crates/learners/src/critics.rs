@@ -2,6 +2,7 @@
 //! gradient, the actor's gradient through the critics, clipping, Adam and soft updates.
 
 use std::ops::Range;
+use std::sync::Mutex;
 
 use crate::adam::{clip_tensor, soft_update, Adam};
 use smallvec::SmallVec;
@@ -188,6 +189,7 @@ impl<T: Real> CriticSet<T> {
             loss_shares,
             ..
         } = self;
+        crate::mlp::transpose_all(online.iter().zip(works.iter_mut()));
         let nets: Nets<'_, T> = online
             .iter()
             .zip(works.iter_mut())
@@ -248,21 +250,31 @@ impl<T: Real> CriticSet<T> {
             let slot = unsafe { losses.slot(p) };
             slot[0] = loss;
         });
-        for net in nets {
-            net.finish();
-        }
+        crate::mlp::finish_all(&nets);
         loss_shares[..count].iter().sum()
     }
 }
 
 impl<T: Real> CriticSet<T> {
+    /// How many critics the actor ascends: all (`Q_mean`) or the first (MATD3's `Q_1`).
+    fn ascended(&self) -> usize {
+        match self.combine {
+            Combine::Mean => self.len(),
+            Combine::Min => 1,
+        }
+    }
+
+    /// The critics [`CriticSet::ascent`] back-propagates through, with their workspaces (for
+    /// [`crate::mlp::transpose_all`]).
+    pub(crate) fn ascended_nets(&mut self) -> impl Iterator<Item = (&Mlp<T>, &mut MlpWork<T>)> {
+        let ascended = self.ascended();
+        self.online.iter().zip(self.works.iter_mut()).take(ascended)
+    }
+
     /// For the actor loss: the critics the actor ascends (all U for Mean, `Q_1` for Min), cut
     /// into the pieces of a parallel pass over `rows` rows ([`Ascent::piece`]).
     pub(crate) fn ascent(&mut self, rows: usize) -> Ascent<'_, T> {
-        let ascended = match self.combine {
-            Combine::Mean => self.len(),
-            Combine::Min => 1,
-        };
+        let ascended = self.ascended();
         let nets = self
             .online
             .iter()
@@ -277,17 +289,30 @@ impl<T: Real> CriticSet<T> {
         }
     }
 
-    /// Clips each gradient tensor to L2 norm `clip` and takes one Adam step per critic.
-    pub(crate) fn apply_grads(&mut self, clip: f64) {
-        for ((q, g), adam) in self
+    /// Clips each gradient tensor to L2 norm `clip` and takes one Adam step per critic, and
+    /// runs `beside` (an independent task): one parallel call whose pieces are `beside` and
+    /// each critic's step, so that U critics' steps spread over the team (a critic's step is
+    /// the same whichever thread takes it).
+    pub(crate) fn apply_grads(&mut self, clip: f64, beside: impl FnOnce() + Send) {
+        type Step<'a, T> = Mutex<Option<(&'a mut Mlp<T>, &'a mut Vec<T>, &'a mut Adam<T>)>>;
+        let steps: SmallVec<[Step<'_, T>; INLINE]> = self
             .online
             .iter_mut()
             .zip(&mut self.grads)
             .zip(&mut self.adam)
-        {
-            q.for_each_range(|r| clip_tensor(g, r, clip));
-            adam.step(q.params_mut(), g);
-        }
+            .map(|((q, g), adam)| Mutex::new(Some((q, g, adam))))
+            .collect();
+        let beside = Mutex::new(Some(beside));
+        par::for_each_piece(steps.len() + 1, &|i| {
+            if i == 0 {
+                if let Some(f) = par::take_once(&beside) {
+                    f();
+                }
+            } else if let Some((q, g, adam)) = par::take_once(&steps[i - 1]) {
+                q.for_each_range(|r| clip_tensor(g, r, clip));
+                adam.step(q.params_mut(), g);
+            }
+        });
     }
 
     /// Soft update of every target critic toward its critic.

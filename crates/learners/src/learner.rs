@@ -468,15 +468,11 @@ impl<T: Real> Learner<T> {
         let agent = &mut agents[i];
         let actor_step = (agent.critic_updates + 1).is_multiple_of(agent.cfg.policy_delay as u64);
         // 5. critic step: clip each tensor's gradient, Adam (beside the actor's noise)
-        let critics = &mut agent.critics;
-        par::join(
-            || critics.apply_grads(clip),
-            || {
-                if actor_step {
-                    batch.draw_actor(rng, actor_noise);
-                }
-            },
-        );
+        agent.critics.apply_grads(clip, || {
+            if actor_step {
+                batch.draw_actor(rng, actor_noise);
+            }
+        });
         agent.critic_updates += 1;
         let mut actor = None;
         if actor_step {
@@ -702,9 +698,14 @@ impl<T: Real> Learner<T> {
         let batch = &mut self.batch;
         let uniforms = &mut batch.scratch[..batch_size * act_dim];
         let scale = T::from_f64(2.0 * reg / (batch_size * act_dim) as f64);
-        // One parallel call: each piece of rows forward through the actor, its own action
+        // The weights of the actor and the critic(s) transposed for the backward passes,
+        // then one parallel call: each piece of rows forward through the actor, its own action
         // sampled over its buffer action, through the critic(s) to that action, back through
         // the sample and the actor to the actor's share of the gradient.
+        crate::mlp::transpose_all(
+            std::iter::once((&agent.actor, &mut agent.actor_work))
+                .chain(agent.critics.ascended_nets()),
+        );
         let actor = agent.actor.pieces(
             &mut agent.actor_work,
             batch_size,

@@ -36,6 +36,9 @@ pub struct MlpWork<T> {
     transposed: Vec<T>,
     /// Each piece's share of the parameter gradient ([`Mlp::backward`]).
     shares: Vec<T>,
+    /// `transposed` already holds the network's weights for the next [`Mlp::pieces`]
+    /// ([`transpose_all`]).
+    pretransposed: bool,
 }
 
 /// Where [`Mlp::backward`] writes the gradient with respect to (some columns of) the input.
@@ -169,6 +172,7 @@ impl<T: Real> Mlp<T> {
             tmp: vec![T::ZERO; capacity * NARROW],
             transposed: vec![T::ZERO; self.sizes[1..].windows(2).map(|w| w[0] * w[1]).sum()],
             shares: vec![T::ZERO; capacity.div_ceil(ROW_CHUNK) * self.params.len()],
+            pretransposed: false,
         }
     }
 
@@ -333,7 +337,8 @@ impl<T: Real> Mlp<T> {
             assert!(backward);
             assert_eq!(g.len(), self.params.len());
         }
-        if backward {
+        let ready = std::mem::take(&mut work.pretransposed);
+        if backward && !ready {
             self.transpose_weights(&mut work.transposed);
         }
         let MlpWork {
@@ -354,7 +359,12 @@ impl<T: Real> Mlp<T> {
         }
         let count = rows.div_ceil(ROW_CHUNK);
         let np = self.params.len();
-        let shares = grad.map(|g| (par::Slots::new(&mut shares[..count * np], np, count), g));
+        let shares = grad.map(|g| {
+            (
+                par::Slots::new(&mut shares[..count * np], np, count),
+                par::Chunks::new(g, finish_chunk(np)),
+            )
+        });
         NetPieces {
             net: self,
             rows,
@@ -365,6 +375,7 @@ impl<T: Real> Mlp<T> {
             tmp: par::RowPieces::new(tmp, rows, NARROW),
             transposed,
             shares,
+            grad: std::marker::PhantomData,
         }
     }
 
@@ -398,7 +409,10 @@ pub(crate) struct NetPieces<'w, T> {
     deltas: [Option<par::RowPieces<T>>; MAX_LAYERS],
     tmp: par::RowPieces<T>,
     transposed: &'w [T],
-    shares: Option<(par::Slots<T>, &'w mut [T])>,
+    /// The pieces' shares and the gradient they are summed into, in chunks ([`finish_all`]).
+    shares: Option<(par::Slots<T>, par::Chunks<T>)>,
+    /// The gradient stays borrowed while the pieces live.
+    grad: std::marker::PhantomData<&'w mut [T]>,
 }
 
 // SAFETY: the raw row pieces are handed out one piece per index ([`NetPieces::piece`]'s
@@ -446,20 +460,82 @@ impl<'w, T: Real> NetPieces<'w, T> {
     /// After the parallel call: the pieces' gradient shares summed in piece order into the
     /// gradient given to [`Mlp::pieces`] (every piece must have run its backward pass).
     pub(crate) fn finish(self) {
-        if let Some((slots, grad)) = self.shares {
+        finish_all(std::slice::from_ref(&self));
+    }
+
+    /// Chunks of the gradient to sum ([`finish_all`]).
+    fn chunks(&self) -> usize {
+        self.shares.as_ref().map_or(0, |(_, g)| g.count())
+    }
+
+    /// Chunk `c` of the gradient: the shares' values there summed in piece order.
+    ///
+    /// # Safety
+    /// Each `c` at most once, after the parallel call of the pieces.
+    unsafe fn finish_chunk(&self, c: usize) {
+        let (slots, grad) = self.shares.as_ref().expect("a gradient");
+        // SAFETY: the caller takes chunk c once; the call is over, so nothing else refers to
+        // the shares.
+        unsafe {
+            let (start, grad) = grad.chunk(c);
+            let range = start..start + grad.len();
             if self.count == 0 {
                 grad.fill(T::ZERO);
                 return;
             }
-            // SAFETY: the call is over; nothing else refers to the shares now.
-            unsafe {
-                grad.copy_from_slice(slots.slot(0));
-                for p in 1..self.count {
-                    simd::add_assign(grad, slots.slot(p));
-                }
+            grad.copy_from_slice(&slots.slot(0)[range.clone()]);
+            for p in 1..self.count {
+                simd::add_assign(grad, &slots.slot(p)[range.clone()]);
             }
         }
     }
+}
+
+/// The transposed weights of several networks, each into its workspace, as one parallel call
+/// (copies: the same whichever thread makes them), for each one's next [`Mlp::pieces`] with
+/// the backward pass, which then skips its own transposing. Nothing may change the weights in
+/// between.
+pub(crate) fn transpose_all<'a, T: Real + 'a>(
+    nets: impl Iterator<Item = (&'a Mlp<T>, &'a mut MlpWork<T>)>,
+) {
+    type Job<'a, T> = std::sync::Mutex<Option<(&'a Mlp<T>, &'a mut MlpWork<T>)>>;
+    let jobs: smallvec::SmallVec<[Job<'a, T>; 8]> =
+        nets.map(|j| std::sync::Mutex::new(Some(j))).collect();
+    par::for_each_piece(jobs.len(), &|i| {
+        if let Some((net, work)) = par::take_once(&jobs[i]) {
+            net.transpose_weights(&mut work.transposed);
+            work.pretransposed = true;
+        }
+    });
+}
+
+/// At most this many values of a gradient per piece of [`finish_all`].
+const FINISH_CHUNK: usize = 4096;
+
+/// The length of [`finish_all`]'s chunks of a gradient of `n` values: as few chunks of at most
+/// [`FINISH_CHUNK`] as there can be, of equal lengths (to a multiple of 16).
+fn finish_chunk(n: usize) -> usize {
+    let chunks = n.div_ceil(FINISH_CHUNK).max(1);
+    n.div_ceil(chunks).next_multiple_of(16).max(16)
+}
+
+/// [`NetPieces::finish`] of several networks as one parallel call: their gradients cut into
+/// chunks of at most [`FINISH_CHUNK`] values, each chunk's shares summed in piece order (every value
+/// sees the same additions in the same order however the chunks are spread).
+pub(crate) fn finish_all<T: Real>(nets: &[NetPieces<'_, T>]) {
+    let total: usize = nets.iter().map(NetPieces::chunks).sum();
+    par::for_each_piece(total, &|q| {
+        let mut q = q;
+        for net in nets {
+            let c = net.chunks();
+            if q < c {
+                // SAFETY: for_each_piece runs each index once, and index q is this net's
+                // chunk q alone.
+                return unsafe { net.finish_chunk(q) };
+            }
+            q -= c;
+        }
+    });
 }
 
 /// One piece of rows of a network's workspace ([`NetPieces::piece`]).

@@ -332,12 +332,17 @@ pub(crate) fn join(a: impl FnOnce() + Send, b: impl FnOnce() + Send) {
         std::sync::Mutex::new(Some(b)),
     );
     fn run(task: &std::sync::Mutex<Option<impl FnOnce()>>) {
-        let f = task.lock().unwrap_or_else(|e| e.into_inner()).take();
-        if let Some(f) = f {
+        if let Some(f) = take_once(task) {
             f();
         }
     }
     for_each_piece(2, &|i| if i == 0 { run(&a) } else { run(&b) });
+}
+
+/// What a piece of a parallel call owns, handed to it by value: the pieces of a call share
+/// `&[Mutex<Option<X>>]`, and piece `i` takes item `i` (`None` if taken already).
+pub(crate) fn take_once<X>(item: &std::sync::Mutex<Option<X>>) -> Option<X> {
+    item.lock().unwrap_or_else(|e| e.into_inner()).take()
 }
 
 /// A raw pointer that may cross threads (each piece touches its own rows only).
@@ -429,7 +434,47 @@ impl<T: Send> Slots<T> {
     }
 }
 
-/// A strided matrix whose row bands the pieces of a [`rows`] or [`rows2`] call write, one band
+/// A buffer cut into consecutive chunks of `len` values (the last one shorter), one per index
+/// of a [`for_each_piece`] call.
+pub(crate) struct Chunks<T> {
+    ptr: SendPtr<T>,
+    total: usize,
+    len: usize,
+}
+
+impl<T: Send> Chunks<T> {
+    pub(crate) fn new(buffer: &mut [T], len: usize) -> Self {
+        assert!(len > 0);
+        Chunks {
+            ptr: SendPtr(buffer.as_mut_ptr()),
+            total: buffer.len(),
+            len,
+        }
+    }
+
+    /// Number of chunks.
+    pub(crate) fn count(&self) -> usize {
+        self.total.div_ceil(self.len)
+    }
+
+    /// Chunk `i`: its first index in the buffer and its values.
+    ///
+    /// # Safety
+    /// Each `i` at most once while the buffer given to [`Chunks::new`] is borrowed.
+    #[allow(clippy::mut_from_ref)]
+    pub(crate) unsafe fn chunk(&self, i: usize) -> (usize, &mut [T]) {
+        let start = i * self.len;
+        assert!(start < self.total);
+        let n = self.len.min(self.total - start);
+        let ptr = self.ptr;
+        // SAFETY: the chunk lies inside the buffer; the caller takes it once.
+        (start, unsafe {
+            std::slice::from_raw_parts_mut(ptr.0.add(start), n)
+        })
+    }
+}
+
+/// A strided matrix whose row bands the pieces of a [`for_each_piece`] call write, one band
 /// per piece.
 pub(crate) struct MatRows<T> {
     ptr: SendPtr<T>,
