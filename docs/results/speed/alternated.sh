@@ -4,7 +4,9 @@
 # one thread. 2026-12-15 (first log): BUILDS="b0 mid final" (fc685ff, 933d1ef, 66dea25);
 # 2026-12-15 (second log): BUILDS="b0 final new" (fc685ff, 66dea25, 804349d);
 # 2026-12-15 (third log): BUILDS="b0 new cur" (fc685ff, 804349d, e255d93);
-# 2026-12-15 (fourth log): BUILDS="b0 new exp" (fc685ff, 804349d, b5264c0).
+# 2026-12-15 (fourth log): BUILDS="b0 new exp" (fc685ff, 804349d, b5264c0);
+# 2026-12-20 (another machine, AMD EPYC): BUILDS="b0 cur head" (fc685ff, d278c68, 7969386) and
+# BUILDS="b0 cur final" (fc685ff, d278c68, ea843d4).
 set -u
 BIN=${BIN:?set BIN to a folder holding pcmarl-NAME for each NAME of BUILDS}
 BUILDS=${BUILDS:-b0 mid final}
