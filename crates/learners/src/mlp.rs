@@ -205,27 +205,39 @@ impl<T: Real> Mlp<T> {
             work.capacity >= 1 && work.outs.len() == self.layers(),
             "workspace"
         );
+        let MlpWork { outs, tmp, .. } = work;
+        let mut bufs = outs.iter_mut();
+        let mut layer_outs: [&mut [T]; MAX_LAYERS] =
+            std::array::from_fn(|_| bufs.next().map_or(&mut [][..], |v| v.as_mut_slice()));
+        let layers = self.layers();
+        self.forward_layers(MatRef::dense(x, 1, x.len()), &mut layer_outs[..layers], tmp);
+        &work.outs[layers - 1][..self.out_dim()]
+    }
+
+    /// Layer after layer through the rows of `x`: layer `l`'s output (bias and ReLU applied
+    /// in its product) into the first `rows × sizes[l + 1]` values of `outs[l]`.
+    fn forward_layers(&self, x: MatRef<'_, T>, outs: &mut [&mut [T]], tmp: &mut [T]) {
+        let rows = x.rows();
         let last = self.layers() - 1;
         for l in 0..=last {
             let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
             let (w_range, b_range) = self.layer_ranges(l);
-            let (below, here) = work.outs.split_at_mut(l);
+            let (below, here) = outs.split_at_mut(l);
             let input = match l {
                 0 => x,
-                _ => &below[l - 1][..fan_in],
+                _ => MatRef::dense(&below[l - 1][..rows * fan_in], rows, fan_in),
             };
             matmul_then(
-                MatMut::dense(&mut here[0][..fan_out], 1, fan_out),
-                MatRef::dense(input, 1, fan_in),
+                MatMut::dense(&mut here[0][..rows * fan_out], rows, fan_out),
+                input,
                 MatRef::dense(&self.params[w_range], fan_in, fan_out),
                 Then::Bias {
                     bias: &self.params[b_range],
                     relu: l < last,
                 },
-                &mut work.tmp,
+                tmp,
             );
         }
-        &work.outs[last][..self.out_dim()]
     }
 
     /// The forward pass layer after layer over all rows (each layer cut into the same pieces
@@ -588,29 +600,15 @@ impl<T: Real> NetPiece<'_, T> {
     /// The forward pass of `x`, the piece's rows alone.
     pub(crate) fn forward_band(&mut self, x: MatRef<'_, T>) {
         let net = self.net;
-        let last = net.layers() - 1;
-        let count = self.count;
-        assert!(x.rows() == count && x.cols() == net.in_dim());
-        for l in 0..=last {
-            let (fan_in, fan_out) = (net.sizes[l], net.sizes[l + 1]);
-            let (w_range, b_range) = net.layer_ranges(l);
-            let (below, here) = self.outs.split_at_mut(l);
-            let out = here[0].as_deref_mut().expect("one per layer");
-            let input = match l {
-                0 => x,
-                _ => MatRef::dense(Self::band(&below[l - 1]), count, fan_in),
-            };
-            matmul_then(
-                MatMut::dense(out, count, fan_out),
-                input,
-                MatRef::dense(&net.params[w_range], fan_in, fan_out),
-                Then::Bias {
-                    bias: &net.params[b_range],
-                    relu: l < last,
-                },
-                &mut *self.tmp,
-            );
-        }
+        assert!(x.rows() == self.count && x.cols() == net.in_dim());
+        let mut bands = self.outs.iter_mut();
+        let mut outs: [&mut [T]; MAX_LAYERS] = std::array::from_fn(|_| {
+            bands
+                .next()
+                .and_then(|o| o.as_deref_mut())
+                .unwrap_or(&mut [][..])
+        });
+        net.forward_layers(x, &mut outs[..net.layers()], self.tmp);
     }
 
     /// The backward pass of the piece's rows after its forward pass on the same `x`, from the

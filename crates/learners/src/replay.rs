@@ -281,36 +281,20 @@ impl Replay {
             self.copy_columns(c, self.capacity);
             return;
         };
-        let len = self.len;
-        c.obs.resize(len * ow, 0.0);
-        c.actions.resize(len * aw, 0.0);
-        c.rewards.resize(len * n, 0.0);
-        c.next_obs.resize(len * ow, 0.0);
-        c.dones.resize(len * n, 0);
-        let [a, r, o, d] = self.offsets();
+        self.resize_columns(c);
         let mut p = c.pos;
         for _ in 0..since {
-            let rec = self.record(p);
-            c.obs[p * ow..(p + 1) * ow].copy_from_slice(&rec[..a]);
-            c.actions[p * aw..(p + 1) * aw].copy_from_slice(&rec[a..r]);
-            c.rewards[p * n..(p + 1) * n].copy_from_slice(&rec[r..o]);
-            c.next_obs[p * ow..(p + 1) * ow].copy_from_slice(&rec[o..d]);
-            for (dst, &v) in c.dones[p * n..(p + 1) * n].iter_mut().zip(&rec[d..]) {
-                *dst = (v != 0.0) as u8;
-            }
+            self.copy_row(c, p);
             p = (p + 1) % self.capacity;
         }
         debug_assert_eq!(p, self.pos);
-        c.len = len;
         c.pos = self.pos;
     }
 
     /// Every stored row into `c`, keeping its allocations and making room for at least
     /// `room` rows.
     fn copy_columns(&self, c: &mut ReplayColumns, room: usize) {
-        let (ow, aw, n, len) = (self.obs_width, self.act_width, self.agents, self.len);
-        c.len = len;
-        c.pos = self.pos;
+        let (ow, aw, n) = (self.obs_width, self.act_width, self.agents);
         for (v, w) in [
             (&mut c.obs, ow),
             (&mut c.actions, aw),
@@ -322,13 +306,35 @@ impl Replay {
         }
         c.dones.clear();
         c.dones.reserve_exact(room * n);
+        self.resize_columns(c);
+        for p in 0..self.len {
+            self.copy_row(c, p);
+        }
+        c.pos = self.pos;
+    }
+
+    /// `c`'s arrays at this buffer's length (new rows zero until copied).
+    fn resize_columns(&self, c: &mut ReplayColumns) {
+        let (ow, aw, n, len) = (self.obs_width, self.act_width, self.agents, self.len);
+        c.obs.resize(len * ow, 0.0);
+        c.actions.resize(len * aw, 0.0);
+        c.rewards.resize(len * n, 0.0);
+        c.next_obs.resize(len * ow, 0.0);
+        c.dones.resize(len * n, 0);
+        c.len = len;
+    }
+
+    /// Transition `p` into row `p` of `c`'s arrays.
+    fn copy_row(&self, c: &mut ReplayColumns, p: usize) {
+        let (ow, aw, n) = (self.obs_width, self.act_width, self.agents);
         let [a, r, o, d] = self.offsets();
-        for rec in self.records.chunks_exact(self.width).take(len) {
-            c.obs.extend_from_slice(&rec[..a]);
-            c.actions.extend_from_slice(&rec[a..r]);
-            c.rewards.extend_from_slice(&rec[r..o]);
-            c.next_obs.extend_from_slice(&rec[o..d]);
-            c.dones.extend(rec[d..].iter().map(|&v| (v != 0.0) as u8));
+        let rec = self.record(p);
+        c.obs[p * ow..(p + 1) * ow].copy_from_slice(&rec[..a]);
+        c.actions[p * aw..(p + 1) * aw].copy_from_slice(&rec[a..r]);
+        c.rewards[p * n..(p + 1) * n].copy_from_slice(&rec[r..o]);
+        c.next_obs[p * ow..(p + 1) * ow].copy_from_slice(&rec[o..d]);
+        for (dst, &v) in c.dones[p * n..(p + 1) * n].iter_mut().zip(&rec[d..]) {
+            *dst = (v != 0.0) as u8;
         }
     }
 

@@ -186,11 +186,9 @@ pub struct Snapshot {
 impl Snapshot {
     /// The state to checkpoint, as it is now (the replay rows copied out field by field).
     pub fn of(meta: &Meta, learner: &Learner<f32>, replay: &Replay) -> Snapshot {
-        let mut tensors = Vec::new();
-        learner.visit_tensors(|name, t| tensors.push((format!("learner.{name}"), t.to_vec())));
         Snapshot {
             meta: meta.clone(),
-            learner: tensors,
+            learner: Self::tensors(learner),
             widths: Self::widths(replay),
             replay: replay.columns(),
             pushes: replay.pushes(),
@@ -199,30 +197,20 @@ impl Snapshot {
 
     /// Makes this snapshot what [`Snapshot::of`] would give now, in its own memory: of the
     /// replay only the rows pushed since it was taken are copied ([`Replay::refresh_columns`]),
-    /// so a run's later checkpoints cost the main thread a fraction of the first one's copy.
+    /// so a run's later checkpoints cost the main thread a fraction of the first one's copy
+    /// (the networks, a few megabytes, are copied afresh).
     pub fn refresh(&mut self, meta: &Meta, learner: &Learner<f32>, replay: &Replay) {
         self.meta = meta.clone();
-        let mut i = 0;
-        let mut same = true;
-        learner.visit_tensors(|name, t| {
-            match self.learner.get_mut(i) {
-                Some((n, v)) if same && n.strip_prefix("learner.") == Some(name) => {
-                    v.clear();
-                    v.extend_from_slice(t);
-                }
-                _ => same = false,
-            }
-            i += 1;
-        });
-        if !same || i != self.learner.len() {
-            self.learner.clear();
-            learner.visit_tensors(|name, t| {
-                self.learner.push((format!("learner.{name}"), t.to_vec()))
-            });
-        }
+        self.learner = Self::tensors(learner);
         self.widths = Self::widths(replay);
         replay.refresh_columns(&mut self.replay, self.pushes);
         self.pushes = replay.pushes();
+    }
+
+    fn tensors(learner: &Learner<f32>) -> Vec<(String, Vec<f32>)> {
+        let mut tensors = Vec::new();
+        learner.visit_tensors(|name, t| tensors.push((format!("learner.{name}"), t.to_vec())));
+        tensors
     }
 
     fn widths(replay: &Replay) -> [usize; 3] {
