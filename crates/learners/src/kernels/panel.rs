@@ -9,8 +9,10 @@
 //! a row's result does not depend on the rows around it: cutting a product into pieces of
 //! rows (or bands of rows of a weight gradient) gives the same bits as one product.
 //!
-//! Only `f32` on processors with AVX-512; [`product`] says when it does not apply and the
-//! caller uses the `gemm` crate.
+//! Only `f32`, on processors with AVX-512 or with AVX2 and FMA ([`avx2`]: 16 registers, so
+//! panels of 16 columns, and the same bits, since each element's chain of multiply-adds and
+//! each dot product's order of additions is the same); [`product`] says when it does not
+//! apply and the caller uses the `gemm` crate.
 
 use std::any::TypeId;
 
@@ -55,21 +57,48 @@ const fn rows_for(v: usize) -> usize {
     }
 }
 
-/// Whether the kernel may run at all: `f32` on a processor with AVX-512.
+/// Whether the kernel may run at all: `f32` on a processor with AVX-512, or with AVX2 and
+/// FMA ([`avx2`], the same bits).
 fn available<T: Real>() -> bool {
-    TypeId::of::<T>() == TypeId::of::<f32>() && wide()
+    TypeId::of::<T>() == TypeId::of::<f32>() && isa().is_some()
 }
 
-/// (Not [`super::simd::wide_available`]: the tests that compare the element-wise kernels'
-/// two builds switch that off, and the products must stay the same meanwhile.)
+/// The instruction sets the kernel is written for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Isa {
+    Avx512,
+    Avx2,
+}
+
+/// The processor's: AVX-512 where it has it, else AVX2 with FMA, else none. (Not
+/// [`super::simd::wide_available`]: the tests that compare the element-wise kernels' two
+/// builds switch that off, and the products must stay the same meanwhile.)
 #[cfg(target_arch = "x86_64")]
-fn wide() -> bool {
-    std::arch::is_x86_feature_detected!("avx512f")
+fn isa() -> Option<Isa> {
+    #[cfg(test)]
+    if let Some(forced) = FORCED.get() {
+        return Some(forced);
+    }
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        Some(Isa::Avx512)
+    } else if std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+    {
+        Some(Isa::Avx2)
+    } else {
+        None
+    }
 }
 
 #[cfg(not(target_arch = "x86_64"))]
-fn wide() -> bool {
-    false
+fn isa() -> Option<Isa> {
+    None
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Tests run the kernel of each instruction set the processor has, on one thread.
+    static FORCED: std::cell::Cell<Option<Isa>> = const { std::cell::Cell::new(None) };
 }
 
 /// The kernel re-reads the right operand's rows for every block of output rows: cheap while
@@ -166,10 +195,15 @@ pub(crate) fn product<T: Real>(
             };
             (op, m, n)
         };
-        // SAFETY: `available` checked the processor's features; the assertions above keep
-        // every access inside the slices, and `dst` is borrowed mutably, so it aliases
-        // neither operand.
-        unsafe { x86::run(&op, rows, cols, then) };
+        // SAFETY: `available` checked the processor's features (`isa`); the assertions
+        // above keep every access inside the slices, and `dst` is borrowed mutably, so it
+        // aliases neither operand.
+        unsafe {
+            match isa() {
+                Some(Isa::Avx512) => x86::run(&op, rows, cols, then),
+                _ => avx2::run(&op, rows, cols, then),
+            }
+        };
         true
     }
     #[cfg(not(target_arch = "x86_64"))]
@@ -219,9 +253,15 @@ pub(crate) fn gradient<T: Real>(
         };
         // SAFETY: as above.
         let sums = unsafe { &mut *(sums as *mut [T] as *mut [f32]) };
-        // SAFETY: `available` checked the processor's features; the assertions above keep
-        // every access inside the slices, and `dst` and `sums` are borrowed mutably.
-        unsafe { x86::gradient(&op, m, n, sums.as_mut_ptr()) };
+        // SAFETY: `available` checked the processor's features (`isa`); the assertions
+        // above keep every access inside the slices, and `dst` and `sums` are borrowed
+        // mutably.
+        unsafe {
+            match isa() {
+                Some(Isa::Avx512) => x86::gradient(&op, m, n, sums.as_mut_ptr()),
+                _ => avx2::gradient(&op, m, n, sums.as_mut_ptr()),
+            }
+        };
         true
     }
     #[cfg(not(target_arch = "x86_64"))]
@@ -248,25 +288,28 @@ struct Operands {
 }
 
 #[cfg(target_arch = "x86_64")]
+mod avx2;
+
+#[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::{rows_for, Operands, Then, DOT_COLS, DOT_INNER, GRADIENT_BLOCK, PANEL};
     use std::arch::x86_64::*;
 
     // Epilogues, as const parameters so that each block's code is straight-line.
-    const STORE: u8 = 0;
-    const ADD: u8 = 1;
-    const BIAS: u8 = 2;
-    const BIAS_RELU: u8 = 3;
-    const MASK: u8 = 4;
-    const STRIDED_STORE: u8 = 5;
-    const STRIDED_ADD: u8 = 6;
+    pub(super) const STORE: u8 = 0;
+    pub(super) const ADD: u8 = 1;
+    pub(super) const BIAS: u8 = 2;
+    pub(super) const BIAS_RELU: u8 = 3;
+    pub(super) const MASK: u8 = 4;
+    pub(super) const STRIDED_STORE: u8 = 5;
+    pub(super) const STRIDED_ADD: u8 = 6;
     /// Like `STORE`, but each element's chain starts from the value in `dst` (its partial
     /// chain over the earlier blocks of `k`) instead of zero: a weight gradient's later
     /// blocks ([`gradient`]).
-    const RESUME: u8 = 7;
+    pub(super) const RESUME: u8 = 7;
 
     /// The epilogue's constant and its operand (bias or activations), if any.
-    fn epilogue(then: Then<'_, f32>, strided: bool) -> (u8, *const f32) {
+    pub(super) fn epilogue(then: Then<'_, f32>, strided: bool) -> (u8, *const f32) {
         let none = std::ptr::null();
         match (then, strided) {
             (Then::Store, false) => (STORE, none),
@@ -734,6 +777,29 @@ mod tests {
     use crate::kernels::simd;
     use crate::rng::Rng;
 
+    /// Runs `check` with the kernel of each instruction set this processor has (AVX-512 and
+    /// AVX2 on a processor with AVX-512): both must pass the same checks of exact bits.
+    fn each_isa(check: fn()) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let has = |f: &str| match f {
+                "avx512f" => std::arch::is_x86_feature_detected!("avx512f"),
+                _ => {
+                    std::arch::is_x86_feature_detected!("avx2")
+                        && std::arch::is_x86_feature_detected!("fma")
+                }
+            };
+            for (isa, feature) in [(Isa::Avx512, "avx512f"), (Isa::Avx2, "avx2")] {
+                if has(feature) {
+                    FORCED.set(Some(isa));
+                    check();
+                    FORCED.set(None);
+                }
+            }
+        }
+        check();
+    }
+
     fn fill(n: usize, rng: &mut Rng) -> Vec<f32> {
         (0..n).map(|_| rng.uniform(-1.0, 1.0) as f32).collect()
     }
@@ -743,6 +809,10 @@ mod tests {
     /// kernels would apply them; and a row's bits independent of the rows around it.
     #[test]
     fn products_match_f64_loops_and_rows_do_not_depend_on_their_neighbours() {
+        each_isa(products_match_f64_loops_and_rows_do_not_depend_on_their_neighbours_here);
+    }
+
+    fn products_match_f64_loops_and_rows_do_not_depend_on_their_neighbours_here() {
         if !available::<f32>() {
             eprintln!("no AVX-512 here: the panel kernel is not used");
             return;
@@ -911,7 +981,7 @@ mod tests {
     #[test]
     fn lane_sums_add_in_the_order_of_reduce_add() {
         use std::arch::x86_64::*;
-        if !available::<f32>() {
+        if isa() != Some(Isa::Avx512) {
             return;
         }
         let mut rng = Rng::new(12);
@@ -941,10 +1011,55 @@ mod tests {
         }
     }
 
+    /// The AVX2 kernel's sums of four dot products' 16 lane chains (each given as the sum of
+    /// its two halves) give the bits of `_mm512_reduce_add_ps`'s order: lane i + 8 added to
+    /// lane i, then i + 4, i + 2 and i + 1.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_lane_sums_add_in_the_order_of_reduce_add() {
+        use std::arch::x86_64::*;
+        if !(std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma"))
+        {
+            return;
+        }
+        let mut rng = Rng::new(14);
+        for _ in 0..2000 {
+            let lanes: Vec<f32> = (0..64)
+                .map(|_| {
+                    let e = rng.uniform(-20.0, 20.0).round() as i32;
+                    rng.uniform(-1.0, 1.0) as f32 * 2f32.powi(e)
+                })
+                .collect();
+            // SAFETY: AVX2 and FMA are present (checked above); every load reads 8 of the
+            // 64 floats.
+            let sums = unsafe {
+                let s: [__m256; 4] = std::array::from_fn(|j| {
+                    let chain = lanes[16 * j..].as_ptr();
+                    _mm256_add_ps(_mm256_loadu_ps(chain), _mm256_loadu_ps(chain.add(8)))
+                });
+                avx2::sum_lanes(&s)
+            };
+            for (j, lane) in [0, 4, 2, 6].into_iter().enumerate() {
+                let mut chain = lanes[16 * j..16 * (j + 1)].to_vec();
+                for half in [8, 4, 2, 1] {
+                    for l in 0..half {
+                        chain[l] += chain[l + half];
+                    }
+                }
+                assert_eq!(sums[lane].to_bits(), chain[0].to_bits(), "vector {j}");
+            }
+        }
+    }
+
     /// A weight gradient in blocks of k, with its bias gradient, gives the bits of one product
     /// and of `column_sums`, for every block count and tail (k = 0 included: zeros).
     #[test]
     fn gradients_in_blocks_of_k_are_one_product_and_its_column_sums() {
+        each_isa(gradients_in_blocks_of_k_are_one_product_and_its_column_sums_here);
+    }
+
+    fn gradients_in_blocks_of_k_are_one_product_and_its_column_sums_here() {
         if !available::<f32>() {
             return;
         }
@@ -1007,6 +1122,10 @@ mod tests {
     /// Narrow weight gradients computed transposed, into a row-major or a column-major output.
     #[test]
     fn narrow_transposed_products_write_either_layout() {
+        each_isa(narrow_transposed_products_write_either_layout_here);
+    }
+
+    fn narrow_transposed_products_write_either_layout_here() {
         if !available::<f32>() {
             return;
         }
@@ -1051,6 +1170,10 @@ mod tests {
     /// of columns of a wider matrix: the dot-product path.
     #[test]
     fn dot_products_take_a_transposed_right_operand() {
+        each_isa(dot_products_take_a_transposed_right_operand_here);
+    }
+
+    fn dot_products_take_a_transposed_right_operand_here() {
         if !available::<f32>() {
             return;
         }

@@ -1,6 +1,7 @@
-//! Element-wise kernels compiled twice, for the baseline target and for AVX-512, and chosen at
-//! run time. Both versions perform the same operations in the same order (no fused
-//! multiply-add contraction, no reassociation), so results are bit-identical either way.
+//! Element-wise kernels compiled three times, for the baseline target, for AVX2 and for
+//! AVX-512, and chosen at run time. All versions perform the same operations in the same
+//! order (no fused multiply-add contraction, no reassociation), so results are bit-identical
+//! either way.
 
 use super::fastmath::{cos_sin_f32, ln_f32};
 use crate::linalg::MatMut;
@@ -24,8 +25,19 @@ pub(crate) fn wide_available() -> bool {
         && std::arch::is_x86_feature_detected!("avx512dq")
 }
 
-/// Defines `pub(crate) fn name(args)` (optionally generic over `T: Real`) that runs `body` with AVX-512 enabled when the
-/// processor has it.
+/// Whether the AVX2 versions may run (where the AVX-512 ones may not).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub(crate) fn mid_available() -> bool {
+    #[cfg(test)]
+    if FORCE_BASELINE.load(std::sync::atomic::Ordering::Relaxed) {
+        return false;
+    }
+    std::arch::is_x86_feature_detected!("avx2")
+}
+
+/// Defines `pub(crate) fn name(args)` (optionally generic over `T: Real`) that runs `body`
+/// with AVX-512 enabled when the processor has it, else with AVX2 when it has that.
 macro_rules! multiversion {
     ($(#[$meta:meta])* fn $name:ident<$t:ident: Real>($($arg:ident: $ty:ty),* $(,)?) $body:block) => {
         $(#[$meta])*
@@ -38,9 +50,17 @@ macro_rules! multiversion {
                 unsafe fn wide<$t: Real>($($arg: $ty),*) {
                     imp($($arg),*)
                 }
+                #[target_feature(enable = "avx2")]
+                unsafe fn mid<$t: Real>($($arg: $ty),*) {
+                    imp($($arg),*)
+                }
                 if $crate::kernels::simd::wide_available() {
                     // SAFETY: the processor supports the enabled features (checked above).
                     return unsafe { wide($($arg),*) };
+                }
+                if $crate::kernels::simd::mid_available() {
+                    // SAFETY: as above.
+                    return unsafe { mid($($arg),*) };
                 }
             }
             imp($($arg),*)
@@ -57,9 +77,17 @@ macro_rules! multiversion {
                 unsafe fn wide($($arg: $ty),*) {
                     imp($($arg),*)
                 }
+                #[target_feature(enable = "avx2")]
+                unsafe fn mid($($arg: $ty),*) {
+                    imp($($arg),*)
+                }
                 if $crate::kernels::simd::wide_available() {
                     // SAFETY: the processor supports the enabled features (checked above).
                     return unsafe { wide($($arg),*) };
+                }
+                if $crate::kernels::simd::mid_available() {
+                    // SAFETY: as above.
+                    return unsafe { mid($($arg),*) };
                 }
             }
             imp($($arg),*)
