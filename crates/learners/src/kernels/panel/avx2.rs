@@ -84,7 +84,7 @@ unsafe fn panels(op: &Operands, m: usize, n: usize, e: u8, aux: *const f32) {
                     }
                 };
             }
-            match (width.div_ceil(8), width % 8 == 0) {
+            match (width.div_ceil(8), width.is_multiple_of(8)) {
                 (1, true) => by_epilogue!(1, true),
                 (1, false) => by_epilogue!(1, false),
                 (_, true) => by_epilogue!(2, true),
@@ -349,6 +349,7 @@ unsafe fn dots<const E: u8, const N: usize, const R: usize>(
 /// The caller's bounds cover the rows, the columns and the `k` values.
 #[target_feature(enable = "avx2,fma")]
 #[inline]
+#[allow(clippy::needless_range_loop)] // `h` picks the half of every accumulator
 unsafe fn dot_sums<const N: usize, const R: usize>(
     a: *const f32,
     a_rs: usize,
