@@ -3,6 +3,7 @@
 
 use crate::adam::{clip_tensor, soft_update, Adam};
 use crate::critics::{AdamConfig, CriticSet};
+use crate::draws::{DrawPlan, Draws, Outputs};
 use crate::error::{invalid, Error};
 use crate::gumbel;
 use smallvec::SmallVec;
@@ -59,48 +60,21 @@ pub(crate) struct Batch<T> {
     target_uniforms: Vec<T>,
     target_noise: Vec<f32>,
     replay_noise: Vec<f32>,
-    /// The uniforms behind a batch of normals.
+    /// The uniforms behind the normals of one agent's draws.
     noise_scratch: Vec<f32>,
     /// Per piece of rows of the actor step: its sum of Q and of the squared logits.
     actor_sums: Vec<f64>,
 }
 
-/// The draws of an agent's update before its passes ([`Learner::draw_plan`]).
-#[derive(Clone, Debug)]
-pub(crate) struct DrawPlan {
-    /// For each agent the critic sees, its `B × A_k` region of the noise buffers.
-    regions: SmallVec<[std::ops::Range<usize>; 8]>,
-    /// Target policy smoothing.
-    smoothing: bool,
-    /// The same noise on the replay actions (`on_replay_actions`).
-    replay_smoothing: bool,
-}
-
 impl<T: Real> Batch<T> {
-    /// Steps 1–2's draws of an agent's update, in order: its B indices, uniform with
-    /// replacement; (only with `on_replay_actions`) the normals of the noise on each replay
-    /// action it sees; for each agent seen, the uniforms of its target action's soft sample,
-    /// then its smoothing normals.
-    pub(crate) fn draw(&mut self, plan: &DrawPlan, rng: &mut Rng, replay: &Replay) {
-        replay.sample_indices(rng, &mut self.indices);
-        if plan.replay_smoothing {
-            for r in &plan.regions {
-                noise::normals(
-                    rng,
-                    &mut self.replay_noise[r.clone()],
-                    &mut self.noise_scratch,
-                );
-            }
-        }
-        for r in &plan.regions {
-            gumbel::draw(rng, &mut self.target_uniforms[r.clone()]);
-            if plan.smoothing {
-                noise::normals(
-                    rng,
-                    &mut self.target_noise[r.clone()],
-                    &mut self.noise_scratch,
-                );
-            }
+    /// The buffers the draws before an agent's passes fill.
+    fn draw_outputs(&mut self) -> Outputs<'_, T> {
+        Outputs {
+            indices: &mut self.indices,
+            uniforms: &mut self.target_uniforms,
+            target_noise: &mut self.target_noise,
+            replay_noise: &mut self.replay_noise,
+            scratch: &mut self.noise_scratch,
         }
     }
 
@@ -159,6 +133,8 @@ pub struct Learner<T: Real = f32> {
     pub(crate) agents: Vec<Agent<T>>,
     pub(crate) rng: Rng,
     pub(crate) batch: Batch<T>,
+    /// The jumps of the random stream that let the draws run in chunks side by side.
+    draws: Draws,
     losses: Vec<AgentLosses>,
     /// The threads update rounds run on.
     team: Threads,
@@ -278,7 +254,7 @@ impl<T: Real> Learner<T> {
             target_uniforms: vec![T::ZERO; b * act_width],
             target_noise: vec![0.0; b * act_width],
             replay_noise: vec![0.0; b * act_width],
-            noise_scratch: vec![0.0; b * max_a + 1],
+            noise_scratch: vec![0.0; 2 * (b * act_width + n)],
         };
         Ok(Learner {
             settings: settings.clone(),
@@ -291,6 +267,7 @@ impl<T: Real> Learner<T> {
             agents,
             rng,
             batch,
+            draws: Draws::default(),
             losses: vec![AgentLosses::default(); n],
             team: Threads::default(),
         })
@@ -421,7 +398,10 @@ impl<T: Real> Learner<T> {
 
     fn update_agents(&mut self, replay: &Replay) {
         let plan = self.draw_plan(0);
-        self.batch.draw(&plan, &mut self.rng, replay);
+        let Learner {
+            draws, rng, batch, ..
+        } = self;
+        draw_beside(draws, &plan, rng, batch, replay, || {});
         for i in 0..self.agents.len() {
             let next = (i + 1 < self.agents.len()).then(|| self.draw_plan(i + 1));
             self.update_agent(i, replay, next.as_ref());
@@ -451,10 +431,10 @@ impl<T: Real> Learner<T> {
     /// `a_hand_computed_update_round_matches` in `learner_tests.rs`, which check this one
     /// against it.
     ///
-    /// Agent `i`'s draws are made before ([`Batch::draw`]); the next agent's (`next`) are made
-    /// beside its last step, and the actor's noise beside its critic step (two independent
-    /// tasks on two threads), so the random stream is drawn in the same order as one step
-    /// after another.
+    /// Agent `i`'s draws are made before ([`draw_beside`]); the next agent's (`next`) are made
+    /// beside its last step (in chunks of the stream, each from its own first value), and the
+    /// actor's noise beside its critic step, so the random stream gives the values it gives
+    /// drawn in order, one step after another.
     pub(crate) fn update_agent(&mut self, i: usize, replay: &Replay, next: Option<&DrawPlan>) {
         // 1. minibatch, 2. target actions on o′ (+ smoothing), 3. y, y_j
         self.target_pass(i, replay);
@@ -480,28 +460,34 @@ impl<T: Real> Learner<T> {
             actor = Some(self.actor_pass(i));
             // 7. actor step, 8. soft updates (beside the next agent's draws)
             let Learner {
-                agents, rng, batch, ..
+                agents,
+                rng,
+                batch,
+                draws,
+                ..
             } = self;
             let agent = &mut agents[i];
-            par::join(
-                || agent.actor_step(clip, tau),
-                || {
-                    if let Some(plan) = next {
-                        batch.draw(plan, rng, replay);
-                    }
-                },
-            );
+            match next {
+                Some(plan) => draw_beside(draws, plan, rng, batch, replay, || {
+                    agent.actor_step(clip, tau)
+                }),
+                None => agent.actor_step(clip, tau),
+            }
         } else if let Some(plan) = next {
-            self.batch.draw(plan, &mut self.rng, replay);
+            let Learner {
+                draws, rng, batch, ..
+            } = self;
+            draw_beside(draws, plan, rng, batch, replay, || {});
         }
         self.losses[i] = AgentLosses { critic, actor };
     }
 
-    /// What agent `i`'s update draws before its passes ([`Batch::draw`]).
+    /// What agent `i`'s update draws before its passes ([`draw_beside`]).
     pub(crate) fn draw_plan(&self, i: usize) -> DrawPlan {
         let b = self.settings.batch;
         let smoothing = self.agents[i].cfg.smoothing;
         DrawPlan {
+            batch: b,
             regions: (0..self.agents.len())
                 .filter(|&k| self.layout(i, k).1.is_some())
                 .map(|k| b * self.act_off[k]..b * (self.act_off[k] + self.act_dims[k]))
@@ -530,13 +516,16 @@ impl<T: Real> Learner<T> {
     /// every needed target action (fresh soft samples of the target actors on o′, then
     /// smoothing) and the targets y, y_j.
     ///
-    /// Every random draw comes first, in the order of the steps ([`Batch::draw`]); then one
+    /// Every random draw comes first, in the order of the steps ([`DrawPlan`]); then one
     /// parallel call takes each piece of rows through all of it. (An update round makes the
     /// draws beside the previous agent's last step, [`Learner::update_agent`].)
     #[cfg(test)]
     pub(crate) fn prepare(&mut self, i: usize, replay: &Replay) {
         let plan = self.draw_plan(i);
-        self.batch.draw(&plan, &mut self.rng, replay);
+        let Learner {
+            draws, rng, batch, ..
+        } = self;
+        draw_beside(draws, &plan, rng, batch, replay, || {});
         self.target_pass(i, replay);
     }
 
@@ -897,6 +886,25 @@ impl<T: Real> Learner<T> {
         }
         Ok(())
     }
+}
+
+/// The draws of `plan` into the batch, beside `beside` (an independent task): on a team of
+/// threads, in twice as many chunks of the stream (so that the task beside and the chunks
+/// spread evenly), each from its own first value; on one thread, in order. The same values
+/// either way.
+fn draw_beside<T: Real>(
+    draws: &mut Draws,
+    plan: &DrawPlan,
+    rng: &mut Rng,
+    batch: &mut Batch<T>,
+    replay: &Replay,
+    beside: impl FnOnce() + Send,
+) {
+    let chunks = match par::threads() {
+        1 => 1,
+        t => 2 * t,
+    };
+    draws.make(plan, chunks, rng, replay, batch.draw_outputs(), beside);
 }
 
 fn copy_into<T: Real>(dst: &mut [T], src: &[f32]) {

@@ -39,6 +39,7 @@
 mod adam;
 pub mod bench;
 mod critics;
+mod draws;
 mod env;
 mod error;
 mod gumbel;

@@ -10,9 +10,17 @@ use crate::settings::{NoiseGeometry, Smoothing};
 /// `u₁ = U[2p]`, `u₂ = U[2p+1]` of the stream and gives `z[2p] = r·cos θ`, `z[2p+1] = r·sin θ`
 /// with `r = √(−2 ln u₁)`, `θ = 2π(u₂ − ½)`; an odd last entry uses the cosine only).
 /// `scratch` holds at least `z.len() + 1` values.
+#[cfg(test)]
 pub(crate) fn normals(rng: &mut Rng, z: &mut [f32], scratch: &mut [f32]) {
     let pairs = z.len().div_ceil(2);
-    let u = &mut scratch[..2 * pairs];
+    normals_from(rng, &mut scratch[..2 * pairs], z);
+}
+
+/// [`normals`] of whole pairs: the `u.len()` (even) uniforms drawn into `u`, then their
+/// Box–Muller transform, of which the first `z.len() ≤ u.len()` values go into `z`. Pairs
+/// are independent, so a run of pairs may be transformed alone.
+pub(crate) fn normals_from(rng: &mut Rng, u: &mut [f32], z: &mut [f32]) {
+    assert!(u.len().is_multiple_of(2) && z.len() <= u.len());
     for v in u.iter_mut() {
         *v = f32::uniform_open(rng);
     }

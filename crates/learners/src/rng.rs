@@ -42,16 +42,20 @@ impl Rng {
     /// The next 64 random bits.
     #[inline]
     pub fn next_u64(&mut self) -> u64 {
-        let s = &mut self.s;
-        let result = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
-        let t = s[1] << 17;
-        s[2] ^= s[0];
-        s[3] ^= s[1];
-        s[1] ^= s[2];
-        s[0] ^= s[3];
-        s[2] ^= t;
-        s[3] = s[3].rotate_left(45);
+        let result = self.s[0]
+            .wrapping_add(self.s[3])
+            .rotate_left(23)
+            .wrapping_add(self.s[0]);
+        step(&mut self.s);
         result
+    }
+
+    /// The generator `jump`'s steps ahead of this one: the state it will have after that
+    /// many calls of [`Rng::next_u64`].
+    pub(crate) fn jumped(&self, jump: &Jump) -> Rng {
+        Rng {
+            s: jump.apply(&self.s),
+        }
     }
 
     /// Uniform in the open interval (0, 1): `(k + ½)·2⁻⁵²` for 52 random bits `k` (exact, so
@@ -91,6 +95,91 @@ impl Rng {
     }
 }
 
+/// xoshiro256's state transition, which [`Rng::next_u64`] makes once per call (the output
+/// comes from the state before it). It is linear over GF(2): each bit of the new state is the
+/// XOR of some bits of the old one.
+#[inline]
+fn step(s: &mut [u64; 4]) {
+    let t = s[1] << 17;
+    s[2] ^= s[0];
+    s[3] ^= s[1];
+    s[1] ^= s[2];
+    s[0] ^= s[3];
+    s[2] ^= t;
+    s[3] = s[3].rotate_left(45);
+}
+
+/// `n` steps of the state transition as a 256 × 256 matrix over GF(2) ([`Jump::new`]), so
+/// that a generator can be moved `n` calls ahead in a few hundred word operations
+/// ([`Rng::jumped`]) instead of `n` calls: the draws of an update round are cut into chunks
+/// that threads make side by side, each from the state at its start, and give the numbers of
+/// one stream drawn in order.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(crate) struct Jump {
+    /// Column `i`: the state `n` steps after the state whose only set bit is bit `i % 64` of
+    /// word `i / 64`.
+    columns: Box<[[u64; 4]]>,
+}
+
+impl Jump {
+    /// The transition of `n` steps, by squaring: `T^n` as the product of `T^(2^k)` for the set
+    /// bits `k` of `n` (about `2·log₂ n` products of 256 × 256 matrices).
+    pub(crate) fn new(n: u64) -> Jump {
+        let identity = Jump {
+            columns: (0..256)
+                .map(|i| {
+                    let mut c = [0u64; 4];
+                    c[i / 64] = 1 << (i % 64);
+                    c
+                })
+                .collect(),
+        };
+        let mut power = Jump {
+            columns: identity
+                .columns
+                .iter()
+                .map(|c| {
+                    let mut c = *c;
+                    step(&mut c);
+                    c
+                })
+                .collect(),
+        };
+        let mut result = identity;
+        let mut n = n;
+        while n > 0 {
+            if n & 1 == 1 {
+                result = power.after(&result);
+            }
+            n >>= 1;
+            if n > 0 {
+                power = power.after(&power);
+            }
+        }
+        result
+    }
+
+    /// The image of state `s`: the XOR of the columns of its set bits.
+    fn apply(&self, s: &[u64; 4]) -> [u64; 4] {
+        let mut out = [0u64; 4];
+        for (i, column) in self.columns.iter().enumerate() {
+            // All ones where bit i of s is set, else zero (no branch on the state).
+            let take = ((s[i / 64] >> (i % 64)) & 1).wrapping_neg();
+            for (o, &c) in out.iter_mut().zip(column) {
+                *o ^= c & take;
+            }
+        }
+        out
+    }
+
+    /// `self ∘ first`: the transition of `first` followed by that of `self`.
+    fn after(&self, first: &Jump) -> Jump {
+        Jump {
+            columns: first.columns.iter().map(|c| self.apply(c)).collect(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -107,6 +196,22 @@ mod tests {
         b.set_state(saved);
         let got: Vec<u64> = (0..5).map(|_| b.next_u64()).collect();
         assert_eq!(expected, got);
+    }
+
+    #[test]
+    fn a_jump_of_n_is_n_calls() {
+        let start = Rng::new(21);
+        for n in [0u64, 1, 2, 3, 63, 64, 65, 1000, 31_745, 100_003] {
+            let mut walked = start.clone();
+            for _ in 0..n {
+                walked.next_u64();
+            }
+            let jumped = start.jumped(&Jump::new(n));
+            assert_eq!(jumped, walked, "{n} steps");
+            // and the streams go on alike
+            let (mut a, mut b) = (jumped, walked);
+            assert_eq!(a.next_u64(), b.next_u64());
+        }
     }
 
     #[test]

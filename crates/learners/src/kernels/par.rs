@@ -205,7 +205,7 @@ impl Team {
     }
 
     /// Runs `f` on the calling thread with the team's helpers spinning, ready for the
-    /// [`join`] and [`for_each_piece`] calls inside it.
+    /// [`for_each_piece`] calls inside it.
     pub(crate) fn run<R>(&self, f: impl FnOnce() -> R) -> R {
         let s = &self.shared.0;
         s.active.store(true, Ordering::Release);
@@ -289,6 +289,18 @@ fn helper(s: &Shared, me: usize) {
     }
 }
 
+/// Threads of the current team (1 outside one, and inside a piece). What is cut into pieces
+/// by this count may run faster for it, never differently.
+pub(crate) fn threads() -> usize {
+    let team = CURRENT.with(|c| c.get());
+    if team.is_null() {
+        1
+    } else {
+        // SAFETY: CURRENT is set only inside `Team::run`, which keeps the team alive.
+        unsafe { &*team }.threads
+    }
+}
+
 /// Runs `run(i)` for every `i < pieces`: spread over the current team, or one after another.
 /// Each index runs exactly once, on some thread.
 pub(crate) fn for_each_piece(pieces: usize, run: &(dyn Fn(usize) + Sync)) {
@@ -322,21 +334,6 @@ pub(crate) fn for_each_piece(pieces: usize, run: &(dyn Fn(usize) + Sync)) {
         wait_turn(&mut spins);
     }
     CURRENT.with(|c| c.set(team));
-}
-
-/// Runs `a` and `b`, two independent tasks, side by side in the current team (one after the
-/// other outside one, `a` first).
-pub(crate) fn join(a: impl FnOnce() + Send, b: impl FnOnce() + Send) {
-    let (a, b) = (
-        std::sync::Mutex::new(Some(a)),
-        std::sync::Mutex::new(Some(b)),
-    );
-    fn run(task: &std::sync::Mutex<Option<impl FnOnce()>>) {
-        if let Some(f) = take_once(task) {
-            f();
-        }
-    }
-    for_each_piece(2, &|i| if i == 0 { run(&a) } else { run(&b) });
 }
 
 /// What a piece of a parallel call owns, handed to it by value: the pieces of a call share
@@ -400,6 +397,35 @@ impl<T: Send> RowPieces<T> {
             std::slice::from_raw_parts_mut(ptr.0.add(first * self.width), count * self.width)
         };
         (first, rows)
+    }
+}
+
+/// A buffer whose disjoint ranges the pieces of a [`for_each_piece`] call write, each range
+/// one piece's.
+pub(crate) struct Disjoint<T> {
+    ptr: SendPtr<T>,
+    len: usize,
+}
+
+impl<T: Send> Disjoint<T> {
+    pub(crate) fn new(buffer: &mut [T]) -> Self {
+        Disjoint {
+            ptr: SendPtr(buffer.as_mut_ptr()),
+            len: buffer.len(),
+        }
+    }
+
+    /// The values `range`.
+    ///
+    /// # Safety
+    /// No two ranges in use at once overlap, while the buffer given to [`Disjoint::new`] is
+    /// borrowed.
+    #[allow(clippy::mut_from_ref)]
+    pub(crate) unsafe fn range(&self, range: std::ops::Range<usize>) -> &mut [T] {
+        assert!(range.start <= range.end && range.end <= self.len);
+        let ptr = self.ptr;
+        // SAFETY: the range lies inside the buffer (asserted); the caller keeps ranges apart.
+        unsafe { std::slice::from_raw_parts_mut(ptr.0.add(range.start), range.len()) }
     }
 }
 
