@@ -531,8 +531,10 @@ fn pc_with_one_critic_and_no_smoothing_is_bit_identical_to_maddpg() {
     assert_ne!(tensors(&maddpg), tensors(&smoothed));
 }
 
+/// The element-wise kernels of the processor's widest build (AVX-512 or AVX2) against the
+/// baseline.
 #[test]
-fn baseline_and_avx512_element_wise_kernels_give_identical_results() {
+fn baseline_and_vector_element_wise_kernels_give_identical_results() {
     use std::sync::atomic::Ordering;
     let s = Settings {
         hidden: vec![16, 16],
