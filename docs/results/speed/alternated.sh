@@ -7,6 +7,8 @@
 # 2026-12-15 (fourth log): BUILDS="b0 new exp" (fc685ff, 804349d, b5264c0);
 # 2026-12-20 (another machine, AMD EPYC): BUILDS="b0 cur head" (fc685ff, d278c68, 7969386) and
 # BUILDS="b0 cur final" (fc685ff, d278c68, ea843d4).
+# 2026-12-21 (another machine, AMD EPYC without AVX-512): BUILDS="b0 cur new" (fc685ff, 9795af2,
+# eb11017).
 set -u
 BIN=${BIN:?set BIN to a folder holding pcmarl-NAME for each NAME of BUILDS}
 BUILDS=${BUILDS:-b0 mid final}
