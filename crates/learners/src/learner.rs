@@ -433,8 +433,8 @@ impl<T: Real> Learner<T> {
     ///
     /// Agent `i`'s draws are made before ([`draw_beside`]); the next agent's (`next`) are made
     /// beside its last step (in chunks of the stream, each from its own first value), and the
-    /// actor's noise beside its critic step, so the random stream gives the values it gives
-    /// drawn in order, one step after another.
+    /// actor's noise beside its critic step: every value is the one the stream gives drawn in
+    /// order, one step after another.
     pub(crate) fn update_agent(&mut self, i: usize, replay: &Replay, next: Option<&DrawPlan>) {
         // 1. minibatch, 2. target actions on o′ (+ smoothing), 3. y, y_j
         self.target_pass(i, replay);
