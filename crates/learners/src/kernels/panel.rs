@@ -290,9 +290,17 @@ struct Operands {
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 
+/// Whether an `n`-column product goes the dot-product way in either kernel: a row-major left
+/// operand and output, at most [`DOT_COLS`] columns, an inner dimension of at most
+/// [`DOT_INNER`].
+#[cfg(target_arch = "x86_64")]
+fn dot_path(op: &Operands, n: usize) -> bool {
+    op.a_cs == 1 && n <= DOT_COLS && op.k <= DOT_INNER && op.c_cs == 1
+}
+
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::{rows_for, Operands, Then, DOT_COLS, DOT_INNER, GRADIENT_BLOCK, PANEL};
+    use super::{dot_path, rows_for, Operands, Then, DOT_COLS, DOT_INNER, GRADIENT_BLOCK, PANEL};
     use std::arch::x86_64::*;
 
     // Epilogues, as const parameters so that each block's code is straight-line.
@@ -327,7 +335,7 @@ mod x86 {
         let (e, aux) = epilogue(then, op.c_cs != 1);
         // SAFETY (whole body): forwarded from the caller.
         unsafe {
-            if op.a_cs == 1 && n <= DOT_COLS && op.k <= DOT_INNER && op.c_cs == 1 {
+            if dot_path(op, n) {
                 macro_rules! by_width {
                     ($e:ident) => {
                         match n {

@@ -16,11 +16,8 @@ pub(crate) static FORCE_BASELINE: std::sync::atomic::AtomicBool =
 #[cfg(target_arch = "x86_64")]
 #[inline]
 pub(crate) fn wide_available() -> bool {
-    #[cfg(test)]
-    if FORCE_BASELINE.load(std::sync::atomic::Ordering::Relaxed) {
-        return false;
-    }
-    std::arch::is_x86_feature_detected!("avx512f")
+    !forced_baseline()
+        && std::arch::is_x86_feature_detected!("avx512f")
         && std::arch::is_x86_feature_detected!("avx512vl")
         && std::arch::is_x86_feature_detected!("avx512dq")
 }
@@ -29,11 +26,16 @@ pub(crate) fn wide_available() -> bool {
 #[cfg(target_arch = "x86_64")]
 #[inline]
 pub(crate) fn mid_available() -> bool {
+    !forced_baseline() && std::arch::is_x86_feature_detected!("avx2")
+}
+
+/// Whether a test asks for the baseline versions ([`FORCE_BASELINE`]); never outside tests.
+#[inline]
+fn forced_baseline() -> bool {
     #[cfg(test)]
-    if FORCE_BASELINE.load(std::sync::atomic::Ordering::Relaxed) {
-        return false;
-    }
-    std::arch::is_x86_feature_detected!("avx2")
+    return FORCE_BASELINE.load(std::sync::atomic::Ordering::Relaxed);
+    #[cfg(not(test))]
+    false
 }
 
 /// Defines `pub(crate) fn name(args)` (optionally generic over `T: Real`) that runs `body`

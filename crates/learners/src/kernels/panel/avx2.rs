@@ -10,7 +10,7 @@
 //! of 12 rows, 12 accumulators either way.
 
 use super::x86::{epilogue, ADD, BIAS, BIAS_RELU, MASK, RESUME, STORE, STRIDED_ADD, STRIDED_STORE};
-use super::{Operands, Then, DOT_COLS, DOT_INNER, GRADIENT_BLOCK};
+use super::{dot_path, Operands, Then, DOT_COLS, DOT_INNER, GRADIENT_BLOCK};
 use std::arch::x86_64::*;
 
 /// Output columns of one panel (two vectors of 8).
@@ -33,7 +33,7 @@ pub(super) unsafe fn run(op: &Operands, m: usize, n: usize, then: Then<'_, f32>)
     let (e, aux) = epilogue(then, op.c_cs != 1);
     // SAFETY (whole body): forwarded from the caller.
     unsafe {
-        if op.a_cs == 1 && n <= DOT_COLS && op.k <= DOT_INNER && op.c_cs == 1 {
+        if dot_path(op, n) {
             macro_rules! by_width {
                 ($e:ident) => {
                     match n {
