@@ -25,6 +25,13 @@ pub struct BenchResult {
     pub seconds_per_round: f64,
     /// Mean wall time of one round over all blocks, seconds.
     pub mean_seconds_per_round: f64,
+    /// Median wall time of a round, each timed alone, seconds (the figure to hold against a
+    /// training run's median round, which a spell of other load moves as much).
+    pub median_seconds_per_round: f64,
+    /// Wall time of one training step's soft actions (every agent's actor on one observation
+    /// and its Gumbel-softmax sample, [`Learner::act`]), seconds: the fastest of blocks of
+    /// [`ACT_BLOCK`] steps.
+    pub act_seconds_per_step: f64,
     /// Matrix-product FLOPs of one round ([`update_round_flops`]).
     pub flops_per_round: f64,
     /// Achieved GFLOP/s (matrix products only, over the whole round's time, fastest block).
@@ -221,6 +228,9 @@ pub const SPREAD_ACT: [usize; 3] = [5, 5, 5];
 
 const BLOCK: usize = 10;
 
+/// Steps per timed block of [`Learner::act`] calls.
+pub const ACT_BLOCK: usize = 1000;
+
 /// Times `rounds` update rounds (after 3 warm-up rounds, in blocks of 10) of a learner with `agent` settings
 /// for all agents and otherwise default settings (batch 1024, hidden 64-64) on `threads`
 /// threads, on a buffer of `buffer_len` random transitions of simple_spread shapes.
@@ -262,10 +272,13 @@ pub fn bench_update_round(
     let mut peak_gflops = (0..3).map(|_| peak()).fold(0.0, f64::max);
     let blocks = rounds.div_ceil(BLOCK).max(1);
     let (mut best, mut total) = (f64::MAX, 0.0);
+    let mut each = Vec::with_capacity(blocks * BLOCK);
     for _ in 0..blocks {
         let t = Instant::now();
         for _ in 0..BLOCK {
+            let r = Instant::now();
             learner.update_round(&replay).expect("shapes match");
+            each.push(r.elapsed().as_secs_f64());
         }
         let s = t.elapsed().as_secs_f64();
         best = best.min(s);
@@ -273,6 +286,9 @@ pub fn bench_update_round(
         peak_gflops = peak_gflops.max(peak());
         learner.update_round(&replay).expect("shapes match");
     }
+    each.sort_by(f64::total_cmp);
+    let median_seconds_per_round = each[each.len() / 2];
+    let act_seconds_per_step = time_acting(&mut learner, &mut rng, blocks.min(20));
     let seconds_per_round = best / BLOCK as f64;
     let mean_seconds_per_round = total / (blocks * BLOCK) as f64;
     let rounds = blocks * BLOCK;
@@ -285,11 +301,33 @@ pub fn bench_update_round(
         rounds,
         seconds_per_round,
         mean_seconds_per_round,
+        median_seconds_per_round,
+        act_seconds_per_step,
         flops_per_round,
         gflops,
         peak_gflops,
         fraction_of_peak: gflops / peak_gflops,
     }
+}
+
+/// Seconds per step of [`Learner::act`] on random observations of simple_spread shapes: the
+/// fastest of `blocks` blocks of [`ACT_BLOCK`] steps.
+fn time_acting(learner: &mut Learner<f32>, rng: &mut Rng, blocks: usize) -> f64 {
+    let mut obs = [0.0f32; 54];
+    let mut actions = [0.0f32; 15];
+    let mut best = f64::MAX;
+    for _ in 0..blocks.max(1) {
+        obs.iter_mut()
+            .for_each(|v| *v = rng.uniform(-1.0, 1.0) as f32);
+        let t = Instant::now();
+        for step in 0..ACT_BLOCK {
+            // A new observation each step, as in training (one value changed is enough).
+            obs[step % obs.len()] = actions[step % actions.len()];
+            learner.act(&obs, &mut actions);
+        }
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    best / ACT_BLOCK as f64
 }
 
 /// MADDPG-UPC (U = 1 is MADDPG with smoothing off) for U = 1..=`max_critics`: one result each.
@@ -336,6 +374,8 @@ mod tests {
     fn a_tiny_bench_runs() {
         let r = bench_update_round(AgentSettings::maddpg_pc(2), 1, 2000, 2, &mut || 1.0);
         assert!(r.seconds_per_round > 0.0 && r.gflops > 0.0);
+        assert!(r.median_seconds_per_round >= r.seconds_per_round * 0.5);
+        assert!(r.act_seconds_per_step > 0.0);
         assert!(gemm_peak_gflops(64, 1) > 0.0);
         let (a, b) = first_layer_stacking(2, 1);
         assert!(a > 0.0 && b > 0.0);

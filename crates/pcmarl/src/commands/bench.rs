@@ -44,9 +44,17 @@ pub fn update(
     );
     say!(
         out,
-        "round_ms: {:.3}  (fastest block of 10; mean over all blocks: {:.3})",
+        "round_ms: {:.3}  (fastest block of 10; mean over all blocks: {:.3}; median round: {:.3})",
         1e3 * r.seconds_per_round,
-        1e3 * r.mean_seconds_per_round
+        1e3 * r.mean_seconds_per_round,
+        1e3 * r.median_seconds_per_round
+    );
+    say!(
+        out,
+        "act_us: {:.2}  (one training step's soft actions of all {} agents, fastest block of {} steps)",
+        1e6 * r.act_seconds_per_step,
+        r.agents,
+        learners::bench::ACT_BLOCK
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -16,6 +16,10 @@ use std::arch::x86_64::*;
 /// Output columns of one panel (two vectors of 8).
 const PANEL: usize = 16;
 
+/// Output columns of a one-row block ([`WIDE_VECTORS`] vectors of 8).
+const WIDE: usize = 64;
+const WIDE_VECTORS: usize = WIDE / 8;
+
 /// The lanes `0 .. width` of a vector (`width ≤ 8`; none for 0), as a mask for `maskload` and
 /// `maskstore`.
 #[target_feature(enable = "avx2,fma")]
@@ -67,6 +71,22 @@ unsafe fn panels(op: &Operands, m: usize, n: usize, e: u8, aux: *const f32) {
     // SAFETY (whole body): forwarded from the caller.
     unsafe {
         let mut n0 = 0;
+        if m == 1 {
+            // One row (an action for one observation): 64 columns in one block, 8 chains at
+            // once instead of 2, so that each chain's fused multiply-adds wait less on the
+            // one before (the same chains, so the same bits).
+            let full = lanes(8);
+            while n0 + WIDE <= n {
+                match e {
+                    STORE => block::<1, WIDE_VECTORS, STORE, true>(op, 0, n0, full, aux),
+                    ADD => block::<1, WIDE_VECTORS, ADD, true>(op, 0, n0, full, aux),
+                    BIAS => block::<1, WIDE_VECTORS, BIAS, true>(op, 0, n0, full, aux),
+                    BIAS_RELU => block::<1, WIDE_VECTORS, BIAS_RELU, true>(op, 0, n0, full, aux),
+                    _ => break,
+                }
+                n0 += WIDE;
+            }
+        }
         while n0 < n {
             let width = (n - n0).min(PANEL);
             let tail = lanes(width - 8 * (width.div_ceil(8) - 1));
@@ -228,7 +248,7 @@ unsafe fn block<const R: usize, const V: usize, const E: u8, const FULL: bool>(
                 8 * (V - 1) + t.iter().filter(|&&l| l != 0).count()
             };
             for (r, acc) in acc.iter().enumerate() {
-                let mut row = [0.0f32; PANEL];
+                let mut row = [0.0f32; WIDE];
                 for (v, &y) in acc.iter().enumerate() {
                     _mm256_storeu_ps(row.as_mut_ptr().add(8 * v), y);
                 }
