@@ -133,125 +133,81 @@ impl<T: Real> CriticSet<T> {
 
     /// Targets on the next inputs `x′ = (o′, a′)`: the shared `y = r + disc·Q′_comb(x′)` and
     /// the private `y_j = r + disc·Q′_j(x′)`, with `disc = γ·(1 − done)` per row and `Q′_comb`
-    /// the mean (MADDPG-PC) or the minimum (MATD3) of the U target critics; cut into the
-    /// pieces of a parallel pass over `rows` rows ([`TargetPass::piece`]).
-    pub(crate) fn target_pass(&mut self, rows: usize) -> TargetPass<'_, T> {
+    /// the mean (MADDPG-PC) or the minimum (MATD3) of the U target critics; with `loss`, also
+    /// the critic objective and its gradient on the inputs `x = (o, a)` of the same rows
+    /// ([`LossPass`]). Cut into the pieces of a parallel pass over `rows` rows
+    /// ([`TargetPass::piece`], then [`LossPass::piece`] with the same piece).
+    pub(crate) fn target_pass(
+        &mut self,
+        rows: usize,
+        loss: bool,
+    ) -> (TargetPass<'_, T>, Option<LossPass<'_, T>>) {
         let u = self.len();
-        let CriticSet {
-            target,
-            target_works,
-            y,
-            y_private,
-            combine,
-            ..
-        } = self;
-        TargetPass {
-            nets: target
-                .iter()
-                .zip(target_works.iter_mut())
-                .map(|(q, w)| q.pieces(w, rows, false, None))
-                .collect(),
-            y: par::RowPieces::new(y, rows, 1),
-            y_private: y_private
-                .iter_mut()
-                .map(|v| par::RowPieces::new(v, rows, 1))
-                .collect(),
-            combine: *combine,
-            inv_u: T::from_f64(1.0 / u as f64),
+        if loss {
+            crate::mlp::transpose_all(self.online.iter().zip(self.works.iter_mut()));
         }
-    }
-
-    /// The critic objective on `inputs` (`x = (o, a)`) and its gradient (into the per-critic
-    /// gradient buffers). Mean: `φ·L_PC + (1−φ)·Σ_j L_j` with `L_PC = mean (Q_mean − y)²` and
-    /// `L_j = mean (Q_j − y_j)²`; Min: `Σ_j mean (Q_j − y)²`; with U = 1 both are
-    /// `mean (Q − y)²`. One parallel call: each piece of rows forward through every critic,
-    /// its rows' errors, and back; the loss is summed piece by piece, then over the pieces.
-    pub(crate) fn loss_and_grad(&mut self, inputs: MatRef<'_, T>) -> f64 {
-        let rows = inputs.rows();
-        let u = self.len();
-        let inv_b = 1.0 / rows as f64;
-        let two_over_b = T::from_f64(2.0 * inv_b);
-        let inv_u = T::from_f64(1.0 / u as f64);
-        let phi = self.phi;
-        let shared = phi * self.shared_scale;
-        // d L_PC / d Q_j = 2/(B·U)·(Q_mean − y); d L_j / d Q_j = 2/B·(Q_j − y_j); the shared
-        // term carries φ (per critic) or φ·U (one summed objective).
-        let pc_weight = T::from_f64(shared * 2.0 * inv_b / u as f64);
-        let own_weight = T::from_f64((1.0 - phi) * 2.0 * inv_b);
-        let single = u == 1 || self.combine == Combine::Min;
         let CriticSet {
             online,
+            target,
             works,
+            target_works,
             grads,
             y,
             y_private,
             q_mean,
             loss_shares,
+            combine,
+            phi,
+            shared_scale,
             ..
         } = self;
-        crate::mlp::transpose_all(online.iter().zip(works.iter_mut()));
-        let nets: Nets<'_, T> = online
-            .iter()
-            .zip(works.iter_mut())
-            .zip(grads.iter_mut())
-            .map(|((q, w), g)| q.pieces(w, rows, true, Some(g)))
+        let y = par::RowPieces::new(y, rows, 1);
+        let y_private: SmallVec<[par::RowPieces<T>; INLINE]> = y_private
+            .iter_mut()
+            .map(|v| par::RowPieces::new(v, rows, 1))
             .collect();
-        let q_mean = par::RowPieces::new(q_mean, rows, 1);
-        let count = q_mean.count();
-        let losses = par::Slots::new(&mut loss_shares[..count], 1, count);
-        let (y, y_private) = (&*y, &*y_private);
-        par::for_each_piece(count, &|p| {
-            // SAFETY: for_each_piece runs each index once, and piece p of every buffer belongs
-            // to index p alone.
-            let mut pieces: Pieces<'_, T> = nets.iter().map(|n| unsafe { n.piece(p) }).collect();
-            let (first, q_mean) = unsafe { q_mean.piece(p) };
-            let n = q_mean.len();
-            let x = inputs.row_band(first, n);
-            for piece in &mut pieces {
-                piece.forward_band(x);
-            }
-            let y = &y[first..first + n];
-            let mut loss = 0.0;
-            if single {
-                for piece in &mut pieces {
-                    let (q, dq) = piece.output_and_out_grad();
-                    for b in 0..n {
-                        let error = q[b] - y[b];
-                        loss += error.to_f64() * error.to_f64() * inv_b;
-                        dq[b] = two_over_b * error;
-                    }
-                }
-            } else {
-                // Q_mean = (Q_1 + … + Q_U) · (1/U), summed in critic order.
-                for (b, m) in q_mean.iter_mut().enumerate() {
-                    *m = pieces
-                        .iter()
-                        .fold(T::ZERO, |s, piece| s + piece.output()[b])
-                        * inv_u;
-                }
-                for b in 0..n {
-                    let error = (q_mean[b] - y[b]).to_f64();
-                    loss += shared * error * error * inv_b;
-                }
-                for (piece, y_j) in pieces.iter_mut().zip(y_private) {
-                    let y_j = &y_j[first..first + n];
-                    let (q, dq) = piece.output_and_out_grad();
-                    for b in 0..n {
-                        let error = q[b] - y_j[b];
-                        loss += (1.0 - phi) * error.to_f64() * error.to_f64() * inv_b;
-                        dq[b] = pc_weight * (q_mean[b] - y[b]) + own_weight * error;
-                    }
-                }
-            }
-            for piece in &mut pieces {
-                piece.backward_band(x, None);
-            }
-            // SAFETY: as above.
-            let slot = unsafe { losses.slot(p) };
-            slot[0] = loss;
+        let loss = loss.then(|| LossPass {
+            nets: online
+                .iter()
+                .zip(works.iter_mut())
+                .zip(grads.iter_mut())
+                .map(|((q, w), g)| q.pieces(w, rows, true, Some(g)))
+                .collect(),
+            y: y.clone(),
+            y_private: y_private.clone(),
+            q_mean: par::RowPieces::new(q_mean, rows, 1),
+            losses: par::Slots::new(&mut loss_shares[..], 1, rows.div_ceil(par::ROW_CHUNK)),
+            weights: LossWeights::new(rows, u, *phi, *shared_scale, *combine),
         });
-        crate::mlp::finish_all(&nets);
-        loss_shares[..count].iter().sum()
+        let targets = TargetPass {
+            nets: target
+                .iter()
+                .zip(target_works.iter_mut())
+                .map(|(q, w)| q.pieces(w, rows, false, None))
+                .collect(),
+            y,
+            y_private,
+            combine: *combine,
+            inv_u: T::from_f64(1.0 / u as f64),
+        };
+        (targets, loss)
+    }
+
+    /// The critic objective on `inputs` (`x = (o, a)`) and its gradient (into the per-critic
+    /// gradient buffers), with the targets of the last [`CriticSet::target_pass`]: one
+    /// parallel call of [`LossPass::piece`]s.
+    #[cfg(test)]
+    pub(crate) fn loss_and_grad(&mut self, inputs: MatRef<'_, T>) -> f64 {
+        let rows = inputs.rows();
+        let (_, loss) = self.target_pass(rows, true);
+        let loss = loss.expect("asked for");
+        par::for_each_piece(rows.div_ceil(par::ROW_CHUNK), &|p| {
+            let first = p * par::ROW_CHUNK;
+            let n = par::ROW_CHUNK.min(rows - first);
+            // SAFETY: for_each_piece runs each index once; the targets are not written.
+            unsafe { loss.piece(p, inputs.row_band(first, n)) };
+        });
+        loss.finish()
     }
 }
 
@@ -369,6 +325,136 @@ impl<T: Real> Ascent<'_, T> {
     /// `mean_b Q` of the combination from the pieces' sums, added in piece order.
     pub(crate) fn mean(&self, sums: impl Iterator<Item = f64>) -> f64 {
         sums.sum::<f64>() * self.scale
+    }
+}
+
+/// The weights of the critic objective's terms for a batch of `rows` rows and U critics.
+#[derive(Clone, Copy)]
+struct LossWeights<T> {
+    inv_b: f64,
+    two_over_b: T,
+    inv_u: T,
+    phi: f64,
+    /// φ per critic, or φ·U for one summed objective: the factor on `L_PC`.
+    shared: f64,
+    /// d L_PC / d Q_j = 2/(B·U)·(Q_mean − y), times `shared`.
+    pc_weight: T,
+    /// d L_j / d Q_j = 2/B·(Q_j − y_j), times 1 − φ.
+    own_weight: T,
+    /// One target for every critic (U = 1, or MATD3's minimum).
+    single: bool,
+}
+
+impl<T: Real> LossWeights<T> {
+    fn new(rows: usize, u: usize, phi: f64, shared_scale: f64, combine: Combine) -> Self {
+        let inv_b = 1.0 / rows as f64;
+        let shared = phi * shared_scale;
+        LossWeights {
+            inv_b,
+            two_over_b: T::from_f64(2.0 * inv_b),
+            inv_u: T::from_f64(1.0 / u as f64),
+            phi,
+            shared,
+            pc_weight: T::from_f64(shared * 2.0 * inv_b / u as f64),
+            own_weight: T::from_f64((1.0 - phi) * 2.0 * inv_b),
+            single: u == 1 || combine == Combine::Min,
+        }
+    }
+}
+
+/// The critics of a set, their objective and its gradient, in pieces of rows
+/// ([`CriticSet::target_pass`] with `loss`). Mean: `φ·L_PC + (1−φ)·Σ_j L_j` with
+/// `L_PC = mean (Q_mean − y)²` and `L_j = mean (Q_j − y_j)²`; Min: `Σ_j mean (Q_j − y)²`;
+/// with U = 1 both are `mean (Q − y)²`. Each piece of rows goes forward through every critic,
+/// takes its rows' errors and goes back to its share of each gradient; the loss is summed
+/// piece by piece, then over the pieces ([`LossPass::finish`]).
+pub(crate) struct LossPass<'w, T> {
+    nets: Nets<'w, T>,
+    y: par::RowPieces<T>,
+    y_private: SmallVec<[par::RowPieces<T>; INLINE]>,
+    q_mean: par::RowPieces<T>,
+    losses: par::Slots<f64>,
+    weights: LossWeights<T>,
+}
+
+// SAFETY: the raw row pieces and slots are handed out one piece per index
+// ([`LossPass::piece`]'s contract); everything else is shared read-only.
+unsafe impl<T: Send + Sync> Sync for LossPass<'_, T> {}
+
+impl<T: Real> LossPass<'_, T> {
+    /// Piece `p`: its rows `x` of the inputs through every critic, their errors against its
+    /// rows of the targets, and back to the piece's share of each critic's gradient.
+    ///
+    /// # Safety
+    /// Each `p` at most once while `self` lives, and, with the [`TargetPass`] made beside it,
+    /// after that pass's piece `p` has returned.
+    pub(crate) unsafe fn piece(&self, p: usize, x: MatRef<'_, T>) {
+        let LossWeights {
+            inv_b,
+            two_over_b,
+            inv_u,
+            phi,
+            shared,
+            pc_weight,
+            own_weight,
+            single,
+        } = self.weights;
+        // SAFETY: the caller takes piece p once, after its targets are written.
+        let mut pieces: Pieces<'_, T> = self.nets.iter().map(|n| unsafe { n.piece(p) }).collect();
+        let (_, q_mean) = unsafe { self.q_mean.piece(p) };
+        let (_, y) = unsafe { self.y.piece(p) };
+        let n = q_mean.len();
+        assert_eq!(x.rows(), n);
+        for piece in &mut pieces {
+            piece.forward_band(x);
+        }
+        let mut loss = 0.0;
+        if single {
+            for piece in &mut pieces {
+                let (q, dq) = piece.output_and_out_grad();
+                for b in 0..n {
+                    let error = q[b] - y[b];
+                    loss += error.to_f64() * error.to_f64() * inv_b;
+                    dq[b] = two_over_b * error;
+                }
+            }
+        } else {
+            // Q_mean = (Q_1 + … + Q_U) · (1/U), summed in critic order.
+            for (b, m) in q_mean.iter_mut().enumerate() {
+                *m = pieces
+                    .iter()
+                    .fold(T::ZERO, |s, piece| s + piece.output()[b])
+                    * inv_u;
+            }
+            for b in 0..n {
+                let error = (q_mean[b] - y[b]).to_f64();
+                loss += shared * error * error * inv_b;
+            }
+            for (piece, y_j) in pieces.iter_mut().zip(&self.y_private) {
+                // SAFETY: as above.
+                let (_, y_j) = unsafe { y_j.piece(p) };
+                let (q, dq) = piece.output_and_out_grad();
+                for b in 0..n {
+                    let error = q[b] - y_j[b];
+                    loss += (1.0 - phi) * error.to_f64() * error.to_f64() * inv_b;
+                    dq[b] = pc_weight * (q_mean[b] - y[b]) + own_weight * error;
+                }
+            }
+        }
+        for piece in &mut pieces {
+            piece.backward_band(x, None);
+        }
+        // SAFETY: as above.
+        let slot = unsafe { self.losses.slot(p) };
+        slot[0] = loss;
+    }
+
+    /// After every piece: each critic's gradient from the pieces' shares, and the objective
+    /// (the pieces' losses added in piece order).
+    pub(crate) fn finish(mut self) -> f64 {
+        crate::mlp::finish_all(&self.nets);
+        // SAFETY: the loss shares stay borrowed while `self` lives.
+        unsafe { self.losses.values() }.iter().sum()
     }
 }
 

@@ -436,10 +436,9 @@ impl<T: Real> Learner<T> {
     /// actor's noise beside its critic step: every value is the one the stream gives drawn in
     /// order, one step after another.
     pub(crate) fn update_agent(&mut self, i: usize, replay: &Replay, next: Option<&DrawPlan>) {
-        // 1. minibatch, 2. target actions on o′ (+ smoothing), 3. y, y_j
-        self.target_pass(i, replay);
-        // 4. critic loss φ·L_PC + (1 − φ)·Σ_j L_j and its gradient
-        let critic = self.critic_loss_grad(i);
+        // 1. minibatch, 2. target actions on o′ (+ smoothing), 3. y, y_j, and, row by row in
+        // the same pass, 4. critic loss φ·L_PC + (1 − φ)·Σ_j L_j and its gradient
+        let critic = self.target_pass(i, replay, true).expect("asked for");
         let (clip, tau) = (self.settings.grad_clip, self.settings.tau);
         let actor_noise = self.settings.batch * self.act_dims[i];
         let Learner {
@@ -526,12 +525,14 @@ impl<T: Real> Learner<T> {
             draws, rng, batch, ..
         } = self;
         draw_beside(draws, &plan, rng, batch, replay, || {});
-        self.target_pass(i, replay);
+        self.target_pass(i, replay, false);
     }
 
     /// [`Learner::prepare`] after its draws: one parallel call takes each piece of rows
-    /// through the gather, the target actors and the target critics.
-    fn target_pass(&mut self, i: usize, replay: &Replay) {
+    /// through the gather, the target actors and the target critics, and, with `loss`, on
+    /// through the critics to its share of their gradient (step 4; the targets of a piece's
+    /// rows are all it needs); returns the critic objective then.
+    fn target_pass(&mut self, i: usize, replay: &Replay, loss: bool) -> Option<f64> {
         let batch_size = self.settings.batch;
         let (width, _) = self.layout(i, i);
         // The agents the critic sees: (k, column of o_k, column of a_k).
@@ -557,7 +558,7 @@ impl<T: Real> Learner<T> {
         let (obs_start, act_start) = (obs_off[i], act_off[i]);
         let (obs_dim, act_dim) = (obs_dims[i], act_dims[i]);
         let mut actors: SmallVec<[_; 8]> = SmallVec::new();
-        let mut targets = None;
+        let mut passes = None;
         for (k, agent) in agents.iter_mut().enumerate() {
             let Agent {
                 actor_target,
@@ -578,10 +579,10 @@ impl<T: Real> Learner<T> {
                 ));
             }
             if k == i {
-                targets = Some(critics.target_pass(batch_size));
+                passes = Some(critics.target_pass(batch_size, loss));
             }
         }
-        let targets = targets.expect("agent i");
+        let (targets, loss) = passes.expect("agent i");
         let dense = |v: &mut Vec<T>| {
             par::MatRows::new(MatMut::dense(
                 &mut v[..batch_size * width],
@@ -653,10 +654,17 @@ impl<T: Real> Learner<T> {
             // 3. y = r + γ(1 − done)·Q′_comb(x′) and y_j = r + γ(1 − done)·Q′_j(x′)
             // SAFETY: as above.
             unsafe { targets.piece(p, x_next.as_ref(), reward, discount) };
+            // 4. the critics on x, their errors against y and y_j, back to their gradients
+            if let Some(loss) = &loss {
+                // SAFETY: as above, after the targets of these rows.
+                unsafe { loss.piece(p, x.as_ref()) };
+            }
         });
+        loss.map(|l| l.finish())
     }
 
     /// Step 4: agent `i`'s critic objective and gradient on the prepared minibatch.
+    #[cfg(test)]
     pub(crate) fn critic_loss_grad(&mut self, i: usize) -> f64 {
         let (width, _) = self.layout(i, i);
         let batch_size = self.settings.batch;

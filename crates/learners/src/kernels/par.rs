@@ -363,6 +363,14 @@ pub(crate) struct RowPieces<T> {
     width: usize,
 }
 
+/// Two handles to the same pieces, for two steps that take piece `i` one after the other
+/// (each step's contract: once each).
+impl<T> Clone for RowPieces<T> {
+    fn clone(&self) -> Self {
+        RowPieces { ..*self }
+    }
+}
+
 impl<T: Send> RowPieces<T> {
     pub(crate) fn new(buffer: &mut [T], rows: usize, width: usize) -> Self {
         assert!(buffer.len() >= rows * width);
@@ -445,6 +453,17 @@ impl<T: Send> Slots<T> {
             len,
             count,
         }
+    }
+
+    /// Every slot, once the pieces that wrote them are done (`&mut self`: no slot handed
+    /// out is alive).
+    ///
+    /// # Safety
+    /// While the buffer given to [`Slots::new`] is borrowed.
+    pub(crate) unsafe fn values(&mut self) -> &[T] {
+        // SAFETY: the buffer holds `len · count` values (asserted in `new`) and is still
+        // borrowed (the caller's contract).
+        unsafe { std::slice::from_raw_parts(self.ptr.0, self.len * self.count) }
     }
 
     /// Slot `i`.
