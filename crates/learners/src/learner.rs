@@ -528,10 +528,11 @@ impl<T: Real> Learner<T> {
         self.target_pass(i, replay, false);
     }
 
-    /// [`Learner::prepare`] after its draws: one parallel call takes each piece of rows
-    /// through the gather, the target actors and the target critics, and, with `loss`, on
-    /// through the critics to its share of their gradient (step 4; the targets of a piece's
-    /// rows are all it needs); returns the critic objective then.
+    /// Steps 1–3 once the draws are made (`Learner::prepare` makes them first): one parallel
+    /// call takes each piece of rows through the gather, the target actors and the target
+    /// critics, and, with `loss`, on through the critics to its share of their gradient
+    /// (step 4; the targets of a piece's rows are all it needs); returns the critic objective
+    /// then.
     fn target_pass(&mut self, i: usize, replay: &Replay, loss: bool) -> Option<f64> {
         let batch_size = self.settings.batch;
         let (width, _) = self.layout(i, i);
@@ -682,7 +683,8 @@ impl<T: Real> Learner<T> {
         self.actor_pass(i)
     }
 
-    /// [`Learner::actor_loss_grad`] after its draws ([`Batch::draw_actor`]).
+    /// Step 6 once its draws are made ([`Batch::draw_actor`]; `Learner::actor_loss_grad`
+    /// makes them first).
     fn actor_pass(&mut self, i: usize) -> f64 {
         let (width, Some((obs_col, act_col))) = self.layout(i, i) else {
             unreachable!()

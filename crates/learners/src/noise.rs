@@ -16,7 +16,7 @@ pub(crate) fn normals(rng: &mut Rng, z: &mut [f32], scratch: &mut [f32]) {
     normals_from(rng, &mut scratch[..2 * pairs], z);
 }
 
-/// [`normals`] of whole pairs: the `u.len()` (even) uniforms drawn into `u`, then their
+/// `normals` of whole pairs: the `u.len()` (even) uniforms drawn into `u`, then their
 /// Box–Muller transform, of which the first `z.len() ≤ u.len()` values go into `z`. Pairs
 /// are independent, so a run of pairs may be transformed alone.
 pub(crate) fn normals_from(rng: &mut Rng, u: &mut [f32], z: &mut [f32]) {
@@ -46,7 +46,7 @@ impl NoiseWork {
     }
 }
 
-/// [`normals`] for the entries of `a`, then [`apply`] (the tests' way to smooth in one go).
+/// `normals` for the entries of `a`, then [`apply`] (the tests' way to smooth in one go).
 #[cfg(test)]
 pub(crate) fn smooth<T: Real>(
     a: MatMut<'_, T>,
@@ -60,7 +60,7 @@ pub(crate) fn smooth<T: Real>(
 }
 
 /// Target policy smoothing: `a ← a + e` with `e = clip(σ·z, −λ, λ)`, `z ~ N(0, 1)` the
-/// [`normals`] drawn beforehand over the entries of `a` row after row (`z` is overwritten) —
+/// `normals` drawn beforehand over the entries of `a` row after row (`z` is overwritten) —
 /// or, for [`NoiseGeometry::Simplex`], `e − mean(e)` over each row, so that every row keeps
 /// its sum; clamps the result to [0, 1] when the settings ask for it. Rows are independent: a
 /// piece of rows may be smoothed with its own rows of `z`.

@@ -29,7 +29,7 @@ pub(crate) fn mid_available() -> bool {
     !forced_baseline() && std::arch::is_x86_feature_detected!("avx2")
 }
 
-/// Whether a test asks for the baseline versions ([`FORCE_BASELINE`]); never outside tests.
+/// Whether a test asks for the baseline versions (`FORCE_BASELINE`); never outside tests.
 #[inline]
 fn forced_baseline() -> bool {
     #[cfg(test)]
