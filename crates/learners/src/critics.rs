@@ -24,7 +24,10 @@ pub struct CriticSet<T> {
     pub(crate) grads: Vec<Vec<T>>,
     combine: Combine,
     phi: f64,
-    /// `U` for [`CriticLoss::Sum`](crate::settings::CriticLoss::Sum), 1 for [`CriticLoss::PerCritic`](crate::settings::CriticLoss::PerCritic): the factor on `φ·L_PC`.
+    /// `U` for [`CriticLoss::Sum`], 1 for [`CriticLoss::PerCritic`]: the factor on `φ·L_PC`.
+    ///
+    /// [`CriticLoss::Sum`]: crate::settings::CriticLoss::Sum
+    /// [`CriticLoss::PerCritic`]: crate::settings::CriticLoss::PerCritic
     shared_scale: f64,
     works: Vec<MlpWork<T>>,
     target_works: Vec<MlpWork<T>>,
