@@ -11,15 +11,18 @@
 # eb11017).
 # 2026-12-21 (the same machine, a later session): BUILDS="b0 prev head" (fc685ff, eb11017,
 # af297ef), FULL="b0 head".
+# 2026-12-21 (the same machine, a third session): BENCH=0 FULL="b0 head" (fc685ff, af297ef):
+# the full runs only.
 # Bench lines: round_ms (fastest block; mean; median round, from 2026-12-21's later session) and
 # act_us (one step's soft actions, likewise).
 set -u
 BIN=${BIN:?set BIN to a folder holding pcmarl-NAME for each NAME of BUILDS}
 BUILDS=${BUILDS:-b0 mid final}
 FULL=${FULL:-$BUILDS}
+BENCH=${BENCH:-1}  # 0: the full runs only
 OUT=${OUT:-/tmp/speed}; rm -rf $OUT; mkdir -p $OUT; cd $OUT
 echo "== start $(date -u +%T)"
-for rep in 1 2; do
+for rep in $([ "$BENCH" = 0 ] || echo 1 2); do
   for b in $BUILDS; do
     bin=$BIN/pcmarl-$b
     for args in "--critics 1" "--critics 3" "--critics 4" "--critics 1 --buffer 1000000"; do
@@ -32,7 +35,7 @@ for rep in 1 2; do
     done
   done
 done
-for rep in 1 2; do
+for rep in $([ "$BENCH" = 0 ] || echo 1 2); do
   for b in b0 ${BUILDS##* }; do
     echo "-- bench env $b rep $rep"; $BIN/pcmarl-$b bench env 2>&1 | tail -3
   done
