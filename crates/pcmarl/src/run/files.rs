@@ -1,40 +1,21 @@
 //! Writing a run directory's small files atomically, and removing what killed writes leave.
 
-use std::fs::File;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The temporary file beside `path` that an atomic write goes through (`DIR/.NAME.tmp`).
 pub fn temporary(path: &Path) -> PathBuf {
-    let name = path.file_name().unwrap_or_default().to_string_lossy();
-    path.with_file_name(format!(".{name}.tmp"))
+    durable::temporary(path)
 }
 
-/// Writes `bytes` to `path` through a temporary file: write, fsync, rename, fsync of the
-/// directory. A reader sees the old file or the new one, never half of one.
+/// Writes `bytes` to `path` through a temporary file ([`durable::write`]): a reader sees the old
+/// file or the new one, never half of one.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let tmp = temporary(path);
-    let result = File::create(&tmp).and_then(|mut f| {
-        f.write_all(bytes)?;
-        f.sync_all()
-    });
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        anyhow::bail!("cannot write {}: {e}", path.display());
-    }
-    rename_durably(&tmp, path)
+    Ok(durable::write(path, bytes)?)
 }
 
-/// Renames `tmp` to `path` and makes the rename durable.
+/// Renames `tmp` to `path` and makes the rename durable ([`durable::rename`]).
 pub fn rename_durably(tmp: &Path, path: &Path) -> anyhow::Result<()> {
-    std::fs::rename(tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(tmp);
-        anyhow::anyhow!("cannot write {}: {e}", path.display())
-    })?;
-    if let Some(dir) = path.parent().and_then(|d| File::open(d).ok()) {
-        let _ = dir.sync_all();
-    }
-    Ok(())
+    Ok(durable::rename(tmp, path)?)
 }
 
 /// Removes the temporary files that writes killed half-way left in the run directory `dir`:
