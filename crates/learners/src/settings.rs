@@ -546,6 +546,18 @@ impl Settings {
                 ),
             ));
         }
+        if self.episode_len > self.buffer {
+            // No batch size could fit: the episode length is what is wrong.
+            return Err(invalid(
+                "episode_len",
+                format!(
+                    "{} is longer than `buffer` = {}: learning starts after batch · episode_len transitions, which must fit in the buffer; need episode_len ≤ {}",
+                    self.episode_len,
+                    self.buffer,
+                    self.buffer / self.batch.max(1)
+                ),
+            ));
+        }
         if self.batch.saturating_mul(self.episode_len) > self.buffer {
             return Err(invalid(
                 "batch",

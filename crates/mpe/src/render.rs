@@ -6,7 +6,7 @@
 //! are anti-aliased.
 
 use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, BufWriter};
 use std::path::{Path, PathBuf};
 
 use tiny_skia::{FillRule, Paint, PathBuilder, Pixmap, Stroke, Transform};
@@ -186,8 +186,7 @@ impl Frame {
                 height: self.height,
             });
         }
-        let file = File::create(path).map_err(|e| io_error(path, e))?;
-        let mut out = BufWriter::new(file);
+        let mut out = Vec::new();
         let mut encoder = png::Encoder::new(&mut out, self.width, self.height);
         encoder.set_color(png::ColorType::Rgba);
         encoder.set_depth(png::BitDepth::Eight);
@@ -201,7 +200,8 @@ impl Frame {
         let mut writer = encoder.write_header().map_err(png_error)?;
         writer.write_image_data(&self.pixels).map_err(png_error)?;
         writer.finish().map_err(png_error)?;
-        out.flush().map_err(|e| io_error(path, e))
+        // Whole or not at all: through a temporary file and a rename.
+        durable::write(path, &out).map_err(|e| io_error(path, e.source))
     }
 }
 
@@ -323,7 +323,8 @@ const GIF_QUANT_SPEED: i32 = 10;
 
 /// Streams frames into an animated GIF that loops forever.
 pub struct GifRecorder {
-    encoder: gif::Encoder<BufWriter<File>>,
+    /// Writes into `path`'s temporary file; `None` once finished.
+    encoder: Option<gif::Encoder<BufWriter<File>>>,
     path: PathBuf,
     width: u16,
     height: u16,
@@ -351,7 +352,9 @@ impl GifRecorder {
                 height,
             });
         };
-        let file = File::create(&path).map_err(|e| io_error(&path, e))?;
+        // Frames stream into a temporary file, renamed over `path` by `finish`.
+        let tmp = durable::temporary(&path);
+        let file = File::create(&tmp).map_err(|e| io_error(&path, e))?;
         let mut encoder =
             gif::Encoder::new(BufWriter::new(file), w, h, &[]).map_err(|e| gif_error(&path, e))?;
         encoder
@@ -359,7 +362,7 @@ impl GifRecorder {
             .map_err(|e| gif_error(&path, e))?;
         let delay = (100.0 / f64::from(fps.max(1))).round().clamp(1.0, 65535.0) as u16;
         Ok(Self {
-            encoder,
+            encoder: Some(encoder),
             path,
             width: w,
             height: h,
@@ -383,15 +386,31 @@ impl GifRecorder {
             gif::Frame::from_rgba_speed(self.width, self.height, &mut rgba, GIF_QUANT_SPEED);
         gif_frame.delay = self.delay;
         self.encoder
+            .as_mut()
+            .expect("push comes before finish")
             .write_frame(&gif_frame)
             .map_err(|e| gif_error(&self.path, e))
     }
 
-    /// Writes the trailer and flushes the file.
-    pub fn finish(self) -> Result<(), RenderError> {
-        let path = self.path;
-        let mut out = self.encoder.into_inner().map_err(|e| gif_error(&path, e))?;
-        out.flush().map_err(|e| io_error(&path, e))
+    /// Writes the trailer, flushes the file to disk and puts it under its name.
+    pub fn finish(mut self) -> Result<(), RenderError> {
+        let path = self.path.clone();
+        let encoder = self.encoder.take().expect("a recorder is finished once");
+        let out = encoder.into_inner().map_err(|e| gif_error(&path, e))?;
+        let file = out
+            .into_inner()
+            .map_err(|e| io_error(&path, e.into_error()))?;
+        file.sync_all().map_err(|e| io_error(&path, e))?;
+        durable::rename(&durable::temporary(&path), &path).map_err(|e| io_error(&path, e.source))
+    }
+}
+
+impl Drop for GifRecorder {
+    /// A recorder dropped unfinished (an error, a signal) leaves no half GIF behind.
+    fn drop(&mut self) {
+        if self.encoder.take().is_some() {
+            let _ = std::fs::remove_file(durable::temporary(&self.path));
+        }
     }
 }
 

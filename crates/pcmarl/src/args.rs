@@ -64,7 +64,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub deterministic: bool,
     /// Seed of the first reset.
-    #[arg(long, default_value_t = 12345)]
+    #[arg(long, default_value_t = 12345, value_parser = seed_value, allow_hyphen_values = true)]
     pub seed: u64,
     /// Directory for eval.csv and eval.json (default: the run directory).
     #[arg(long)]
@@ -72,6 +72,17 @@ pub struct EvalArgs {
 }
 
 /// Frame sizes that fit in memory for a whole episode of frames.
+/// A seed: a whole number from 0 to 2⁶⁴ − 1 (a negative one is named as such, not taken for a
+/// flag).
+fn seed_value(s: &str) -> Result<u64, String> {
+    s.trim().parse::<u64>().map_err(|_| {
+        format!(
+            "`seed` must be a whole number from 0 to {}, not {s:?}",
+            u64::MAX
+        )
+    })
+}
+
 fn frame_size() -> RangedU64ValueParser<u32> {
     RangedU64ValueParser::<u32>::new().range(16..=4096)
 }
@@ -88,7 +99,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub deterministic: bool,
     /// Seed of the reset.
-    #[arg(long, default_value_t = 12345)]
+    #[arg(long, default_value_t = 12345, value_parser = seed_value, allow_hyphen_values = true)]
     pub seed: u64,
     /// Frame size in pixels (square, 16 to 4096).
     #[arg(long, default_value_t = 700, value_parser = frame_size())]
@@ -210,7 +221,7 @@ pub enum MpeCommand {
         #[arg(long)]
         png_dir: Option<PathBuf>,
         /// Reset seed.
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = 0, value_parser = seed_value, allow_hyphen_values = true)]
         seed: u64,
         /// Steps to play (1 to 1000).
         #[arg(long, default_value_t = 25, value_parser = RangedU64ValueParser::<usize>::new().range(1..=1000))]
@@ -433,7 +444,7 @@ pub struct TrainArgs {
     #[arg(long, value_parser = at_least_one())]
     pub episode_len: Option<usize>,
     /// Seed.
-    #[arg(long)]
+    #[arg(long, value_parser = seed_value, allow_hyphen_values = true)]
     pub seed: Option<u64>,
     /// Episodes between checkpoints.
     #[arg(long, value_parser = at_least_one())]

@@ -135,6 +135,43 @@ pub struct Meta {
 }
 
 impl Meta {
+    /// Refuses metadata that no run with `config` could have written (read from `path`): the
+    /// digest proves only that the bytes are what was written, so the counters are checked
+    /// against each other before they decide how a run continues.
+    pub fn check_consistent(&self, config: &TrainConfig, path: &Path) -> anyhow::Result<()> {
+        let bad = |why: String| {
+            anyhow::anyhow!(
+                "{} is not a usable checkpoint: {why}; resume from a copy, or delete the run directory to train again",
+                path.display()
+            )
+        };
+        let steps = (self.episodes_done as u128) * config.episode_len as u128;
+        if self.episodes_done > config.episodes || u128::from(self.global_step) != steps {
+            return Err(bad(format!(
+                "it records {} episodes and {} environment steps, which a run of {} episodes of {} steps cannot reach",
+                self.episodes_done, self.global_step, config.episodes, config.episode_len
+            )));
+        }
+        let capacity = config.buffer as u128;
+        let expect_len = steps.min(capacity);
+        let expect_pos = if capacity == 0 { 0 } else { steps % capacity };
+        if self.replay_capacity as u128 != capacity
+            || self.replay_len as u128 != expect_len
+            || self.replay_pos as u128 != expect_pos
+        {
+            return Err(bad(format!(
+                "its replay buffer counters (length {}, position {}, capacity {}) do not follow from its {} steps and `buffer` = {}",
+                self.replay_len, self.replay_pos, self.replay_capacity, self.global_step, config.buffer
+            )));
+        }
+        if self.learner_rng == [0; 4] {
+            return Err(bad(
+                "its learner generator state is all zero, which xoshiro256 never reaches".into(),
+            ));
+        }
+        Ok(())
+    }
+
     /// The learner state stored in this checkpoint.
     pub fn learner_state(&self) -> LearnerState {
         LearnerState {
@@ -352,8 +389,44 @@ fn digest<'a>(
     *h.finalize().as_bytes()
 }
 
+/// The checkpoint of the run directory `dir`: `None` when it has none; an error when the name
+/// is there but is no regular file (a dangling link, a FIFO, a directory), named as such.
+pub fn find(dir: &Path) -> anyhow::Result<Option<PathBuf>> {
+    let path = dir.join(FILE);
+    match std::fs::symlink_metadata(&path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => bail!("cannot read checkpoint {}: {e}", path.display()),
+        Ok(_) => {
+            regular_file(&path)?;
+            Ok(Some(path))
+        }
+    }
+}
+
+/// Refuses a checkpoint path that is not a regular file (reading a FIFO would block for ever).
+fn regular_file(path: &Path) -> anyhow::Result<()> {
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() => Ok(()),
+        Ok(_) => bail!(
+            "{} is not a regular file (a FIFO, device or directory); a checkpoint is a file pcmarl wrote",
+            path.display()
+        ),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            let target = std::fs::read_link(path)
+                .map(|t| format!(" to {}", t.display()))
+                .unwrap_or_default();
+            bail!(
+                "{} is a link{target} that leads nowhere; restore the checkpoint it pointed to, or delete the run directory to train again",
+                path.display()
+            )
+        }
+        Err(e) => bail!("cannot read checkpoint {}: {e}", path.display()),
+    }
+}
+
 /// Reads a checkpoint file; a file that is not a pcmarl checkpoint is refused with the reason.
 pub fn load(path: &Path) -> anyhow::Result<Checkpoint> {
+    regular_file(path)?;
     let bytes = std::fs::read(path)
         .with_context(|| format!("cannot read checkpoint {}", path.display()))?;
     let bad = |why: String| anyhow::anyhow!("{} is not a usable checkpoint: {why}", path.display());
@@ -414,6 +487,9 @@ pub fn load(path: &Path) -> anyhow::Result<Checkpoint> {
             Dtype::U8 if name == DIGEST_TENSOR => {}
             other => bail!(bad(format!("unexpected tensor {name} of type {other:?}"))),
         }
+    }
+    if let Some(d) = replay_dones.iter().find(|&&d| d > 1) {
+        bail!(bad(format!("a replay done flag is {d}; flags are 0 or 1")));
     }
     Ok(Checkpoint {
         meta,

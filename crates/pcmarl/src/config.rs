@@ -361,6 +361,12 @@ impl TrainConfig {
             let Some(arg) = agents_key(self.scenario) else {
                 return Err(ConfigError::new("agents", format!("applies to simple_spread, simple_tag, simple_adversary and simple_world_comm, not {}; use `scenario_args`", self.scenario)));
             };
+            if let Some(v) = self.scenario_args.get(arg) {
+                return Err(ConfigError::new(
+                    "agents",
+                    format!("{n} and `scenario_args.{arg}` = {v} both set {}'s `{arg}`; keep one of them", self.scenario),
+                ));
+            }
             cfg.set(arg, &n.to_string())
                 .and_then(|_| cfg.validate())
                 .map_err(|e| ConfigError::new("agents", e.to_string()))?;
@@ -455,7 +461,17 @@ impl TrainConfig {
         let settings = self.settings(&adversary);
         settings.validate(adversary.len()).map_err(|e| match e {
             learners::Error::Invalid { field, message } => {
-                ConfigError::new(key_of_learner_field(&field), message)
+                match (key_of_learner_field(&field), self.named_critics()) {
+                    // U came from a name such as `maddpg-99999pc`, not from `critics`.
+                    ("critics", Some((key, name))) => ConfigError::new(
+                        key,
+                        format!(
+                            "{name:?} asks for {} critics; valid: 1 to 64 (`maddpg-1pc` … `maddpg-64pc`)",
+                            message.split(' ').next().unwrap_or_default()
+                        ),
+                    ),
+                    (key, _) => ConfigError::new(key, message),
+                }
             }
             other => ConfigError::new("algorithm", other.to_string()),
         })?;
@@ -481,6 +497,33 @@ impl TrainConfig {
         memory::check(&settings, &obs_dims, &action_dims)
             .map_err(|m| ConfigError::new("", m.to_string()))?;
         Ok((env_config, settings))
+    }
+
+    /// The memory a run of this config is estimated to need, in bytes ([`memory::estimate`]).
+    pub fn memory_need(&self) -> Result<u128, ConfigError> {
+        let env = mpe::Env::new(self.env_config()?)
+            .map_err(|e| ConfigError::new("scenario_args", e.to_string()))?;
+        let adversary: Vec<bool> = (0..env.num_agents()).map(|i| env.is_adversary(i)).collect();
+        let action_dims: Vec<usize> = (0..env.num_agents()).map(|i| env.action_dim(i)).collect();
+        let (replay, networks) =
+            memory::estimate(&self.settings(&adversary), env.obs_dims(), &action_dims);
+        Ok(replay + networks)
+    }
+
+    /// The key and name of an algorithm that fixes U itself (`maddpg-3pc`), if one does.
+    fn named_critics(&self) -> Option<(&'static str, String)> {
+        [
+            ("algorithm", Some(self.algorithm)),
+            ("adversaries", self.adversaries),
+            ("good", self.good),
+        ]
+        .into_iter()
+        .find_map(|(key, choice)| match choice {
+            Some(AlgorithmChoice::Named(a)) if a.to_string().contains("pc") => {
+                Some((key, a.to_string()))
+            }
+            _ => None,
+        })
     }
 
     /// Applies a `KEY=VALUE` override with a TOML value (bare words are taken as strings).

@@ -47,6 +47,13 @@ pub fn load_policy(path: &Path) -> anyhow::Result<Policy> {
     settings
         .validate(adversary.len())
         .map_err(|e| anyhow::anyhow!("checkpoint {}: {e}", path.display()))?;
+    // Acting needs the networks only: the size check without the replay buffer.
+    let acting = learners::Settings {
+        buffer: 0,
+        ..settings.clone()
+    };
+    crate::memory::check(&acting, env.obs_dims(), &action_dims)
+        .map_err(|e| anyhow::anyhow!("checkpoint {}: {e}", path.display()))?;
     let mut learner = Learner::new(&settings, env.obs_dims(), &action_dims)?;
     ckpt.restore_learner(&mut learner)?;
     Ok(Policy {

@@ -53,8 +53,40 @@ impl Experiment {
     pub fn load(path: &Path) -> anyhow::Result<Self> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read {}", path.display()))?;
-        toml::from_str(&text)
-            .map_err(|e| anyhow::anyhow!("in experiment {}: {}", path.display(), e.message()))
+        let exp: Experiment = toml::from_str(&text).map_err(|e| {
+            anyhow::anyhow!(
+                "in experiment {}: {}",
+                path.display(),
+                e.to_string().trim_end()
+            )
+        })?;
+        exp.check_names()
+            .map_err(|e| anyhow::anyhow!("in experiment {}: {e}", path.display()))?;
+        Ok(exp)
+    }
+
+    /// Refuses an experiment `name`, axis ids or `[defaults]` keys that would leave the grid's
+    /// directory or be overridden by it (see [`check_file_name`]).
+    fn check_names(&self) -> anyhow::Result<()> {
+        check_file_name("the experiment's `name`", &self.name)?;
+        for axis in &self.axes {
+            for v in &axis.values {
+                if let Some(toml::Value::String(id)) = v.get("id") {
+                    check_file_name(&format!("id {id:?} of axis `{}`", axis.name), id)?;
+                }
+                for key in ["experiment", "seed"] {
+                    if v.contains_key(key) {
+                        bail!("axis `{}` sets `{key}`, which the grid sets itself (`experiment` from the file's `name`, `seed` from --seeds); remove it", axis.name);
+                    }
+                }
+            }
+        }
+        for key in ["experiment", "seed"] {
+            if self.defaults.contains_key(key) {
+                bail!("[defaults] sets `{key}`, which the grid sets itself (`experiment` from the file's `name`, `seed` from --seeds); remove it");
+            }
+        }
+        Ok(())
     }
 
     /// Every run of the grid for seeds `1..=seeds`, with an optional episode budget override.
@@ -101,7 +133,19 @@ impl Experiment {
             }
             combos = next;
         }
-        let mut runs = Vec::new();
+        let mut runs: Vec<PlannedRun> = Vec::new();
+        let mut names: std::collections::BTreeMap<String, Vec<String>> = Default::default();
+        for (ids, _) in &combos {
+            if let Some(first) = names.insert(ids.join("-"), ids.clone()) {
+                bail!(
+                    "experiment {}: the values {:?} and {:?} of its axes both give the run name {:?}; ids joined with `-` must differ across the grid, so rename one of them",
+                    self.name,
+                    first,
+                    ids,
+                    ids.join("-")
+                );
+            }
+        }
         for (ids, table) in combos {
             for seed in 1..=seeds {
                 let mut t = table.clone();
@@ -137,6 +181,23 @@ impl Experiment {
     }
 }
 
+/// Refuses a name that goes into a file or directory name or a generated script: it must be
+/// 1 to 100 characters of `A-Z a-z 0-9 . _ + -`, not starting with `.` or `-` (so no `/`, no
+/// `..`, no absolute path, no newline, no shell syntax). `what` names the value in the message.
+pub fn check_file_name(what: &str, name: &str) -> anyhow::Result<()> {
+    let allowed = |c: char| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '+' | '-');
+    if name.is_empty()
+        || name.len() > 100
+        || name.starts_with(['.', '-'])
+        || !name.chars().all(allowed)
+    {
+        bail!(
+            "{what} is {name:?}; it names files and directories, so it must be 1 to 100 characters of letters, digits, `.`, `_`, `+` and `-`, not starting with `.` or `-`"
+        );
+    }
+    Ok(())
+}
+
 /// What happened to each run.
 #[derive(Debug, Default)]
 pub struct GridOutcome {
@@ -159,6 +220,9 @@ pub enum RunState {
     NotStarted,
     /// Trained up to this many episodes.
     Partial(usize),
+    /// This many episodes logged but no checkpoint written yet (killed before the first one):
+    /// the next call trains it again from episode 0, which gives the same results.
+    Restarts(usize),
     /// Every episode logged and summarised.
     Finished,
 }
@@ -183,6 +247,8 @@ pub fn state(out: &Path, run: &PlannedRun) -> anyhow::Result<RunState> {
     Ok(
         if dir.join(run::SUMMARY_FILE).exists() && rows >= run.config.episodes {
             RunState::Finished
+        } else if rows > 0 && crate::checkpoint::find(&dir)?.is_none() {
+            RunState::Restarts(rows)
         } else {
             RunState::Partial(rows)
         },
@@ -198,6 +264,45 @@ pub fn run_one(out: &Path, r: &PlannedRun, show_progress: bool) -> anyhow::Resul
     }
 }
 
+/// Refuses `jobs` runs at a time when the largest `jobs` of `runs` together need more memory
+/// than `available` (each run alone was checked when it was planned).
+pub fn check_memory_of_jobs(
+    runs: &[PlannedRun],
+    jobs: usize,
+    available: Option<u128>,
+) -> anyhow::Result<()> {
+    let Some(limit) = available else {
+        return Ok(());
+    };
+    let mut needs = runs
+        .iter()
+        .map(|r| r.config.memory_need())
+        .collect::<Result<Vec<u128>, _>>()?;
+    needs.sort_unstable_by(|a, b| b.cmp(a));
+    let at_once: u128 = needs.iter().take(jobs.max(1)).sum();
+    if at_once <= limit {
+        return Ok(());
+    }
+    let mut fit = 0;
+    let mut sum = 0;
+    for n in &needs {
+        if sum + n > limit {
+            break;
+        }
+        sum += n;
+        fit += 1;
+    }
+    use crate::memory::Bytes;
+    bail!(
+        "{} runs at a time would need about {} of memory (the largest {} each) but this machine has {} available; use --jobs {}",
+        jobs.min(needs.len()),
+        Bytes(at_once),
+        Bytes(needs[0]),
+        Bytes(limit),
+        fit.max(1)
+    )
+}
+
 /// Runs every planned run under `out` with `jobs` runs at a time.
 pub fn run_grid(
     runs: &[PlannedRun],
@@ -205,6 +310,7 @@ pub fn run_grid(
     jobs: usize,
     show_progress: bool,
 ) -> anyhow::Result<GridOutcome> {
+    check_memory_of_jobs(runs, jobs, crate::memory::available())?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let next = AtomicUsize::new(0);
     let outcome = Mutex::new(GridOutcome::default());
@@ -295,6 +401,49 @@ critics = 2
         let exp: Experiment = toml::from_str(&text).unwrap();
         let e = exp.plan(1, None).unwrap_err().to_string();
         assert!(e.contains("\"MADDPG\" twice"), "{e}");
+    }
+
+    /// Defect 26 of the second probe: `--jobs J` started J runs whatever their memory.
+    #[test]
+    fn jobs_that_do_not_fit_in_memory_together_are_refused_with_a_count_that_does() {
+        let exp: Experiment = toml::from_str(GRID).unwrap();
+        let runs = exp.plan(2, None).unwrap();
+        let one = runs
+            .iter()
+            .map(|r| r.config.memory_need().unwrap())
+            .max()
+            .unwrap();
+        check_memory_of_jobs(&runs, 2, Some(2 * one + 1)).unwrap();
+        let e = check_memory_of_jobs(&runs, 4, Some(2 * one + 1))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("4 runs at a time"), "{e}");
+        assert!(e.contains("use --jobs 2"), "{e}");
+        check_memory_of_jobs(&runs, 4, None).unwrap();
+    }
+
+    /// Defect 14, as a class: whatever an id holds, it is refused or its runs are direct
+    /// children of `--out`.
+    #[test]
+    fn every_planned_run_is_a_direct_child_of_out_or_refused() {
+        use proptest::prelude::*;
+        proptest!(ProptestConfig::with_cases(200), |(id in "[a-z./~$ -]{0,8}")| {
+            let text = format!(
+                "name = \"t\"\n[defaults]\nepisodes = 5\n[[axis]]\nname = \"a\"\n[[axis.values]]\nid = {}\n",
+                toml::Value::String(id.clone())
+            );
+            let planned = toml::from_str::<Experiment>(&text)
+                .map_err(anyhow::Error::from)
+                .and_then(|e| e.check_names().and_then(|_| e.plan(1, None)));
+            if let Ok(runs) = planned {
+                for r in runs {
+                    let p = Path::new("/out").join(&r.name);
+                    prop_assert_eq!(p.parent(), Some(Path::new("/out")));
+                    prop_assert!(!r.name.starts_with('.'));
+                    prop_assert!(r.name != ".." && !r.name.contains('/'));
+                }
+            }
+        });
     }
 
     #[test]

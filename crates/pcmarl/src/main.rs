@@ -21,7 +21,7 @@ fn main() -> ExitCode {
     match pcmarl::commands::run(cli.command, &mut out) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", pcmarl::commands::message(&e));
             ExitCode::from(2)
         }
     }

@@ -6,7 +6,7 @@ use learners::Settings;
 
 /// A run that would not fit.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("the run needs about {need} of memory (replay buffer {replay}, networks {networks}) but this machine has {limit} available; lower `buffer`, `hidden`, `critics` or the number of agents")]
+#[error("the run needs about {need} of memory (replay buffer {replay}, networks {networks}; {agents} agents, observations of up to {largest_obs} values) but this machine has {limit} available; lower `buffer`, `hidden` or `critics`, or the number of agents or the observation sizes (`agents`, `scenario_args`)")]
 pub struct TooLarge {
     /// The key most responsible for the size (`buffer` or `hidden`).
     pub key: &'static str,
@@ -18,6 +18,10 @@ pub struct TooLarge {
     pub networks: Bytes,
     /// Memory available.
     pub limit: Bytes,
+    /// Agents of the run.
+    pub agents: usize,
+    /// The largest observation of an agent (the scenario's arguments decide it).
+    pub largest_obs: usize,
 }
 
 /// A byte count, shown in GiB or MiB.
@@ -101,6 +105,8 @@ pub fn check(
         replay: Bytes(replay),
         networks: Bytes(networks),
         limit: Bytes(limit),
+        agents: obs_dims.len(),
+        largest_obs: obs_dims.iter().copied().max().unwrap_or(0),
     })
 }
 

@@ -187,20 +187,26 @@ fn corrupt_checkpoints_are_refused_by_resume_eval_and_render() {
     std::fs::remove_dir_all(&root).unwrap();
 }
 
+/// A log whose checkpoint is gone is trained again from episode 0, and says so: training is
+/// deterministic, so the rebuilt log and checkpoint are the bytes that were there.
 #[test]
-fn a_log_without_its_checkpoint_is_not_restarted_silently() {
+fn a_log_without_its_checkpoint_trains_again_to_the_same_bytes() {
     let root = scratch("no-checkpoint");
     let dir = root.join("run");
     let (code, _, err) = train_small(&dir, 50);
     assert_eq!(code, 0, "{err}");
+    let log = std::fs::read(dir.join("episodes.csv")).unwrap();
+    let ckpt = std::fs::read(dir.join("checkpoint.safetensors")).unwrap();
     std::fs::remove_file(dir.join("checkpoint.safetensors")).unwrap();
     std::fs::remove_file(dir.join("summary.json")).unwrap();
     let (code, _, err) = pcmarl(&["train", "--quiet", "--resume", dir.to_str().unwrap()]);
-    assert_eq!(code, 2, "{err}");
+    assert_eq!(code, 0, "{err}");
     assert!(
-        err.contains("50 logged episodes but no checkpoint.safetensors"),
+        err.contains("50 logged episodes but no checkpoint yet; training it again from episode 0"),
         "{err}"
     );
+    assert!(std::fs::read(dir.join("episodes.csv")).unwrap() == log);
+    assert!(std::fs::read(dir.join("checkpoint.safetensors")).unwrap() == ckpt);
     std::fs::remove_dir_all(&root).unwrap();
 }
 

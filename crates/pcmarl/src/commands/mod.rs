@@ -32,6 +32,24 @@ pub fn interrupted_code(signal: i32) -> ExitCode {
     ExitCode::from((128 + signal).clamp(0, 255) as u8)
 }
 
+/// An error and its causes on one line, each cause once: a cause whose text a message already
+/// carries (`cannot write x.gif: No such file or directory (os error 2)` over the I/O error
+/// itself) is not repeated.
+pub fn message(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let part = cause.to_string();
+        if text.contains(&part) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&part);
+    }
+    text
+}
+
 /// Runs one subcommand, writing its report to `out`.
 pub fn run(command: Command, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
     let code = match command {
@@ -53,4 +71,22 @@ pub fn run(command: Command, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
     };
     out.flush().map_err(output_error)?;
     Ok(code)
+}
+
+#[cfg(test)]
+mod message_tests {
+    use super::*;
+
+    #[test]
+    fn a_cause_is_said_once() {
+        let io = std::io::Error::from(std::io::ErrorKind::NotFound);
+        let said = io.to_string();
+        let e = anyhow::Error::new(mpe::render::RenderError::Io {
+            path: "/proc/x.gif".into(),
+            source: io,
+        });
+        assert_eq!(message(&e), format!("cannot write /proc/x.gif: {said}"));
+        let e = anyhow::anyhow!("disk full").context("cannot write a.csv");
+        assert_eq!(message(&e), "cannot write a.csv: disk full");
+    }
 }

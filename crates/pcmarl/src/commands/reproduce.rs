@@ -143,6 +143,13 @@ fn status(
                 partial += 1;
                 format!("partial ({done}/{} episodes)", r.config.episodes)
             }
+            Ok(RunState::Restarts(done)) => {
+                partial += 1;
+                format!(
+                    "no checkpoint yet ({done}/{} episodes logged): trains again from episode 0 on the next call",
+                    r.config.episodes
+                )
+            }
             Ok(RunState::NotStarted) => {
                 fresh += 1;
                 "not started".to_string()
@@ -201,6 +208,7 @@ fn submit(
         );
         return Ok(ExitCode::SUCCESS);
     }
+    slurm::check_script_value("--out", &args.out.display().to_string())?;
     std::fs::create_dir_all(&args.out)
         .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", args.out.display()))?;
     let out_dir = absolute(&args.out)?;
@@ -238,7 +246,7 @@ fn submit(
         &logs,
         &command,
         &options,
-    );
+    )?;
     let path = out_dir.join(format!("pcmarl-{}.sbatch", exp.name));
     crate::run::files::write_atomic(&path, text.as_bytes())?;
     if args.dry_run {

@@ -59,18 +59,20 @@ pub fn train(args: &TrainArgs, out: &mut dyn Write) -> anyhow::Result<ExitCode> 
         summary.final_window,
         summary.final_return_all
     );
-    say!(
-        out,
-        "time: {:.1} s (environment {:.1} s, learner {:.1} s of which update rounds {:.1} s at {:.2} ms each (median {:.2}, 95th percentile {:.2}), logging {:.1} s), {:.0} episodes/s",
-        summary.timing.wall_s,
-        summary.timing.env_s,
-        summary.timing.learner_s,
-        summary.timing.update_s,
-        summary.timing.round_ms,
-        summary.timing.round_ms_median,
-        summary.timing.round_ms_p95,
-        summary.timing.logging_s,
-        summary.episodes_per_sec
-    );
+    if let (Some(timing), Some(rate)) = (&summary.timing, summary.episodes_per_sec) {
+        say!(
+            out,
+            "time: {:.1} s (environment {:.1} s, learner {:.1} s of which update rounds {:.1} s at {:.2} ms each (median {:.2}, 95th percentile {:.2}), logging {:.1} s), {:.0} episodes/s",
+            timing.wall_s,
+            timing.env_s,
+            timing.learner_s,
+            timing.update_s,
+            timing.round_ms,
+            timing.round_ms_median,
+            timing.round_ms_p95,
+            timing.logging_s,
+            rate
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }

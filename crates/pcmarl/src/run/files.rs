@@ -18,25 +18,46 @@ pub fn rename_durably(tmp: &Path, path: &Path) -> anyhow::Result<()> {
     Ok(durable::rename(tmp, path)?)
 }
 
-/// Removes the temporary files that writes killed half-way left in the run directory `dir`:
-/// only regular files named `.NAME.tmp` (and the names older versions used), only in `dir`
-/// itself. Returns how many bytes were freed.
+/// The files pcmarl writes into a run directory (the temporaries of atomic writes go through
+/// `.NAME.tmp` beside each).
+pub const OWN_FILES: [&str; 7] = [
+    super::CONFIG_FILE,
+    super::EPISODES_FILE,
+    super::SUMMARY_FILE,
+    crate::checkpoint::FILE,
+    super::lock::LOCK_FILE,
+    "eval.csv",
+    "eval.json",
+];
+
+/// Names older versions wrote their temporaries under.
+const LEGACY_TEMPORARIES: [&str; 4] = [
+    "checkpoint.safetensors.tmp",
+    "config.tmp",
+    "summary.tmp",
+    "episodes.tmp",
+];
+
+/// Whether `name` is the temporary of one of pcmarl's own writes (and of nothing else).
+pub fn is_own_temporary(name: &str) -> bool {
+    LEGACY_TEMPORARIES.contains(&name)
+        || OWN_FILES
+            .iter()
+            .any(|own| name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) == Some(own))
+}
+
+/// Removes the temporary files that pcmarl's own writes, killed half-way, left in the run
+/// directory `dir` (only [`is_own_temporary`] names, only regular files, only in `dir` itself;
+/// another program's `.x.tmp` is left alone). Call it only once `dir` is known to be a run.
+/// Returns how many bytes were freed.
 pub fn remove_stale_temporaries(dir: &Path) -> anyhow::Result<u64> {
-    const LEGACY: [&str; 4] = [
-        "checkpoint.safetensors.tmp",
-        "config.tmp",
-        "summary.tmp",
-        "episodes.tmp",
-    ];
     let mut freed = 0;
     let entries = std::fs::read_dir(dir)
         .map_err(|e| anyhow::anyhow!("cannot read run directory {}: {e}", dir.display()))?;
     for entry in entries.flatten() {
         let name = entry.file_name().to_string_lossy().into_owned();
-        let ours = (name.starts_with('.') && name.ends_with(".tmp") && name.len() > 5)
-            || LEGACY.contains(&name.as_str());
         let Ok(meta) = entry.metadata() else { continue };
-        if ours && meta.is_file() {
+        if is_own_temporary(&name) && meta.is_file() {
             std::fs::remove_file(entry.path())
                 .map_err(|e| anyhow::anyhow!("cannot remove {}: {e}", entry.path().display()))?;
             freed += meta.len();
@@ -57,19 +78,32 @@ mod tests {
         for name in [
             ".checkpoint.safetensors.tmp",
             "checkpoint.safetensors.tmp",
+            "..pcmarl-lock.tmp",
             "keep.tmp",
+            ".draft.tmp",
+            ".main.rs.tmp",
             "episodes.csv",
             ".tmp",
         ] {
             std::fs::write(dir.join(name), b"12345").unwrap();
         }
-        assert_eq!(remove_stale_temporaries(&dir).unwrap(), 10);
+        assert_eq!(remove_stale_temporaries(&dir).unwrap(), 15);
         let mut left: Vec<String> = std::fs::read_dir(&dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
         left.sort();
-        assert_eq!(left, [".sub.tmp", ".tmp", "episodes.csv", "keep.tmp"]);
+        assert_eq!(
+            left,
+            [
+                ".draft.tmp",
+                ".main.rs.tmp",
+                ".sub.tmp",
+                ".tmp",
+                "episodes.csv",
+                "keep.tmp"
+            ]
+        );
         write_atomic(&dir.join("a.txt"), b"hello").unwrap();
         assert_eq!(std::fs::read(dir.join("a.txt")).unwrap(), b"hello");
         assert!(!temporary(&dir.join("a.txt")).exists());

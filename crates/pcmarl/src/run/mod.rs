@@ -66,42 +66,81 @@ impl Outcome {
     }
 }
 
-/// Starts a new run in `dir` (created if needed; refused if it already holds a run). The
-/// config is validated and the environment and learner are built before anything is written;
-/// a start that fails leaves no run directory behind. The run records (and checkpoints) the
-/// [resolved](TrainConfig::resolved) config, so that a resumed run carries the same one.
+/// Starts a new run in `dir` (created if needed). Refused if `dir` already holds a run, or is a
+/// directory with other files in it (a run directory is pcmarl's alone). The config is validated
+/// and the environment and learner are built before anything is written; a start that fails
+/// leaves nothing behind (a directory it created is removed). The run records (and
+/// checkpoints) the [resolved](TrainConfig::resolved) config, so that a resumed run carries the
+/// same one.
 pub fn start(config: &TrainConfig, dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
     let config = &config.resolved();
     let (_, settings) = config.validate()?;
     let created = !dir.exists();
     std::fs::create_dir_all(dir)
         .map_err(|e| anyhow::anyhow!("cannot create run directory {}: {e}", dir.display()))?;
-    let lock = lock::RunLock::acquire(dir)?;
-    let prepared = (|| {
-        files::remove_stale_temporaries(dir)?;
-        if dir.join(EPISODES_FILE).exists() || dir.join(checkpoint::FILE).exists() {
-            bail!(
-                "{} already holds a run; continue it with `pcmarl train --resume {}` or choose another --out",
-                dir.display(),
-                dir.display()
-            );
-        }
-        let prepared = Prepared::new(config, &settings, None)?;
-        files::write_atomic(&dir.join(CONFIG_FILE), config.to_toml().as_bytes())?;
-        Ok(prepared)
-    })();
-    let prepared = match prepared {
-        Ok(p) => p,
+    let lock = match lock::RunLock::acquire(dir) {
+        Ok(l) => l,
         Err(e) => {
-            let _ = std::fs::remove_file(lock.path());
-            drop(lock);
             if created {
                 let _ = std::fs::remove_dir(dir);
             }
             return Err(e);
         }
     };
-    execute(config, dir, prepared, show_progress)
+    let prepared = (|| {
+        refuse_unless_fresh(dir)?;
+        files::remove_stale_temporaries(dir)?;
+        let prepared = Prepared::new(config, &settings, None)?;
+        lock.record()?;
+        files::write_atomic(&dir.join(CONFIG_FILE), config.to_toml().as_bytes())?;
+        Ok(prepared)
+    })();
+    let prepared = match prepared {
+        Ok(p) => p,
+        Err(e) => {
+            if created {
+                let _ = std::fs::remove_dir_all(dir);
+            } else {
+                let _ = std::fs::remove_file(lock.path());
+            }
+            drop(lock);
+            return Err(e);
+        }
+    };
+    execute(config, dir, prepared, lock, show_progress)
+}
+
+/// Refuses to start a run in `dir` unless it is empty (a holder record or pcmarl's own
+/// temporaries left by an earlier failed start aside).
+fn refuse_unless_fresh(dir: &Path) -> anyhow::Result<()> {
+    if dir.join(EPISODES_FILE).exists()
+        || dir.join(checkpoint::FILE).exists()
+        || dir.join(CONFIG_FILE).exists() && TrainConfig::load(&dir.join(CONFIG_FILE)).is_ok()
+    {
+        bail!(
+            "{} already holds a run; continue it with `pcmarl train --resume {}` or choose another --out",
+            dir.display(),
+            dir.display()
+        );
+    }
+    let entries = std::fs::read_dir(dir)
+        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", dir.display()))?;
+    let mut others: Vec<String> = entries
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n != lock::LOCK_FILE && !files::is_own_temporary(n))
+        .collect();
+    if !others.is_empty() {
+        others.sort();
+        let shown = others.len().min(5);
+        bail!(
+            "{} is not empty and is not a pcmarl run directory (it holds {}{}); a run directory holds nothing but the run, so give --out a new or empty directory",
+            dir.display(),
+            others[..shown].join(", "),
+            if others.len() > shown { ", …" } else { "" }
+        );
+    }
+    Ok(())
 }
 
 /// Threads a run of this process uses when its config says 0 (set by `pcmarl reproduce
@@ -126,8 +165,9 @@ pub fn threads_for(config: &TrainConfig) -> usize {
     }
 }
 
-/// Continues the run in `dir` from its last checkpoint (or from the start if it has logged
-/// nothing yet). A finished run is left as it is.
+/// Continues the run in `dir` from its last checkpoint. A run with no checkpoint yet (killed
+/// before its first one) starts again from episode 0, which is exact: nothing was continued.
+/// A finished run is left as it is.
 pub fn resume(dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
     let config_path = dir.join(CONFIG_FILE);
     if !config_path.is_file() {
@@ -137,66 +177,83 @@ pub fn resume(dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
             dir.display()
         );
     }
-    let _lock = lock::RunLock::acquire(dir)?;
-    files::remove_stale_temporaries(dir)?;
-    let config = TrainConfig::load(&config_path)?;
+    let lock = lock::RunLock::acquire(dir)?;
+    let config = TrainConfig::load(&config_path).map_err(|e| {
+        anyhow::anyhow!(
+            "{e:#}; {} does not look like a pcmarl run directory",
+            dir.display()
+        )
+    })?;
     let (_, settings) = config
         .validate()
         .map_err(|e| anyhow::anyhow!("in {}: {e}", config_path.display()))?;
-    let ckpt_path = dir.join(checkpoint::FILE);
-    let ckpt = if ckpt_path.exists() {
-        let c = checkpoint::load(&ckpt_path)?;
-        if !c.meta.config.same_run(&config) {
-            bail!(
-                "checkpoint {} was written with a different config than {}: {}",
-                ckpt_path.display(),
-                config_path.display(),
-                c.meta
-                    .config
-                    .differences(&config, "the checkpoint", "here")
-                    .join("; ")
-            );
+    lock.record()?;
+    files::remove_stale_temporaries(dir)?;
+    let ckpt = match checkpoint::find(dir)? {
+        Some(path) => {
+            let c = checkpoint::load(&path)?;
+            if !c.meta.config.same_run(&config) {
+                bail!(
+                    "checkpoint {} was written with a different config than {}: {}",
+                    path.display(),
+                    config_path.display(),
+                    c.meta
+                        .config
+                        .differences(&config, "the checkpoint", "here")
+                        .join("; ")
+                );
+            }
+            c.meta.check_consistent(&config, &path)?;
+            Some(c)
         }
-        Some(c)
-    } else {
-        let rows = csv_log::complete_rows(&dir.join(EPISODES_FILE))?.unwrap_or(0);
-        if rows > 0 {
-            bail!(
-                "{} has {rows} logged episodes but no {}: it cannot be resumed exactly. Delete the directory to train it again from the start",
-                dir.display(),
-                checkpoint::FILE
-            );
+        None => {
+            let rows = csv_log::complete_rows(&dir.join(EPISODES_FILE))?.unwrap_or(0);
+            if rows > 0 {
+                eprintln!(
+                    "note: {} has {rows} logged episodes but no checkpoint yet; training it again from episode 0 (training is deterministic, so the log is rebuilt as it was)",
+                    dir.display()
+                );
+            }
+            None
         }
-        None
     };
     let done = ckpt.as_ref().map_or(0, |c| c.meta.episodes_done);
     if done >= config.episodes {
         return finished_already(&config, dir, ckpt.as_ref());
     }
     let prepared = Prepared::new(&config, &settings, ckpt)?;
-    execute(&config, dir, prepared, show_progress)
+    execute(&config, dir, prepared, lock, show_progress)
 }
 
 /// The outcome for a run whose checkpoint holds every episode: its summary, rewritten from
-/// `episodes.csv` when a kill came between the last checkpoint and the summary.
+/// `episodes.csv` when a kill came between the last checkpoint and the summary (with the
+/// timing unknown, `null`: the invocation that trained it is gone).
 fn finished_already(
     config: &TrainConfig,
     dir: &Path,
     ckpt: Option<&checkpoint::Checkpoint>,
 ) -> anyhow::Result<Outcome> {
+    let meta = &ckpt.expect("a finished run has a checkpoint").meta;
+    let csv_path = dir.join(EPISODES_FILE);
+    let rows = csv_log::complete_rows(&csv_path)?.unwrap_or(0);
+    if rows != meta.episodes_done {
+        bail!(
+            "{} has {rows} complete rows but the checkpoint has {} episodes: the log does not belong to this checkpoint. Restore the run's own episodes.csv, or delete the directory to train it again",
+            csv_path.display(),
+            meta.episodes_done
+        );
+    }
     let path = dir.join(SUMMARY_FILE);
     if path.exists() {
         return Ok(Outcome::AlreadyFinished(summary::read(&path)?));
     }
-    let meta = &ckpt.expect("a finished run has a checkpoint").meta;
-    let means = summary::final_means(&dir.join(EPISODES_FILE), &meta.agents, &meta.adversary)?;
+    let means = summary::final_means(&csv_path, &meta.agents, &meta.adversary)?;
     let s = make_summary(
         config,
         &means,
         meta.global_step,
         meta.critic_updates.first().copied().unwrap_or(0),
-        Timing::default(),
-        0,
+        None,
     );
     files::write_atomic(&path, serde_json::to_string_pretty(&s)?.as_bytes())?;
     Ok(Outcome::AlreadyFinished(s))
@@ -408,13 +465,14 @@ impl Drop for Writer {
     }
 }
 
+/// The summary of a run; `timed`: this invocation's timing and the episodes it trained, when
+/// it trained them (`None` for a summary rebuilt from the files).
 fn make_summary(
     config: &TrainConfig,
     means: &summary::FinalMeans,
     env_steps: u64,
     update_rounds: u64,
-    timing: Timing,
-    ran: usize,
+    timed: Option<(Timing, usize)>,
 ) -> Summary {
     Summary {
         scenario: config.scenario.to_string(),
@@ -423,8 +481,10 @@ fn make_summary(
         episodes: means.episodes,
         env_steps,
         update_rounds,
-        episodes_per_sec: ran as f64 / timing.wall_s.max(1e-9),
-        timing,
+        episodes_per_sec: timed
+            .as_ref()
+            .map(|(timing, ran)| *ran as f64 / timing.wall_s.max(1e-9)),
+        timing: timed.map(|(timing, _)| timing),
         final_window: means.window,
         final_return_all: means.all,
         final_return_per_agent: means.per_agent.clone(),
@@ -436,8 +496,10 @@ fn execute(
     config: &TrainConfig,
     dir: &Path,
     mut run: Prepared,
+    lock: lock::RunLock,
     show_progress: bool,
 ) -> anyhow::Result<Outcome> {
+    let _training = signals::Training::begin();
     let wall = Instant::now();
     let header = csv_log::header(&run.names, &run.adversary);
     let csv_path = dir.join(EPISODES_FILE);
@@ -487,6 +549,7 @@ fn execute(
         if finished % config.checkpoint_every == 0 || finished == config.episodes || stop.is_some()
         {
             csv.sync()?;
+            lock.verify()?;
             // The last one (end of the run, or a signal) is written before returning.
             let last = finished == config.episodes || stop.is_some();
             let spare = writer.take_spare()?;
@@ -536,8 +599,7 @@ fn execute(
         &means,
         run.trainer.global_step(),
         update_rounds,
-        timing,
-        config.episodes - run.done,
+        Some((timing, config.episodes - run.done)),
     );
     files::write_atomic(
         &dir.join(SUMMARY_FILE),
@@ -625,6 +687,101 @@ mod tests {
             spare = Some(refreshed);
         }
         assert_eq!(run.trainer.replay().len(), 600);
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    /// A run of `episodes` small episodes trained in memory, with its config and metadata.
+    fn small_run(episodes: usize) -> (TrainConfig, Prepared) {
+        let config = TrainConfig {
+            batch: 8,
+            buffer: 600,
+            episodes: 60,
+            threads: 1,
+            ..TrainConfig::default()
+        }
+        .resolved();
+        let (_, settings) = config.validate().unwrap();
+        let mut run = Prepared::new(&config, &settings, None).unwrap();
+        for _ in 0..episodes {
+            run.trainer.run_episode().unwrap();
+        }
+        (config, run)
+    }
+
+    /// Writes a run directory whose checkpoint carries `meta` (sealed with a valid digest, as
+    /// a forger who recomputed it would), beside the run's own config.toml and log.
+    fn forged_run(
+        root: &Path,
+        name: &str,
+        config: &TrainConfig,
+        run: &Prepared,
+        meta: &Meta,
+    ) -> PathBuf {
+        let dir = root.join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        checkpoint::Snapshot::of(meta, run.trainer.learner(), run.trainer.replay())
+            .save(&dir)
+            .unwrap();
+        std::fs::write(dir.join(CONFIG_FILE), config.to_toml()).unwrap();
+        let header = csv_log::header(&run.names, &run.adversary);
+        let mut log = header + "\n";
+        for ep in 0..meta.episodes_done.min(100) {
+            log.push_str(&csv_log::row(
+                ep,
+                0.0,
+                &[0.0; 3],
+                &run.adversary,
+                &Default::default(),
+            ));
+        }
+        std::fs::write(dir.join(EPISODES_FILE), log).unwrap();
+        dir
+    }
+
+    /// Defect 12 of the second probe: metadata under a recomputed digest was used as is.
+    #[test]
+    fn forged_counters_in_a_sealed_checkpoint_are_refused() {
+        let root = std::env::temp_dir().join(format!("pcmarl-forged-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let (config, run) = small_run(4);
+        let honest = run.meta(&config, 4);
+        let dir = forged_run(&root, "honest", &config, &run, &honest);
+        honest
+            .check_consistent(&config, &dir.join(checkpoint::FILE))
+            .unwrap();
+        let forgeries: [(&str, fn(&mut Meta)); 5] = [
+            ("episodes back", |m| m.episodes_done = 2),
+            ("episodes beyond", |m| {
+                m.episodes_done = 1_000_000_000_000_000_000
+            }),
+            ("steps", |m| m.global_step = u64::MAX),
+            ("replay", |m| m.replay_pos += 1),
+            ("generator", |m| m.learner_rng = [0; 4]),
+        ];
+        for (what, forge) in forgeries {
+            let mut meta = honest.clone();
+            forge(&mut meta);
+            let dir = forged_run(&root, what, &config, &run, &meta);
+            let e = resume(&dir, false)
+                .err()
+                .unwrap_or_else(|| panic!("{what}: resumed"));
+            let e = format!("{e:#}");
+            assert!(e.contains("is not a usable checkpoint"), "{what}: {e}");
+        }
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    /// Defect 17: `eval` and `render` built whatever network sizes a sealed checkpoint named.
+    #[test]
+    fn a_sealed_checkpoint_naming_huge_networks_is_refused_before_allocating() {
+        let root = std::env::temp_dir().join(format!("pcmarl-huge-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let (config, run) = small_run(1);
+        let mut meta = run.meta(&config, 1);
+        meta.config.hidden = vec![100_000, 100_000];
+        let dir = forged_run(&root, "huge", &config, &run, &meta);
+        let e = crate::evaluate::load_policy(&dir).err().expect("loaded");
+        assert!(format!("{e:#}").contains("of memory"), "{e:#}");
         std::fs::remove_dir_all(&root).unwrap();
     }
 }

@@ -69,10 +69,12 @@ pub struct Summary {
     pub env_steps: u64,
     /// Update rounds run (critic updates of agent 0).
     pub update_rounds: u64,
-    /// Episodes trained per second by the invocation that finished the run.
-    pub episodes_per_sec: f64,
-    /// Time split of that invocation.
-    pub timing: Timing,
+    /// Episodes trained per second by the invocation that finished the run; `null` in a summary
+    /// rebuilt from the files (a kill came between the last checkpoint and the summary), whose
+    /// timing is lost.
+    pub episodes_per_sec: Option<f64>,
+    /// Time split of that invocation (`null` where rebuilt).
+    pub timing: Option<Timing>,
     /// Episodes the final means cover (the last 100, or all when fewer).
     #[serde(default)]
     pub final_window: usize,
