@@ -1,7 +1,7 @@
 //! Whole files or none.
 //!
 //! Every file the workspace writes for a user — run directories' small files, reports, figures,
-//! rendered frames — goes through [`write`] or [`write_with`]: the bytes go to a temporary file
+//! rendered frames — goes through [`write()`] or [`write_with`]: the bytes go to a temporary file
 //! beside the target ([`temporary`]), are flushed to disk, and the temporary is renamed over the
 //! target, whose directory is then flushed too. A reader (or a later run after a kill or a full
 //! disk) sees the old file or the new one, never part of one, and a failed write removes its
