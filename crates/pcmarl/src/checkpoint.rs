@@ -12,8 +12,8 @@ use safetensors::tensor::{Dtype, Metadata, SafeTensors, TensorInfo, TensorView};
 use serde::{Deserialize, Serialize};
 
 use crate::config::TrainConfig;
-use crate::run::files;
-use crate::run::unbuffered::SequentialFile;
+
+use crate::unbuffered::SequentialFile;
 
 /// Format tag stored in every checkpoint.
 pub const FORMAT: &str = "pcmarl-checkpoint/2";
@@ -308,7 +308,7 @@ impl Snapshot {
         let mut info = HashMap::new();
         info.insert("pcmarl".to_string(), meta_json);
         let path = dir.join(FILE);
-        let tmp = files::temporary(&path);
+        let tmp = durable::temporary(&path);
         let written = (|| -> anyhow::Result<()> {
             let (head, tensors) = safetensors_layout(views, info)?;
             let mut file = SequentialFile::create(&tmp)?;
@@ -326,7 +326,7 @@ impl Snapshot {
                 tmp.display()
             );
         }
-        files::rename_durably(&tmp, &path)?;
+        durable::rename(&tmp, &path)?;
         Ok(path)
     }
 }

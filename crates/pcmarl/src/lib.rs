@@ -20,3 +20,4 @@ pub mod run;
 pub mod signals;
 pub mod slurm;
 pub mod tracked_env;
+pub mod unbuffered;

@@ -17,7 +17,6 @@ pub mod csv_log;
 pub mod files;
 pub mod lock;
 pub mod summary;
-pub mod unbuffered;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -413,7 +412,7 @@ impl Writer {
     }
 
     /// Waits for the checkpoint in flight, then hands over the snapshot it wrote (if any),
-    /// for [`Run::snapshot`] to refresh.
+    /// for [`Prepared::snapshot`] to refresh.
     fn take_spare(&mut self) -> anyhow::Result<Option<checkpoint::Snapshot>> {
         self.wait()?;
         Ok(self.spare.take())
