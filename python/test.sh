@@ -18,7 +18,25 @@ if ! cmp -s python/requirements-test.txt "$stamp"; then
   pip install -q -r python/requirements-test.txt
   cp python/requirements-test.txt "$stamp"
 fi
-# maturin is pinned above, so the build needs no isolated environment of its own.
-pip install -q --no-build-isolation --force-reinstall --no-deps ./python
+# The wheel (abi3: one file for CPython >= 3.9 on Linux x86-64), with maturin's progress.
+wheels="$root/target/wheels"
+rm -f "$wheels"/pcmarl-*.whl
+(cd python && maturin build --release --out "$wheels")
+wheel=$(ls "$wheels"/pcmarl-*-cp39-abi3-*.whl)
+pip install -q --force-reinstall --no-deps "$wheel"
 cd "$root"
 SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy python -m pytest python/tests -q -p no:cacheprovider "$@"
+# The same wheel in a fresh environment with no Rust toolchain on PATH: it installs from the
+# file alone (its dependencies from the package index) and passes the smoke test.
+if [ "$#" -eq 0 ]; then
+  fresh="$root/target/wheel-venv"
+  rm -rf "$fresh"
+  "$python" -m venv "$fresh"
+  clean_path="$fresh/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin"
+  if PATH="$clean_path" command -v cargo >/dev/null; then
+    echo "python/test.sh: cargo is on the system PATH ($(PATH="$clean_path" command -v cargo)); the wheel test needs a PATH without it" >&2
+    exit 1
+  fi
+  PATH="$clean_path" "$fresh/bin/pip" install -q "$wheel"
+  (cd "$fresh" && SDL_VIDEODRIVER=dummy PATH="$clean_path" "$fresh/bin/python" "$root/python/smoke/check_wheel.py")
+fi

@@ -1,0 +1,49 @@
+"""Smoke test of an installed pcmarl wheel, run in a fresh virtual environment that has no Rust
+toolchain (python/test.sh builds the wheel and runs this): every module imports, passes
+PettingZoo's API tests in both APIs, reproduces its seeded reset, and VecEnv steps."""
+
+import importlib
+import shutil
+import sys
+
+import numpy as np
+from pettingzoo.test import api_test, parallel_api_test
+
+import pcmarl
+from pcmarl.mpe import VecEnv
+
+MODULES = [
+    "simple_v3",
+    "simple_adversary_v3",
+    "simple_crypto_v3",
+    "simple_push_v3",
+    "simple_reference_v3",
+    "simple_speaker_listener_v4",
+    "simple_spread_v3",
+    "simple_tag_v3",
+    "simple_world_comm_v3",
+]
+
+
+def main() -> int:
+    assert shutil.which("cargo") is None, "the smoke test must run without a Rust toolchain"
+    native = sys.modules["pcmarl._native"].__file__
+    assert native.endswith(".abi3.so"), f"not an abi3 extension: {native}"
+    for name in MODULES:
+        m = importlib.import_module(f"pcmarl.mpe.{name}")
+        parallel_api_test(m.parallel_env(), num_cycles=30)
+        api_test(m.env(), num_cycles=10)
+        a, _ = m.parallel_env().reset(seed=7)
+        b, _ = m.parallel_env().reset(seed=7)
+        assert all(np.array_equal(a[k], b[k]) for k in a), name
+    envs = VecEnv("simple_spread", num_envs=8, seed=0, continuous_actions=True)
+    envs.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        envs.step(rng.random(envs.action_shape, dtype=np.float32))
+    print(f"wheel smoke test: {len(MODULES)} modules and VecEnv passed ({pcmarl.__name__}, {native})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
