@@ -207,11 +207,13 @@ pub enum MpeCommand {
     },
     /// Print a scenario's agents, observation sizes and action spaces.
     Info {
+        /// The scenario and its arguments.
         #[command(flatten)]
         env: EnvArgs,
     },
     /// Play one episode with random actions and write it as an animated GIF (and PNG frames).
     Render {
+        /// The scenario and its arguments.
         #[command(flatten)]
         env: EnvArgs,
         /// Output GIF file.
@@ -257,6 +259,7 @@ pub enum BenchCommand {
     },
     /// Environment steps per second with random actions and a reset every 25 steps.
     Env {
+        /// The scenario and its arguments.
         #[command(flatten)]
         env: EnvArgs,
         /// Action path to drive.
