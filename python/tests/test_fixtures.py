@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import glob
 import json
 import os
 
@@ -11,12 +10,14 @@ import pytest
 
 from conftest import ROOT, close_rewards, ours
 
-FILES = sorted(
-    f
-    for d in ("fixtures-mpe2", "fixtures-openai")
-    for f in glob.glob(os.path.join(ROOT, "crates", "mpe", "tests", d, "*.json"))
-    if os.path.basename(f) not in ("index.json", "rng_numpy_pcg64.json")
-)
+def listed(directory: str) -> list[str]:
+    """The case files a fixture directory's index.json lists (as `mpe verify` takes them)."""
+    d = os.path.join(ROOT, "crates", "mpe", "tests", directory)
+    with open(os.path.join(d, "index.json")) as f:
+        return [os.path.join(d, c["file"]) for c in json.load(f)["cases"]]
+
+
+FILES = listed("fixtures-mpe2") + listed("fixtures-openai")
 
 
 def test_fixtures_are_there():
@@ -41,8 +42,10 @@ def same_obs(obs, want, agents, what):
 
 @pytest.mark.parametrize("path", FILES, ids=[os.path.basename(f)[:-5] for f in FILES])
 def test_fixture_replays(path):
-    case = json.load(open(path))
+    with open(path) as f:
+        case = json.load(f)
     assert case["format"] == "mpe-fixture/1"
+    assert case["episodes"] and all(e["steps"] for e in case["episodes"])
     flavour = case.get("flavour", "mpe2")
     module = {
         "simple_speaker_listener": "simple_speaker_listener_v4",

@@ -1,5 +1,6 @@
 //! Replays recorded fixture files (`format: "mpe-fixture/1"`, from mpe2 or the original code)
-//! and reports the first mismatch of each case.
+//! and reports the first mismatch of each case. A fixture directory's `index.json` lists its
+//! cases; [`replay_dir`] replays exactly those and fails the ones it cannot check.
 //!
 //! The contract: reset states (mpe2: drawn from the seed; openai: injected), every state after
 //! every step and every observation bit for bit; rewards within `1e-12·max(1, |r|)` (numpy's
@@ -254,10 +255,12 @@ fn bools_of(v: &Value) -> Result<Vec<bool>, String> {
         .collect()
 }
 
-/// Replays one parsed case; returns the number of steps and the first mismatch.
+/// Replays one parsed case; returns the number of steps and the first mismatch. A case of
+/// another format than [`FORMAT`], or one without episodes, is a mismatch.
 pub fn replay_case(case: &Value) -> (usize, Check) {
     let mut steps = 0;
     let result = (|| -> Check {
+        check_format(case)?;
         let mut env = env_for_case(case)?;
         let openai = env.config().flavour == Flavour::OpenAi;
         let names: Vec<String> = field(case, "agents")?
@@ -276,6 +279,9 @@ pub fn replay_case(case: &Value) -> (usize, Check) {
         let episodes = field(case, "episodes")?
             .as_array()
             .ok_or("`episodes` is not a list")?;
+        if episodes.is_empty() {
+            return Err("`episodes` is empty: the case checks nothing".to_string());
+        }
         for (ep, episode) in episodes.iter().enumerate() {
             let reset = field(episode, "reset")?;
             let scen = field(reset, "scenario")?;
@@ -337,15 +343,31 @@ pub fn replay_case(case: &Value) -> (usize, Check) {
     (steps, result)
 }
 
-/// Replays one fixture file.
+/// The case-file format this replay reads.
+pub const FORMAT: &str = "mpe-fixture/1";
+
+/// The file of a fixture directory that lists its cases.
+pub const INDEX: &str = "index.json";
+
+fn read_json(path: &Path) -> Result<Value, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("{} is not valid JSON: {e}", path.display()))
+}
+
+fn check_format(v: &Value) -> Check {
+    match v.get("format").and_then(Value::as_str) {
+        Some(FORMAT) => Ok(()),
+        Some(other) => Err(format!(
+            "unknown format `{other}`; this version reads `{FORMAT}`"
+        )),
+        None => Err(format!("no `format` field; expected `{FORMAT}`")),
+    }
+}
+
+/// Replays one fixture file on its own (no index to compare with).
 pub fn replay_file(path: &Path) -> CaseReport {
-    let parsed = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))
-        .and_then(|text| {
-            serde_json::from_str::<Value>(&text)
-                .map_err(|e| format!("{} is not valid JSON: {e}", path.display()))
-        });
-    let (case_id, steps, mismatch) = match parsed {
+    let (case_id, steps, mismatch) = match read_json(path) {
         Ok(case) => {
             let id = case
                 .get("case_id")
@@ -365,34 +387,157 @@ pub fn replay_file(path: &Path) -> CaseReport {
     }
 }
 
-/// Whether a JSON file is a case file (not the index or an RNG vector file). A `.json` file that
-/// cannot be read or parsed counts as a case, so that a broken fixture fails instead of being
-/// skipped.
-pub fn is_case_file(path: &Path) -> bool {
-    if path.extension().is_none_or(|e| e != "json") {
-        return false;
+/// What `index.json` says of one case: its file, id and size.
+struct Listed {
+    file: String,
+    case_id: String,
+    episodes: u64,
+    steps_per_episode: u64,
+}
+
+impl Listed {
+    fn parse(entry: &Value) -> Result<Listed, String> {
+        let text = |key: &str| {
+            field(entry, key)?
+                .as_str()
+                .map(str::to_string)
+                .ok_or_else(|| format!("`{key}` is not a string"))
+        };
+        let count = |key: &str| {
+            field(entry, key)?
+                .as_u64()
+                .ok_or_else(|| format!("`{key}` is not a count"))
+        };
+        let file = text("file")?;
+        if Path::new(&file).file_name().and_then(|f| f.to_str()) != Some(file.as_str())
+            || file == INDEX
+        {
+            return Err(format!(
+                "`file` must name a case file in the directory, got `{file}`"
+            ));
+        }
+        Ok(Listed {
+            file,
+            case_id: text("case_id")?,
+            episodes: count("episodes")?,
+            steps_per_episode: count("steps_per_episode")?,
+        })
     }
-    // A file that cannot be read or parsed is taken for a case, so that replaying it reports
-    // the failure instead of skipping it; only JSON of another format is not a case.
-    match std::fs::read_to_string(path)
-        .ok()
-        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
-    {
-        None => true,
-        Some(v) => {
-            v.get("format").and_then(Value::as_str) == Some("mpe-fixture/1")
-                && v.get("cases").is_none()
+
+    /// Whether a case file holds what the index lists: the same id, episodes and steps.
+    fn check(&self, case: &Value) -> Check {
+        let id = case.get("case_id").and_then(Value::as_str).unwrap_or("");
+        if id != self.case_id {
+            return Err(format!(
+                "the file's case_id is `{id}` but {INDEX} lists `{}`",
+                self.case_id
+            ));
+        }
+        let steps: Vec<usize> = case
+            .get("episodes")
+            .and_then(Value::as_array)
+            .map(|eps| {
+                eps.iter()
+                    .map(|e| e.get("steps").and_then(Value::as_array).map_or(0, Vec::len))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let (episodes, per) = (self.episodes, self.steps_per_episode);
+        if steps.len() as u64 != episodes || steps.iter().any(|&s| s as u64 != per) {
+            return Err(format!(
+                "the file has {} episode(s) of {steps:?} steps; {INDEX} lists {episodes} of {per} steps",
+                steps.len()
+            ));
+        }
+        Ok(())
+    }
+
+    /// Checks a case file against its entry, then replays it.
+    fn replay(&self, case: &Value) -> (usize, Check) {
+        match self.check(case) {
+            Ok(()) => replay_case(case),
+            Err(e) => (0, Err(e)),
         }
     }
 }
 
-/// Replays every case file in a directory, in name order.
+/// Replays every case `index.json` lists, in its order. A listed case whose file is missing,
+/// unreadable, of another format, empty or unlike its entry is a failed case; so is a case file
+/// in the directory that the index does not list. The index itself must be readable.
 pub fn replay_dir(dir: &Path) -> Result<Vec<CaseReport>, String> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| format!("cannot read directory {}: {e}", dir.display()))?
+    let entries = std::fs::read_dir(dir)
+        .map_err(|e| format!("cannot read directory {}: {e}", dir.display()))?;
+    let index_path = dir.join(INDEX);
+    let index = read_json(&index_path)
+        .map_err(|e| format!("{e} (a fixture directory lists its cases in {INDEX})"))?;
+    check_format(&index).map_err(|e| format!("{}: {e}", index_path.display()))?;
+    let listed = field(&index, "cases")
+        .and_then(|c| {
+            c.as_array()
+                .ok_or_else(|| "`cases` is not a list".to_string())
+        })
+        .map_err(|e| format!("{}: {e}", index_path.display()))?;
+    if listed.is_empty() {
+        return Err(format!("{} lists no cases", index_path.display()));
+    }
+    let mut files = std::collections::BTreeSet::new();
+    let mut reports = Vec::with_capacity(listed.len());
+    for (k, entry) in listed.iter().enumerate() {
+        let report = match Listed::parse(entry) {
+            Err(e) => CaseReport {
+                path: index_path.clone(),
+                case_id: entry
+                    .get("case_id")
+                    .and_then(Value::as_str)
+                    .map_or_else(|| format!("{INDEX} entry {k}"), str::to_string),
+                steps: 0,
+                mismatch: Some(format!("{INDEX} entry {k}: {e}")),
+            },
+            Ok(listed) => {
+                let path = dir.join(&listed.file);
+                let (steps, result) = if !files.insert(listed.file.clone()) {
+                    (0, Err(format!("{INDEX} lists {} twice", listed.file)))
+                } else {
+                    match read_json(&path) {
+                        Ok(case) => listed.replay(&case),
+                        Err(e) => (0, Err(format!("listed in {INDEX}, but {e}"))),
+                    }
+                };
+                CaseReport {
+                    path,
+                    case_id: listed.case_id,
+                    steps,
+                    mismatch: result.err(),
+                }
+            }
+        };
+        reports.push(report);
+    }
+    let mut unlisted: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| is_case_file(p))
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .filter(|p| {
+            let name = p.file_name().and_then(|f| f.to_str()).unwrap_or_default();
+            name != INDEX && !files.contains(name)
+        })
         .collect();
-    files.sort();
-    Ok(files.iter().map(|p| replay_file(p)).collect())
+    unlisted.sort();
+    for path in unlisted {
+        // A JSON file with a case id is a case the index forgot; other JSON (the RNG vectors of
+        // rng_numpy_pcg64.json) is not a case.
+        if let Some(id) = read_json(&path)
+            .ok()
+            .and_then(|v| v.get("case_id").and_then(Value::as_str).map(str::to_string))
+        {
+            reports.push(CaseReport {
+                path,
+                case_id: id,
+                steps: 0,
+                mismatch: Some(format!(
+                    "a case file that {INDEX} does not list; add it to the index or remove it"
+                )),
+            });
+        }
+    }
+    Ok(reports)
 }

@@ -27,13 +27,12 @@ fn verify_passes_every_vendored_fixture_and_ends_with_the_count() {
 fn verify_reports_a_failing_case_and_exits_non_zero() {
     let dir = std::env::temp_dir().join(format!("pcmarl-verify-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let src = Path::new(&fixtures("fixtures-mpe2")).join("simple__cont__s0.json");
-    std::fs::copy(&src, dir.join("a.json")).unwrap();
-    let text =
-        std::fs::read_to_string(&src)
-            .unwrap()
-            .replacen("\"reset_seed\":0", "\"reset_seed\":1", 1);
-    std::fs::write(dir.join("b.json"), text).unwrap();
+    let text = std::fs::read_to_string(fixture_case()).unwrap().replacen(
+        "\"reset_seed\":0",
+        "\"reset_seed\":1",
+        1,
+    );
+    two_case_fixture(&dir, text.as_bytes());
     let (code, out, _) = pcmarl(&["mpe", "verify", dir.to_str().unwrap()]);
     std::fs::remove_dir_all(&dir).unwrap();
     assert_eq!(code, 1, "{out}");
@@ -42,6 +41,30 @@ fn verify_reports_a_failing_case_and_exits_non_zero() {
         "{out}"
     );
     assert_eq!(out.lines().last().unwrap(), "1 passed, 1 failed");
+}
+
+/// The probe's broken directory: one case of another format among the vendored ones fails.
+#[test]
+fn verify_fails_a_case_of_an_unknown_format() {
+    let dir = std::env::temp_dir().join(format!("pcmarl-verify-format-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for entry in std::fs::read_dir(fixtures("fixtures-mpe2")).unwrap() {
+        let path = entry.unwrap().path();
+        std::fs::copy(&path, dir.join(path.file_name().unwrap())).unwrap();
+    }
+    let case = dir.join("simple__cont__s0.json");
+    let text = std::fs::read_to_string(&case).unwrap();
+    std::fs::write(&case, text.replace("mpe-fixture/1", "mpe-fixture/9")).unwrap();
+    let (code, out, _) = pcmarl(&["mpe", "verify", dir.to_str().unwrap()]);
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(code, 1, "{out}");
+    assert!(
+        out.contains(
+            "FAIL  simple__cont__s0 (simple__cont__s0.json): unknown format `mpe-fixture/9`"
+        ),
+        "{out}"
+    );
+    assert_eq!(out.lines().last().unwrap(), "44 passed, 1 failed");
 }
 
 #[test]

@@ -265,11 +265,8 @@ fn output_to_a_full_device_is_an_error_and_files_come_before_printing() {
 #[test]
 fn a_truncated_fixture_is_a_failure() {
     let dir = scratch("truncated-fixture");
-    let src = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../mpe/tests/fixtures-mpe2/simple__cont__s0.json");
-    std::fs::copy(&src, dir.join("a.json")).unwrap();
-    let text = std::fs::read(&src).unwrap();
-    std::fs::write(dir.join("b.json"), &text[..text.len() / 2]).unwrap();
+    let text = std::fs::read(fixture_case()).unwrap();
+    two_case_fixture(&dir, &text[..text.len() / 2]);
     let (code, out, _) = pcmarl(&["mpe", "verify", dir.to_str().unwrap()]);
     assert_eq!(code, 1, "{out}");
     assert!(out.contains("b.json"), "{out}");

@@ -7,14 +7,10 @@ use std::process::ExitCode;
 use super::say;
 use crate::args::{random_episode_frames, EnvArgs, MpeCommand};
 
-/// Replays every fixture in `dir`; a fixture that cannot be read counts as a failure.
+/// Replays every fixture `dir/index.json` lists; a listed fixture that is missing, cannot be
+/// read or checks nothing counts as a failure, and so does a case file the index does not list.
 pub fn verify(dir: &Path, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
     let reports = mpe::conformance::replay_dir(dir).map_err(anyhow::Error::msg)?;
-    anyhow::ensure!(
-        !reports.is_empty(),
-        "no fixture files (*.json) in {}",
-        dir.display()
-    );
     let mut failed = 0;
     for r in &reports {
         match &r.mismatch {

@@ -60,3 +60,29 @@ pub fn train_small(dir: &std::path::Path, episodes: usize) -> (i32, String, Stri
     let args = small_args(dir, episodes);
     pcmarl(&args.iter().map(String::as_str).collect::<Vec<_>>())
 }
+
+/// The vendored fixture case `simple__cont__s0` (mpe2, one episode of 50 steps).
+#[allow(dead_code)]
+pub fn fixture_case() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../mpe/tests/fixtures-mpe2/simple__cont__s0.json")
+}
+
+/// Makes `dir` a fixture directory of two cases listed in its index.json: `a.json`, a copy of
+/// [`fixture_case`], and `b.json` holding `b` (a changed copy).
+#[allow(dead_code)]
+pub fn two_case_fixture(dir: &std::path::Path, b: &[u8]) {
+    std::fs::copy(fixture_case(), dir.join("a.json")).unwrap();
+    std::fs::write(dir.join("b.json"), b).unwrap();
+    let entry = |file: &str| {
+        format!(
+            r#"{{"case_id": "simple__cont__s0", "file": "{file}", "episodes": 1, "steps_per_episode": 50}}"#
+        )
+    };
+    let index = format!(
+        r#"{{"format": "mpe-fixture/1", "cases": [{}, {}]}}"#,
+        entry("a.json"),
+        entry("b.json")
+    );
+    std::fs::write(dir.join("index.json"), index).unwrap();
+}
