@@ -403,6 +403,29 @@ impl Env {
         self.steps
     }
 
+    /// Memory the environment occupies, in bytes: its own size and every buffer it owns (by
+    /// capacity, with the allocator's bookkeeping). A batch of environments can be sized with it
+    /// before it is built; `N = 1000` in simple_spread takes far more than the default (the
+    /// world keeps every pair of colliding entities).
+    pub fn memory_bytes(&self) -> usize {
+        use crate::world::{heap_block, heap_of};
+        std::mem::size_of::<Env>()
+            + heap_block(std::mem::size_of_val(&*self.scenario))
+            + self.world.heap_bytes()
+            + heap_of(&self.names)
+            + self
+                .names
+                .iter()
+                .map(|n| heap_block(n.capacity()))
+                .sum::<usize>()
+            + heap_of(&self.obs_dims)
+            + heap_of(&self.obs_offsets)
+            + heap_of(&self.action_spaces)
+            + heap_of(&self.action_offsets)
+            + heap_of(&self.obs64)
+            + heap_of(&self.rewards)
+    }
+
     /// Read access to the world (entities, positions, velocities).
     pub fn world(&self) -> &World {
         &self.world

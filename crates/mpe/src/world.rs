@@ -82,6 +82,29 @@ impl Entity {
     }
 }
 
+/// Bytes a heap block of `n` bytes costs: the bytes and the allocator's bookkeeping (none for an
+/// empty buffer, which allocates nothing).
+pub(crate) fn heap_block(n: usize) -> usize {
+    const ALLOCATOR_OVERHEAD: usize = 16;
+    if n == 0 {
+        0
+    } else {
+        n + ALLOCATOR_OVERHEAD
+    }
+}
+
+/// Heap bytes of a vector's buffer (its capacity, not its length).
+pub(crate) fn heap_of<T>(v: &Vec<T>) -> usize {
+    heap_block(v.capacity() * std::mem::size_of::<T>())
+}
+
+impl Entity {
+    /// Heap bytes the entity owns (its name and colour).
+    fn heap_bytes(&self) -> usize {
+        heap_block(self.name.capacity()) + heap_of(&self.color)
+    }
+}
+
 /// Distance `sqrt(dx·dx + dy·dy)`, evaluated exactly as numpy does (no FMA, no hypot).
 #[inline(always)]
 pub fn norm(dx: f64, dy: f64) -> f64 {
@@ -151,6 +174,19 @@ impl World {
             force: vec![[0.0; 2]; n],
             pairs,
         }
+    }
+
+    /// Heap bytes the world owns: every buffer by capacity, the entities' names and colours.
+    pub(crate) fn heap_bytes(&self) -> usize {
+        heap_of(&self.entities)
+            + self.entities.iter().map(Entity::heap_bytes).sum::<usize>()
+            + heap_of(&self.pos)
+            + heap_of(&self.vel)
+            + heap_of(&self.comm)
+            + heap_of(&self.action_u)
+            + heap_of(&self.action_c)
+            + heap_of(&self.force)
+            + heap_of(&self.pairs)
     }
 
     /// Number of landmarks.

@@ -1,0 +1,56 @@
+//! `Env::memory_bytes` against what building an environment really leaves allocated, counted
+//! with a global allocator in this test binary (one test, so nothing else allocates meanwhile).
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static LIVE: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        LIVE.fetch_add(layout.size(), Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        LIVE.fetch_sub(layout.size(), Ordering::SeqCst);
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// The estimate is never below the bytes an environment keeps allocated and at most half as much
+/// again (the allocator's bookkeeping), for every scenario and for large entity counts.
+#[test]
+fn memory_bytes_covers_what_an_environment_allocates() {
+    let mut cases: Vec<(&str, Vec<(&str, &str)>)> = mpe::ScenarioKind::NAMES
+        .iter()
+        .map(|&name| (name, Vec::new()))
+        .collect();
+    cases.push(("simple_spread", vec![("N", "300")]));
+    cases.push((
+        "simple_world_comm",
+        vec![("num_good", "20"), ("num_forests", "8")],
+    ));
+    for (name, args) in &cases {
+        for flavour in [mpe::Flavour::Mpe2, mpe::Flavour::OpenAi] {
+            let before = LIVE.load(Ordering::SeqCst);
+            let env = Box::new(mpe::Env::from_args(name, flavour, args).unwrap());
+            let live = LIVE.load(Ordering::SeqCst) - before;
+            let estimate = env.memory_bytes();
+            assert!(
+                live <= estimate && estimate <= live + live / 2,
+                "{name} {args:?} ({flavour:?}): {live} bytes allocated, estimate {estimate}"
+            );
+        }
+    }
+    let spread = |n: &str| {
+        mpe::Env::from_args("simple_spread", mpe::Flavour::Mpe2, &[("N", n)])
+            .unwrap()
+            .memory_bytes()
+    };
+    // The pairs of colliding entities grow with the square of the count.
+    assert!(spread("300") > 50 * spread("30"));
+}
