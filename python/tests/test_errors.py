@@ -185,3 +185,36 @@ def test_a_panic_becomes_a_runtime_error():
     # The interpreter and the module keep working.
     env = cont_env()
     env.step(good_actions(env))
+
+
+def test_a_huge_vec_env_is_refused_before_it_is_built():
+    """num_envs = 10**9 raises MemoryError with the estimate at once (it used to abort)."""
+    import time
+
+    t0 = time.perf_counter()
+    with pytest.raises(MemoryError, match=r"^a VecEnv of 1000000000 simple_spread environments needs about [0-9.]+ TiB \([0-9.]+ KiB each\) but about .* of memory is available; lower num_envs \(about [0-9]+ fit\)$"):
+        VecEnv("simple_spread", 10**9)
+    assert time.perf_counter() - t0 < 1.0
+
+
+def test_a_vec_env_under_an_address_space_limit_raises_memory_error():
+    """Under `ulimit -v` (3 GB) a batch that would not fit raises MemoryError in a subprocess that
+    exits normally, instead of an abort (exit 134)."""
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent(
+        """
+        import resource
+        from pcmarl.mpe import VecEnv
+        resource.setrlimit(resource.RLIMIT_AS, (3 * 2**30, 3 * 2**30))
+        try:
+            VecEnv("simple_spread", 10**7)
+        except MemoryError as e:
+            print("MemoryError", e)
+        """
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("MemoryError a VecEnv of 10000000 simple_spread"), out.stdout

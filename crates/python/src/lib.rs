@@ -14,7 +14,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use mpe::render::{cam_range, RenderOptions};
 use mpe::{Env, EnvConfig, Error, Flavour, Goals, Space, WorldState};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::exceptions::{PyMemoryError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 
@@ -581,6 +581,67 @@ impl PyEnv {
     }
 }
 
+/// A byte count for messages, in the largest unit that keeps it at 1 or more.
+struct Bytes(u128);
+
+impl std::fmt::Display for Bytes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let units = ["bytes", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];
+        let mut v = self.0 as f64;
+        let mut unit = 0;
+        while v >= 1024.0 && unit + 1 < units.len() {
+            v /= 1024.0;
+            unit += 1;
+        }
+        if unit == 0 {
+            write!(f, "{} bytes", self.0)
+        } else {
+            write!(f, "{v:.1} {}", units[unit])
+        }
+    }
+}
+
+/// The number in column `column` after `key` on the line of a /proc file that starts with
+/// `key`, times `scale`.
+fn proc_field(path: &str, key: &str, column: usize, scale: u128) -> Option<u128> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let line = text.lines().find(|l| l.starts_with(key))?;
+    let value: u128 = line[key.len()..]
+        .split_whitespace()
+        .nth(column)?
+        .parse()
+        .ok()?;
+    Some(value * scale)
+}
+
+/// Memory this process can still take: the system's available memory (`MemAvailable`), or
+/// less where an address-space limit (`ulimit -v`) leaves less; 2^44 bytes where neither is
+/// known, so that absurd sizes still fail.
+fn available_memory() -> u128 {
+    let system = proc_field("/proc/meminfo", "MemAvailable:", 0, 1024);
+    // `Max address space  <soft> <hard> bytes`; "unlimited" does not parse.
+    let headroom = proc_field("/proc/self/limits", "Max address space", 0, 1).map(|limit| {
+        limit.saturating_sub(proc_field("/proc/self/status", "VmSize:", 0, 1024).unwrap_or(0))
+    });
+    [system, headroom]
+        .into_iter()
+        .flatten()
+        .min()
+        .unwrap_or(1 << 44)
+}
+
+/// Makes room for `len` elements in all: a `MemoryError` where there is none, instead of the
+/// abort of a failed allocation.
+fn reserve<T>(v: &mut Vec<T>, len: usize) -> PyResult<()> {
+    v.try_reserve_exact(len.saturating_sub(v.len()))
+        .map_err(|_| {
+            PyMemoryError::new_err(format!(
+                "cannot allocate {} for a VecEnv",
+                Bytes(len as u128 * std::mem::size_of::<T>() as u128)
+            ))
+        })
+}
+
 /// A batch of environments stepped together from numpy arrays (see the Python `VecEnv`).
 #[pyclass(module = "pcmarl._native", name = "VecEnv")]
 pub struct PyVecEnv {
@@ -679,6 +740,37 @@ fn step_chunk(
 }
 
 impl PyVecEnv {
+    /// Bytes one environment of the batch takes: the environment itself and its rows of what
+    /// `reset` and `step` allocate (observations, final observations and their buffer, rewards
+    /// and flags, the actions as given and as read).
+    fn bytes_per_env(&self) -> u128 {
+        let row = self.row_layout(&self.obs_dims).row as u128;
+        let n = self.n_agents as u128;
+        let actions = self.total_act.max(self.n_agents) as u128;
+        self.envs[0].memory_bytes() as u128 + 3 * 4 * row + n * (8 + 1 + 1) + 1 + 2 * 8 * actions
+    }
+
+    /// Refuses a batch of `num_envs` environments like the first one that would not fit in
+    /// the memory left to this process: a `MemoryError` with the figures, before anything else
+    /// is allocated (a failed allocation would abort the interpreter).
+    fn check_memory(&self, num_envs: usize) -> PyResult<()> {
+        let per = self.bytes_per_env();
+        let need = per * num_envs as u128;
+        let limit = available_memory();
+        if need <= limit {
+            return Ok(());
+        }
+        Err(PyMemoryError::new_err(format!(
+            "a VecEnv of {num_envs} {} environments needs about {} ({} each) but about {} of \
+             memory is available; lower num_envs (about {} fit)",
+            self.envs[0].config().scenario,
+            Bytes(need),
+            Bytes(per),
+            Bytes(limit),
+            limit / per
+        )))
+    }
+
     fn row_layout<'a>(&self, obs_dims: &'a [usize]) -> Layout<'a> {
         let direct = self.flat || self.obs_dims.iter().all(|&d| d == self.max_obs);
         Layout {
@@ -707,58 +799,64 @@ impl PyVecEnv {
 
     /// Reads continuous batch actions into env-flat rows (`total_act` per env).
     fn read_vectors(&self, actions: &Bound<'_, PyAny>, out: &mut Vec<f32>) -> PyResult<()> {
+        if let Ok(a) = actions.cast::<PyArrayDyn<f32>>() {
+            return self.gather_vectors(a.readonly().as_array(), |x| x, out);
+        }
+        if let Ok(a) = actions.cast::<PyArrayDyn<f64>>() {
+            return self.gather_vectors(a.readonly().as_array(), |x| x as f32, out);
+        }
+        Err(PyTypeError::new_err(format!(
+            "actions must be a float32 (or float64) numpy array of shape {:?}, got {}",
+            self.vector_shape(),
+            dtype_name(actions)
+        )))
+    }
+
+    /// Shape of the continuous action array.
+    fn vector_shape(&self) -> Vec<usize> {
         let b = self.envs.len();
-        let expected: Vec<usize> = if self.flat {
+        if self.flat {
             vec![b, self.total_act]
         } else {
             vec![b, self.n_agents, self.max_act]
-        };
-        let wrong_shape = |got: &[usize]| {
-            PyValueError::new_err(format!(
-                "actions must have shape {expected:?} ({}), got {got:?}",
+        }
+    }
+
+    /// Copies a continuous action array (converted by `convert`) into env-flat rows.
+    fn gather_vectors<T: Copy>(
+        &self,
+        view: numpy::ndarray::ArrayViewD<'_, T>,
+        convert: impl Fn(T) -> f32,
+        out: &mut Vec<f32>,
+    ) -> PyResult<()> {
+        let expected = self.vector_shape();
+        if view.shape() != expected.as_slice() {
+            return Err(PyValueError::new_err(format!(
+                "actions must have shape {expected:?} ({}), got {:?}",
                 if self.flat {
                     "num_envs, all agents' action vectors concatenated"
                 } else {
                     "num_envs, agents, action dim padded to the largest"
-                }
-            ))
-        };
-        let direct = self.flat || self.act_dims.iter().all(|&d| d == self.max_act);
-        let mut fill = |view: numpy::ndarray::ArrayViewD<'_, f32>| -> PyResult<()> {
-            if view.shape() != expected.as_slice() {
-                return Err(wrong_shape(view.shape()));
-            }
-            out.clear();
-            if direct {
-                match view.as_slice() {
-                    Some(s) => out.extend_from_slice(s),
-                    None => out.extend(view.iter().copied()),
-                }
-            } else {
-                let view = view
-                    .into_shape_with_order((b, self.n_agents, self.max_act))
-                    .map_err(|e| PyValueError::new_err(e.to_string()))?;
-                for k in 0..b {
-                    for (i, &d) in self.act_dims.iter().enumerate() {
-                        out.extend((0..d).map(|j| view[[k, i, j]]));
-                    }
+                },
+                view.shape()
+            )));
+        }
+        let b = self.envs.len();
+        out.clear();
+        reserve(out, b * self.total_act)?;
+        if self.flat || self.act_dims.iter().all(|&d| d == self.max_act) {
+            out.extend(view.iter().map(|&x| convert(x)));
+        } else {
+            let view = view
+                .into_shape_with_order((b, self.n_agents, self.max_act))
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
+            for k in 0..b {
+                for (i, &d) in self.act_dims.iter().enumerate() {
+                    out.extend((0..d).map(|j| convert(view[[k, i, j]])));
                 }
             }
-            Ok(())
-        };
-        if let Ok(a) = actions.cast::<PyArrayDyn<f32>>() {
-            let r = a.readonly();
-            return fill(r.as_array());
         }
-        if let Ok(a) = actions.cast::<PyArrayDyn<f64>>() {
-            let r = a.readonly();
-            let v = r.as_array().mapv(|x| x as f32);
-            return fill(v.view());
-        }
-        Err(PyTypeError::new_err(format!(
-            "actions must be a float32 (or float64) numpy array of shape {expected:?}, got {}",
-            dtype_name(actions)
-        )))
+        Ok(())
     }
 
     fn read_indices(&self, actions: &Bound<'_, PyAny>, out: &mut Vec<usize>) -> PyResult<()> {
@@ -799,6 +897,7 @@ impl PyVecEnv {
             )));
         }
         out.clear();
+        reserve(out, view.len())?;
         for (j, &x) in view.iter().enumerate() {
             let i = j % self.n_agents;
             let n = self.action_n[i];
@@ -862,10 +961,8 @@ impl PyVecEnv {
                     )))
                 }
             };
-            let envs = (0..num_envs)
-                .map(|_| build_env(scenario, flavour, &args))
-                .collect::<PyResult<Vec<Env>>>()?;
-            let e = &envs[0];
+            // One environment first: the batch is sized from it before the others are built.
+            let e = build_env(scenario, flavour, &args)?;
             let n = e.num_agents();
             let obs_dims = e.obs_dims().to_vec();
             let act_dims: Vec<usize> = (0..n).map(|i| e.action_dim(i)).collect();
@@ -875,7 +972,7 @@ impl PyVecEnv {
                     Space::Box { dim, .. } => *dim,
                 })
                 .collect();
-            Ok(PyVecEnv {
+            let mut me = PyVecEnv {
                 n_agents: n,
                 total_obs: e.total_obs_dim(),
                 total_act: e.total_action_dim(),
@@ -888,8 +985,14 @@ impl PyVecEnv {
                 flat,
                 threads,
                 fin: Vec::new(),
-                envs,
-            })
+                envs: vec![e],
+            };
+            me.check_memory(num_envs)?;
+            reserve(&mut me.envs, num_envs)?;
+            for _ in 1..num_envs {
+                me.envs.push(build_env(scenario, flavour, &args)?);
+            }
+            Ok(me)
         })
     }
 
@@ -956,12 +1059,10 @@ impl PyVecEnv {
     /// Shape of the (continuous) action array.
     #[getter]
     fn action_shape(&self) -> Vec<usize> {
-        if !self.continuous {
-            vec![self.envs.len(), self.n_agents]
-        } else if self.flat {
-            vec![self.envs.len(), self.total_act]
+        if self.continuous {
+            self.vector_shape()
         } else {
-            vec![self.envs.len(), self.n_agents, self.max_act]
+            vec![self.envs.len(), self.n_agents]
         }
     }
 
@@ -1046,6 +1147,7 @@ impl PyVecEnv {
             let trunc = PyArray2::<bool>::zeros(py, [b, n], false);
             let done = PyArray1::<bool>::zeros(py, b, false);
             let mut fin = std::mem::take(&mut self.fin);
+            reserve(&mut fin, b * layout.row)?;
             fin.resize(b * layout.row, 0.0);
             let act_row = self.total_act;
             let threads = self.threads.min(b).max(1);

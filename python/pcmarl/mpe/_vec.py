@@ -47,6 +47,9 @@ class VecEnv:
     without a seed after each episode. ``seed`` given to the constructor is used by the first
     ``reset()`` that gives none.
 
+    Memory: a batch that would not fit in the memory left to the process is refused with a
+    ``MemoryError`` giving the estimate, before it is built.
+
     ``threads > 1`` steps the batch on that many threads (worth it from a few hundred
     environments).
     """
