@@ -218,3 +218,24 @@ def test_a_vec_env_under_an_address_space_limit_raises_memory_error():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("MemoryError a VecEnv of 10000000 simple_spread"), out.stdout
+
+
+def test_vec_env_seeds_never_wrap():
+    """Environment k is reset with seed + k: a seed whose last environment passes 2**64 is
+    refused, where it used to wrap to the world of seed 0."""
+    v = VecEnv("simple_spread", 2, continuous_actions=True)
+    with pytest.raises(ValueError, match=r"^seed 18446744073709551615 is too large for num_envs = 2: .* use a seed of at most 2\*\*64 - 2$"):
+        v.reset(seed=2**64 - 1)
+    obs, _ = v.reset(seed=2**64 - 2)
+    single = simple_spread_v3.parallel_env(continuous_actions=True)
+    o, _ = single.reset(seed=2**64 - 1)
+    assert np.array_equal(obs[1, 0], o["agent_0"])
+    with pytest.raises(ValueError, match="too large for num_envs = 3"):
+        VecEnv("simple_spread", 3, seed=2**64 - 2)
+    with pytest.raises(ValueError, match=r"^seed must be non-negative \(0 to 2\*\*64 - 1\), got -1$"):
+        v.reset(seed=-1)
+    with pytest.raises(ValueError, match=r"^seed must be below 2\*\*64 \(seeds are 64-bit\), got 18446744073709551616$"):
+        single.reset(seed=2**64)
+    # The native class refuses a wrapping seed too.
+    with pytest.raises(ValueError, match="too large for num_envs = 2"):
+        v._env.reset(2**64 - 1)

@@ -1075,6 +1075,16 @@ impl PyVecEnv {
         seed: Option<u64>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
         guard(|| {
+            let b = self.envs.len() as u64;
+            if let Some(s) = seed {
+                // Environment k is reset with seed + k: the last one must not wrap around.
+                if s.checked_add(b - 1).is_none() {
+                    return Err(PyValueError::new_err(format!(
+                        "seed {s} is too large for num_envs = {b}: environment k is reset with seed + k, \
+                         which must stay below 2**64; use a seed of at most 2**64 - {b}"
+                    )));
+                }
+            }
             let out = self.new_obs(py);
             let dims = self.obs_dims.clone();
             let layout = self.row_layout(&dims);
@@ -1084,7 +1094,7 @@ impl PyVecEnv {
                 let o = unsafe { out.as_slice_mut() }
                     .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
                 for (k, env) in self.envs.iter_mut().enumerate() {
-                    let s = seed.map(|s| s.wrapping_add(k as u64));
+                    let s = seed.map(|s| s + k as u64);
                     env.reset_flat(s, &mut scratch).map_err(py_err)?;
                     layout.scatter(&scratch, &mut o[k * layout.row..(k + 1) * layout.row]);
                 }

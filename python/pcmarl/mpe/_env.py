@@ -22,7 +22,15 @@ from pettingzoo.utils.agent_selector import AgentSelector
 
 from pcmarl import _native
 
-__all__ = ["MPEParallelEnv", "MPEAECEnv", "aec_constructor", "build", "make_env", "native_args"]
+__all__ = [
+    "MPEParallelEnv",
+    "MPEAECEnv",
+    "aec_constructor",
+    "build",
+    "checked_seed",
+    "make_env",
+    "native_args",
+]
 
 FLAVOURS = ("mpe2", "openai")
 
@@ -37,6 +45,26 @@ _UNSUPPORTED_DEFAULTS = {
 }
 
 _COUNT_ARGS = ("N", "num_good", "num_adversaries", "num_obstacles", "num_food", "num_forests")
+
+
+def checked_seed(seed: Any, num_envs: int = 1) -> int | None:
+    """A reset seed: ``None``, or an int with ``seed + num_envs - 1`` below 2**64 (environment ``k``
+    of a batch is reset with ``seed + k``; the Rust MPE's seeds are 64-bit)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
+    seed = int(seed)
+    if seed < 0:
+        raise ValueError(f"seed must be non-negative (0 to 2**64 - 1), got {seed}")
+    if seed + num_envs > 2**64:
+        if num_envs == 1:
+            raise ValueError(f"seed must be below 2**64 (seeds are 64-bit), got {seed}")
+        raise ValueError(
+            f"seed {seed} is too large for num_envs = {num_envs}: environment k is reset with "
+            f"seed + k, which must stay below 2**64; use a seed of at most 2**64 - {num_envs}"
+        )
+    return seed
 
 
 def check_unsupported(extra: dict[str, Any]) -> None:
@@ -260,7 +288,7 @@ class MPEParallelEnv(_Common, ParallelEnv):
         self, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
         """Starts an episode; ``seed`` draws the same world as mpe2's ``reset(seed=seed)``."""
-        self._native.reset(_seed(seed))
+        self._native.reset(checked_seed(seed))
         self.agents = self.possible_agents[:]
         return self._native.observations(), {a: {} for a in self.agents}
 
@@ -309,7 +337,7 @@ class MPEAECEnv(_Common, AECEnv):
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> None:
         """Starts an episode; ``seed`` draws the same world as mpe2's ``reset(seed=seed)``."""
-        self._native.reset(_seed(seed))
+        self._native.reset(checked_seed(seed))
         self.agents = self.possible_agents[:]
         self.rewards = {a: 0.0 for a in self.agents}
         self._cumulative_rewards = {a: 0.0 for a in self.agents}
@@ -349,16 +377,6 @@ class MPEAECEnv(_Common, AECEnv):
         self._accumulate_rewards()
         if self.render_mode == "human":
             self.render()
-
-
-def _seed(seed: Any) -> int | None:
-    if seed is None:
-        return None
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
-    if seed < 0:
-        raise ValueError(f"seed must be non-negative, got {seed}")
-    return int(seed)
 
 
 class _OrderEnforcing(wrappers.OrderEnforcingWrapper):

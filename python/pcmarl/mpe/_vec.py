@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from pcmarl import _native
-from pcmarl.mpe._env import FLAVOURS, native_args
+from pcmarl.mpe._env import FLAVOURS, checked_seed, native_args
 
 __all__ = ["VecEnv"]
 
@@ -45,7 +45,8 @@ class VecEnv:
     random stream, as a single environment's ``reset()`` without a seed. So environment ``k`` of
     a seeded ``VecEnv`` equals ``parallel_env(...)`` reset with ``seed=s + k`` and then reset
     without a seed after each episode. ``seed`` given to the constructor is used by the first
-    ``reset()`` that gives none.
+    ``reset()`` that gives none. Seeds are 64-bit: ``s + num_envs - 1`` must be below 2**64
+    (``ValueError`` otherwise; nothing wraps around).
 
     Memory: a batch that would not fit in the memory left to the process is refused with a
     ``MemoryError`` giving the estimate, before it is built.
@@ -114,7 +115,7 @@ class VecEnv:
         self.observation_shape: tuple[int, ...] = tuple(self._env.observation_shape)
         #: Shape of the action array ``step`` takes.
         self.action_shape: tuple[int, ...] = tuple(self._env.action_shape)
-        self._seed = seed
+        self._seed = checked_seed(seed, self.num_envs)
         self._started = False
 
     def observation_space(self, agent: str) -> spaces.Space:
@@ -132,11 +133,7 @@ class VecEnv:
         ``(observations, infos)``."""
         if seed is None and not self._started:
             seed = self._seed
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
-            raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
-        if seed is not None and seed < 0:
-            raise ValueError(f"seed must be non-negative, got {seed}")
-        obs = self._env.reset(None if seed is None else int(seed))
+        obs = self._env.reset(checked_seed(seed, self.num_envs))
         self._started = True
         return obs, {}
 
