@@ -11,6 +11,9 @@ def scenarios() -> list[str]:
 def scenario_args(scenario: str, flavour: str = "mpe2") -> list[str]:
     """The argument names a scenario takes in a flavour."""
 
+#: The largest frame width or height ``Env.render`` draws.
+MAX_FRAME_SIDE: int
+
 def _panic_for_test(message: str) -> None: ...
 def _panic_detached_for_test(message: str) -> None: ...
 
@@ -59,9 +62,9 @@ class Env:
         dict[str, dict],
     ]: ...
     def render(
-        self, width: int = 700, height: int = 700, dynamic_rescaling: bool = True
+        self, width: int, height: int, dynamic_rescaling: bool = True
     ) -> npt.NDArray[np.uint8]:
-        """An ``(height, width, 3)`` RGB frame."""
+        """An ``(height, width, 3)`` RGB frame; ``width`` and ``height`` in 1..=MAX_FRAME_SIDE."""
     def world(self) -> tuple[list[tuple[float, float]], list[tuple[float, float]], list[list[float]]]:
         """Positions and velocities of every entity, comm states of every agent."""
     def colors(self) -> list[list[float]]: ...

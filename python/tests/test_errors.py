@@ -239,3 +239,20 @@ def test_vec_env_seeds_never_wrap():
     # The native class refuses a wrapping seed too.
     with pytest.raises(ValueError, match="too large for num_envs = 2"):
         v._env.reset(2**64 - 1)
+
+
+def test_frame_sizes_are_checked_before_drawing():
+    """A huge frame raises ValueError (it used to abort the interpreter on a failed allocation)."""
+    env = simple_spread_v3.parallel_env(render_mode="rgb_array")
+    env.reset(seed=1)
+    for name, value in (("width", 100000), ("height", -5), ("width", 0), ("height", 2**70)):
+        setattr(env, name, value)
+        with pytest.raises(ValueError, match=rf"^{name} = {value} is out of range; valid: 1..=4096 pixels$"):
+            env.render()
+        setattr(env, name, 700)
+    env.width = 7.5
+    with pytest.raises(TypeError, match="width must be an integer number of pixels, got float"):
+        env.render()
+    env.width, env.height = 4096, 1
+    assert env.render().shape == (1, 4096, 3)
+    assert _native.MAX_FRAME_SIDE == 4096

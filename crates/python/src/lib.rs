@@ -14,7 +14,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use mpe::render::{cam_range, RenderOptions};
 use mpe::{Env, EnvConfig, Error, Flavour, Goals, Space, WorldState};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyMemoryError, PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::exceptions::{PyMemoryError, PyOverflowError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 
@@ -132,6 +132,29 @@ fn read_vector(agent: &str, obj: &Bound<'_, PyAny>, out: &mut Vec<f32>) -> PyRes
     }
 }
 
+/// An integer argument read through `__index__` (Python ints, numpy integers and 0-d integer
+/// arrays; not floats): `Ok(Some(v))`, `Ok(None)` for an integer beyond `i64` (outside every
+/// range this module takes), or the error of a value that is not an integer.
+fn int_arg(obj: &Bound<'_, PyAny>) -> PyResult<Option<i64>> {
+    match obj.extract::<i64>() {
+        Ok(v) => Ok(Some(v)),
+        Err(e) if e.is_instance_of::<PyOverflowError>(obj.py()) => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
+/// The name of an object's type, or of its dtype for numpy values.
+fn type_or_dtype(obj: &Bound<'_, PyAny>) -> String {
+    if obj.hasattr("dtype").unwrap_or(false) {
+        dtype_name(obj)
+    } else {
+        obj.get_type()
+            .name()
+            .map(|n| n.to_string())
+            .unwrap_or_default()
+    }
+}
+
 /// Reads one agent's discrete action: a Python int, a numpy integer or a 0-d integer array.
 fn read_index(agent: &str, obj: &Bound<'_, PyAny>, n: usize) -> PyResult<usize> {
     // Integer extraction goes through `__index__`: Python ints, numpy integers and 0-d integer
@@ -156,6 +179,25 @@ fn read_index(agent: &str, obj: &Bound<'_, PyAny>, n: usize) -> PyResult<usize> 
         )));
     }
     Ok(v as usize)
+}
+
+/// The largest frame width or height `render` draws (as the command line's `--size`).
+const MAX_FRAME_SIDE: u32 = 4096;
+
+/// Reads a frame width or height: an integer in `1..=MAX_FRAME_SIDE`, checked before anything
+/// is allocated (a frame of 100000 × 100000 would not fit in memory).
+fn frame_side(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<u32> {
+    match int_arg(obj) {
+        Ok(Some(v)) if (1..=i64::from(MAX_FRAME_SIDE)).contains(&v) => Ok(v as u32),
+        Ok(_) => Err(PyValueError::new_err(format!(
+            "{name} = {} is out of range; valid: 1..={MAX_FRAME_SIDE} pixels",
+            obj.str()?
+        ))),
+        Err(_) => Err(PyTypeError::new_err(format!(
+            "{name} must be an integer number of pixels, got {}",
+            type_or_dtype(obj)
+        ))),
+    }
 }
 
 /// One environment: the engine of `pcmarl.mpe`'s PettingZoo classes.
@@ -498,16 +540,18 @@ impl PyEnv {
         })
     }
 
-    /// Draws the current state as mpe2 does: an `(height, width, 3)` uint8 array.
-    #[pyo3(signature = (width = 700, height = 700, dynamic_rescaling = true))]
+    /// Draws the current state as mpe2 does: an `(height, width, 3)` uint8 array. `width` and
+    /// `height` are integers in `1..=4096` (`MAX_FRAME_SIDE`).
+    #[pyo3(signature = (width, height, dynamic_rescaling = true))]
     fn render<'py>(
         &self,
         py: Python<'py>,
-        width: u32,
-        height: u32,
+        width: &Bound<'py, PyAny>,
+        height: &Bound<'py, PyAny>,
         dynamic_rescaling: bool,
     ) -> PyResult<Bound<'py, PyArray3<u8>>> {
         guard(|| {
+            let (width, height) = (frame_side("width", width)?, frame_side("height", height)?);
             let opts = RenderOptions {
                 width,
                 height,
@@ -1285,5 +1329,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_panic_detached_for_test, m)?)?;
     m.add_function(wrap_pyfunction!(scenarios, m)?)?;
     m.add_function(wrap_pyfunction!(scenario_args, m)?)?;
+    m.add("MAX_FRAME_SIDE", MAX_FRAME_SIDE)?;
     Ok(())
 }

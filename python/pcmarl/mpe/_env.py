@@ -238,7 +238,8 @@ class _Common(EzPickle):
         return self._native.state()
 
     def render(self) -> np.ndarray | None:
-        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: draws into a window, returns None."""
+        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: draws into a window, returns None.
+        The frame is ``width`` × ``height`` pixels (attributes, 700 by default; 1 to 4096)."""
         if self.render_mode is None:
             gymnasium.logger.warn(
                 "You are calling render method without specifying any render mode."
