@@ -161,7 +161,7 @@ def test_vec_env_errors():
     d.reset()
     with pytest.raises(ValueError, match=r"agent_2 in environment 1 is out of range"):
         d.step(np.array([[0, 1, 2], [0, 1, 5]]))
-    with pytest.raises(ValueError, match="negative"):
+    with pytest.raises(ValueError, match=r"^action -1 for agent_1 in environment 1 is out of range: its action space is Discrete\(5\), valid indices 0..=4$"):
         d.step(np.array([[0, 1, 2], [0, -1, 0]]))
     with pytest.raises(TypeError, match="integer"):
         d.step(np.zeros((2, 3), np.float32))
@@ -256,3 +256,30 @@ def test_frame_sizes_are_checked_before_drawing():
     env.width, env.height = 4096, 1
     assert env.render().shape == (1, 4096, 3)
     assert _native.MAX_FRAME_SIDE == 4096
+
+
+def test_discrete_indices_out_of_range_name_the_value_given():
+    """One message with the real value: no wrap of uint64 2**63 to a negative index, no nesting."""
+    d = VecEnv("simple_spread", 2, seed=0)
+    d.reset()
+    acts = np.zeros((2, 3), np.uint64)
+    acts[0, 2] = 2**63
+    with pytest.raises(ValueError) as e:
+        d.step(acts)
+    assert str(e.value) == (
+        "action 9223372036854775808 for agent_2 in environment 0 is out of range: "
+        "its action space is Discrete(5), valid indices 0..=4"
+    )
+    acts = np.zeros((2, 3), np.int8)
+    acts[1, 0] = -128
+    with pytest.raises(ValueError, match=r"^action -128 for agent_0 in environment 1 is out of range"):
+        d.step(acts)
+    # Unsigned and narrow arrays in range are read as they are.
+    d.step(np.full((2, 3), 4, np.uint8))
+    env = simple_spread_v3.parallel_env()
+    env.reset(seed=0)
+    for big in (2**70, -(2**70), np.uint64(2**63)):
+        acts = {a: 0 for a in env.agents}
+        acts["agent_1"] = big
+        with pytest.raises(ValueError, match=rf"^action {big} for agent_1 is out of range: its action space is Discrete\(5\)"):
+            env.step(acts)

@@ -193,3 +193,46 @@ def test_the_interpreter_is_released_while_stepping():
         k = bisect.bisect_right(stamps, lo)
         inside += k < len(stamps) and stamps[k] < hi
     assert inside >= 1, windows
+
+
+def test_a_vec_env_used_by_two_threads_at_once_says_so():
+    """While one thread is inside step (here held there by an action object whose dtype waits),
+    a call from another thread raises RuntimeError saying what is wrong, not PyO3's bare
+    "Already borrowed"; afterwards the VecEnv works."""
+    vec = VecEnv("simple_spread", 2, seed=0)
+    vec.reset()
+    inside, release = threading.Event(), threading.Event()
+
+    class Held:
+        """Not an array: step asks for its dtype, which waits until released."""
+
+        @property
+        def dtype(self):
+            inside.set()
+            release.wait(10)
+            return np.dtype(np.int64)
+
+    errors = []
+
+    def hold():
+        try:
+            vec.step(Held())
+        except Exception as e:  # the held call fails on its own (Held is no array)
+            errors.append(e)
+
+    t = threading.Thread(target=hold)
+    t.start()
+    assert inside.wait(10)
+    try:
+        for call in (lambda: vec.step(np.zeros((2, 3), np.int64)), lambda: vec.reset(seed=1)):
+            with pytest.raises(RuntimeError) as e:
+                call()
+            assert str(e.value) == (
+                "this VecEnv is being used by another thread; a VecEnv is not shared between "
+                "threads: make one per thread"
+            )
+    finally:
+        release.set()
+        t.join()
+    assert len(errors) == 1
+    vec.step(np.zeros((2, 3), np.int64))

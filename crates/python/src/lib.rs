@@ -155,30 +155,24 @@ fn type_or_dtype(obj: &Bound<'_, PyAny>) -> String {
     }
 }
 
+/// The error of a discrete action outside its space, with the value as given.
+fn index_out_of_range(agent: &str, value: impl std::fmt::Display, n: usize) -> PyErr {
+    PyValueError::new_err(format!(
+        "action {value} for {agent} is out of range: its action space is Discrete({n}), valid indices 0..={}",
+        n.saturating_sub(1)
+    ))
+}
+
 /// Reads one agent's discrete action: a Python int, a numpy integer or a 0-d integer array.
 fn read_index(agent: &str, obj: &Bound<'_, PyAny>, n: usize) -> PyResult<usize> {
-    // Integer extraction goes through `__index__`: Python ints, numpy integers and 0-d integer
-    // arrays pass, floats (Python or numpy) and everything else do not.
-    let v: i64 = obj.extract().map_err(|_| {
-        let got = if obj.hasattr("dtype").unwrap_or(false) {
-            dtype_name(obj)
-        } else {
-            obj.get_type()
-                .name()
-                .map(|n| n.to_string())
-                .unwrap_or_default()
-        };
-        PyTypeError::new_err(format!(
-            "action for {agent} must be an integer (its action space is Discrete({n})), got {got}"
-        ))
-    })?;
-    if v < 0 || v as u64 >= n as u64 {
-        return Err(PyValueError::new_err(format!(
-            "action {v} for {agent} is out of range: its action space is Discrete({n}), valid indices 0..={}",
-            n.saturating_sub(1)
-        )));
+    match int_arg(obj) {
+        Ok(Some(v)) if (0..n as i64).contains(&v) => Ok(v as usize),
+        Ok(_) => Err(index_out_of_range(agent, obj.str()?, n)),
+        Err(_) => Err(PyTypeError::new_err(format!(
+            "action for {agent} must be an integer (its action space is Discrete({n})), got {}",
+            type_or_dtype(obj)
+        ))),
     }
-    Ok(v as usize)
 }
 
 /// The largest frame width or height `render` draws (as the command line's `--size`).
@@ -903,37 +897,46 @@ impl PyVecEnv {
         Ok(())
     }
 
+    /// Reads discrete batch actions: any integer dtype; uint64 is read as such, the others as
+    /// int64, so that no value changes on the way (2**63 stays 2**63, not a negative index).
     fn read_indices(&self, actions: &Bound<'_, PyAny>, out: &mut Vec<usize>) -> PyResult<()> {
-        let b = self.envs.len();
-        let expected = [b, self.n_agents];
-        let owned;
-        let a = match actions.cast::<PyArrayDyn<i64>>() {
-            Ok(a) => a.clone(),
-            Err(_) => {
-                let is_int = actions.hasattr("dtype")?
-                    && matches!(
-                        actions
-                            .getattr("dtype")?
-                            .getattr("kind")?
-                            .extract::<String>()?
-                            .as_str(),
-                        "i" | "u"
-                    );
-                if !is_int {
-                    return Err(PyTypeError::new_err(format!(
-                        "actions must be an integer numpy array of shape {expected:?} (Discrete action indices), got {}",
-                        dtype_name(actions)
-                    )));
-                }
-                let np = actions.py().import("numpy")?;
-                owned = np
-                    .getattr("asarray")?
-                    .call1((actions, np.getattr("int64")?))?;
-                owned.cast::<PyArrayDyn<i64>>()?.clone()
+        if let Ok(a) = actions.cast::<PyArrayDyn<i64>>() {
+            return self.gather_indices(a.readonly().as_array(), out);
+        }
+        if let Ok(a) = actions.cast::<PyArrayDyn<u64>>() {
+            return self.gather_indices(a.readonly().as_array(), out);
+        }
+        let kind = if actions.hasattr("dtype")? {
+            actions
+                .getattr("dtype")?
+                .getattr("kind")?
+                .extract::<String>()?
+        } else {
+            String::new()
+        };
+        let wide = match kind.as_str() {
+            "i" => "int64",
+            "u" => "uint64",
+            _ => {
+                return Err(PyTypeError::new_err(format!(
+                    "actions must be an integer numpy array of shape {:?} (Discrete action indices), got {}",
+                    [self.envs.len(), self.n_agents],
+                    dtype_name(actions)
+                )))
             }
         };
-        let r = a.readonly();
-        let view = r.as_array();
+        let np = actions.py().import("numpy")?;
+        let converted = np.getattr("asarray")?.call1((actions, np.getattr(wide)?))?;
+        self.read_indices(&converted, out)
+    }
+
+    /// Checks discrete batch actions against each agent's space and copies them out.
+    fn gather_indices<T: Copy + Into<i128> + std::fmt::Display>(
+        &self,
+        view: numpy::ndarray::ArrayViewD<'_, T>,
+        out: &mut Vec<usize>,
+    ) -> PyResult<()> {
+        let expected = [self.envs.len(), self.n_agents];
         if view.shape() != expected {
             return Err(PyValueError::new_err(format!(
                 "actions must have shape {expected:?} (num_envs, agents), got {:?}",
@@ -945,35 +948,18 @@ impl PyVecEnv {
         for (j, &x) in view.iter().enumerate() {
             let i = j % self.n_agents;
             let n = self.action_n[i];
-            if x < 0 || x as u64 >= n as u64 {
-                return Err(py_err(Error::ActionOutOfRange {
-                    agent: format!(
-                        "{} in environment {}",
-                        self.envs[0].agents()[i],
-                        j / self.n_agents
-                    ),
-                    index: x.max(0) as usize,
-                    n,
-                })
-                .and_negative(x));
+            let v: i128 = x.into();
+            if !(0..n as i128).contains(&v) {
+                let agent = format!(
+                    "{} in environment {}",
+                    self.envs[0].agents()[i],
+                    j / self.n_agents
+                );
+                return Err(index_out_of_range(&agent, x, n));
             }
-            out.push(x as usize);
+            out.push(v as usize);
         }
         Ok(())
-    }
-}
-
-trait NegativeNote {
-    fn and_negative(self, x: i64) -> PyErr;
-}
-
-impl NegativeNote for PyErr {
-    fn and_negative(self, x: i64) -> PyErr {
-        if x < 0 {
-            PyValueError::new_err(format!("negative action index {x}: {self}"))
-        } else {
-            self
-        }
     }
 }
 
@@ -1114,173 +1100,202 @@ impl PyVecEnv {
     /// each continues its own random stream. Returns the observations.
     #[pyo3(signature = (seed = None))]
     fn reset<'py>(
-        &mut self,
-        py: Python<'py>,
+        slf: &Bound<'py, Self>,
         seed: Option<u64>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
-        guard(|| {
-            let b = self.envs.len() as u64;
-            if let Some(s) = seed {
-                // Environment k is reset with seed + k: the last one must not wrap around.
-                if s.checked_add(b - 1).is_none() {
-                    return Err(PyValueError::new_err(format!(
-                        "seed {s} is too large for num_envs = {b}: environment k is reset with seed + k, \
-                         which must stay below 2**64; use a seed of at most 2**64 - {b}"
-                    )));
-                }
-            }
-            let out = self.new_obs(py);
-            let dims = self.obs_dims.clone();
-            let layout = self.row_layout(&dims);
-            let mut scratch = vec![0.0f32; self.total_obs];
-            {
-                // SAFETY: `out` was created above, is contiguous and not shared yet.
-                let o = unsafe { out.as_slice_mut() }
-                    .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-                for (k, env) in self.envs.iter_mut().enumerate() {
-                    let s = seed.map(|s| s + k as u64);
-                    env.reset_flat(s, &mut scratch).map_err(py_err)?;
-                    layout.scatter(&scratch, &mut o[k * layout.row..(k + 1) * layout.row]);
-                }
-            }
-            Ok(out)
-        })
+        guard(|| exclusive(slf)?.reset_all(slf.py(), seed))
     }
 
     /// Steps every environment (the interpreter is released meanwhile). Ended episodes restart
     /// at once. Returns `(obs, rewards, terminations, truncations, final_obs, ended)`; `final_obs`
     /// is `None` unless some episode ended, otherwise the observation each environment reached
     /// (the last one of an ended episode, `obs` for the others).
-    #[allow(clippy::type_complexity)]
-    fn step<'py>(
+    fn step<'py>(slf: &Bound<'py, Self>, actions: &Bound<'py, PyAny>) -> PyResult<StepOutput<'py>> {
+        guard(|| exclusive(slf)?.step_all(slf.py(), actions))
+    }
+}
+
+/// What `VecEnv.step` returns: `(obs, rewards, terminations, truncations, final_obs, ended)`.
+type StepOutput<'py> = (
+    Bound<'py, PyArrayDyn<f32>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<bool>>,
+    Bound<'py, PyArray2<bool>>,
+    Option<Bound<'py, PyArrayDyn<f32>>>,
+    Bound<'py, PyArray1<bool>>,
+);
+
+/// The batch, borrowed for a call that changes it. While one thread is inside `step` (which
+/// releases the interpreter) another thread's call is refused with this message instead of
+/// PyO3's bare "Already borrowed".
+fn exclusive<'py>(slf: &Bound<'py, PyVecEnv>) -> PyResult<PyRefMut<'py, PyVecEnv>> {
+    slf.try_borrow_mut().map_err(|_| {
+        PyRuntimeError::new_err(
+            "this VecEnv is being used by another thread; a VecEnv is not shared between \
+             threads: make one per thread",
+        )
+    })
+}
+
+impl PyVecEnv {
+    /// Resets every environment: with `seed`, environment `k` as `reset(seed=seed + k)`; without,
+    /// each continues its own random stream. Returns the observations.
+    fn reset_all<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
+        let b = self.envs.len() as u64;
+        if let Some(s) = seed {
+            // Environment k is reset with seed + k: the last one must not wrap around.
+            if s.checked_add(b - 1).is_none() {
+                return Err(PyValueError::new_err(format!(
+                    "seed {s} is too large for num_envs = {b}: environment k is reset with seed + k, \
+                     which must stay below 2**64; use a seed of at most 2**64 - {b}"
+                )));
+            }
+        }
+        let out = self.new_obs(py);
+        let dims = self.obs_dims.clone();
+        let layout = self.row_layout(&dims);
+        let mut scratch = vec![0.0f32; self.total_obs];
+        {
+            // SAFETY: `out` was created above, is contiguous and not shared yet.
+            let o = unsafe { out.as_slice_mut() }
+                .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+            for (k, env) in self.envs.iter_mut().enumerate() {
+                let s = seed.map(|s| s + k as u64);
+                env.reset_flat(s, &mut scratch).map_err(py_err)?;
+                layout.scatter(&scratch, &mut o[k * layout.row..(k + 1) * layout.row]);
+            }
+        }
+        Ok(out)
+    }
+
+    /// Steps every environment (the interpreter is released meanwhile). Ended episodes restart
+    /// at once. Returns `(obs, rewards, terminations, truncations, final_obs, ended)`; `final_obs`
+    /// is `None` unless some episode ended, otherwise the observation each environment reached
+    /// (the last one of an ended episode, `obs` for the others).
+    fn step_all<'py>(
         &mut self,
         py: Python<'py>,
         actions: &Bound<'py, PyAny>,
-    ) -> PyResult<(
-        Bound<'py, PyArrayDyn<f32>>,
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray2<bool>>,
-        Bound<'py, PyArray2<bool>>,
-        Option<Bound<'py, PyArrayDyn<f32>>>,
-        Bound<'py, PyArray1<bool>>,
-    )> {
-        guard(|| {
-            let b = self.envs.len();
-            let n = self.n_agents;
-            let mut vectors = Vec::new();
-            let mut indices = Vec::new();
-            if self.continuous {
-                self.read_vectors(actions, &mut vectors)?;
-                if let Some(j) = vectors.iter().position(|x| !x.is_finite()) {
-                    let (k, mut rest) = (j / self.total_act, j % self.total_act);
-                    let mut i = 0;
-                    while rest >= self.act_dims[i] {
-                        rest -= self.act_dims[i];
-                        i += 1;
-                    }
-                    return Err(py_err(Error::NonFiniteAction {
-                        agent: format!("{} in environment {k}", self.envs[0].agents()[i]),
-                        index: rest,
-                        value: vectors[j],
-                    }));
+    ) -> PyResult<StepOutput<'py>> {
+        let b = self.envs.len();
+        let n = self.n_agents;
+        let mut vectors = Vec::new();
+        let mut indices = Vec::new();
+        if self.continuous {
+            self.read_vectors(actions, &mut vectors)?;
+            if let Some(j) = vectors.iter().position(|x| !x.is_finite()) {
+                let (k, mut rest) = (j / self.total_act, j % self.total_act);
+                let mut i = 0;
+                while rest >= self.act_dims[i] {
+                    rest -= self.act_dims[i];
+                    i += 1;
                 }
-            } else {
-                self.read_indices(actions, &mut indices)?;
+                return Err(py_err(Error::NonFiniteAction {
+                    agent: format!("{} in environment {k}", self.envs[0].agents()[i]),
+                    index: rest,
+                    value: vectors[j],
+                }));
             }
-            let dims = self.obs_dims.clone();
-            let layout = self.row_layout(&dims);
-            let obs = if layout.direct {
-                // SAFETY: every element is written below before the array is returned (a direct
-                // layout fills each row completely); on error the array is dropped unread.
-                unsafe { PyArrayDyn::<f32>::new(py, self.obs_shape(), false) }
-            } else {
-                self.new_obs(py)
-            };
-            let rewards = PyArray2::<f64>::zeros(py, [b, n], false);
-            let term = PyArray2::<bool>::zeros(py, [b, n], false);
-            let trunc = PyArray2::<bool>::zeros(py, [b, n], false);
-            let done = PyArray1::<bool>::zeros(py, b, false);
-            let mut fin = std::mem::take(&mut self.fin);
-            reserve(&mut fin, b * layout.row)?;
-            fin.resize(b * layout.row, 0.0);
-            let act_row = self.total_act;
-            let threads = self.threads.min(b).max(1);
-            // SAFETY: the arrays were created above, are contiguous and not shared yet.
-            let (o, r, te, tr, d) = unsafe {
-                (
-                    obs.as_slice_mut(),
-                    rewards.as_slice_mut(),
-                    term.as_slice_mut(),
-                    trunc.as_slice_mut(),
-                    done.as_slice_mut(),
-                )
-            };
-            let err = |e: numpy::AsSliceError| PyRuntimeError::new_err(e.to_string());
-            let (o, r, te, tr, d) = (
-                o.map_err(err)?,
-                r.map_err(err)?,
-                te.map_err(err)?,
-                tr.map_err(err)?,
-                d.map_err(err)?,
-            );
-            let envs = &mut self.envs;
-            let fin_ref = &mut fin;
-            let result: Result<(), Error> = py.detach(|| {
-                let acts = |lo: usize, hi: usize| {
-                    if vectors.is_empty() && !indices.is_empty() {
-                        BatchActions::Indices(&indices[lo * n..hi * n])
-                    } else {
-                        BatchActions::Vectors(&vectors[lo * act_row..hi * act_row])
-                    }
-                };
-                if threads == 1 {
-                    return step_chunk(envs, acts(0, b), act_row, layout, o, r, te, tr, fin_ref, d);
+        } else {
+            self.read_indices(actions, &mut indices)?;
+        }
+        let dims = self.obs_dims.clone();
+        let layout = self.row_layout(&dims);
+        let obs = if layout.direct {
+            // SAFETY: every element is written below before the array is returned (a direct
+            // layout fills each row completely); on error the array is dropped unread.
+            unsafe { PyArrayDyn::<f32>::new(py, self.obs_shape(), false) }
+        } else {
+            self.new_obs(py)
+        };
+        let rewards = PyArray2::<f64>::zeros(py, [b, n], false);
+        let term = PyArray2::<bool>::zeros(py, [b, n], false);
+        let trunc = PyArray2::<bool>::zeros(py, [b, n], false);
+        let done = PyArray1::<bool>::zeros(py, b, false);
+        let mut fin = std::mem::take(&mut self.fin);
+        reserve(&mut fin, b * layout.row)?;
+        fin.resize(b * layout.row, 0.0);
+        let act_row = self.total_act;
+        let threads = self.threads.min(b).max(1);
+        // SAFETY: the arrays were created above, are contiguous and not shared yet.
+        let (o, r, te, tr, d) = unsafe {
+            (
+                obs.as_slice_mut(),
+                rewards.as_slice_mut(),
+                term.as_slice_mut(),
+                trunc.as_slice_mut(),
+                done.as_slice_mut(),
+            )
+        };
+        let err = |e: numpy::AsSliceError| PyRuntimeError::new_err(e.to_string());
+        let (o, r, te, tr, d) = (
+            o.map_err(err)?,
+            r.map_err(err)?,
+            te.map_err(err)?,
+            tr.map_err(err)?,
+            d.map_err(err)?,
+        );
+        let envs = &mut self.envs;
+        let fin_ref = &mut fin;
+        let result: Result<(), Error> = py.detach(|| {
+            let acts = |lo: usize, hi: usize| {
+                if vectors.is_empty() && !indices.is_empty() {
+                    BatchActions::Indices(&indices[lo * n..hi * n])
+                } else {
+                    BatchActions::Vectors(&vectors[lo * act_row..hi * act_row])
                 }
-                let per = b.div_ceil(threads);
-                std::thread::scope(|s| {
-                    let mut chunks = envs
-                        .chunks_mut(per)
-                        .zip(o.chunks_mut(per * layout.row))
-                        .zip(r.chunks_mut(per * n))
-                        .zip(te.chunks_mut(per * n))
-                        .zip(tr.chunks_mut(per * n))
-                        .zip(fin_ref.chunks_mut(per * layout.row))
-                        .zip(d.chunks_mut(per))
-                        .enumerate()
-                        .map(|(c, ((((((e, o), r), te), tr), f), d))| {
-                            let lo = c * per;
-                            let a = acts(lo, lo + e.len());
-                            move || step_chunk(e, a, act_row, layout, o, r, te, tr, f, d)
-                        });
-                    // The calling thread steps the first chunk itself.
-                    let first = chunks.next();
-                    let handles: Vec<_> = chunks.map(|job| s.spawn(job)).collect();
-                    let mine = first.map_or(Ok(()), |job| job());
-                    handles
-                        .into_iter()
-                        .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
-                        .fold(mine, |acc, r| acc.and(r))
-                })
-            });
-            result.map_err(py_err)?;
-            let any_done = d.iter().any(|&x| x);
-            let final_obs = if any_done {
-                for (k, &dk) in d.iter().enumerate() {
-                    if !dk {
-                        fin[k * layout.row..(k + 1) * layout.row]
-                            .copy_from_slice(&o[k * layout.row..(k + 1) * layout.row]);
-                    }
-                }
-                let f = PyArray1::from_slice(py, &fin)
-                    .reshape(self.obs_shape())?
-                    .cast_into::<PyArrayDyn<f32>>()?;
-                Some(f)
-            } else {
-                None
             };
-            self.fin = fin;
-            Ok((obs, rewards, term, trunc, final_obs, done))
-        })
+            if threads == 1 {
+                return step_chunk(envs, acts(0, b), act_row, layout, o, r, te, tr, fin_ref, d);
+            }
+            let per = b.div_ceil(threads);
+            std::thread::scope(|s| {
+                let mut chunks = envs
+                    .chunks_mut(per)
+                    .zip(o.chunks_mut(per * layout.row))
+                    .zip(r.chunks_mut(per * n))
+                    .zip(te.chunks_mut(per * n))
+                    .zip(tr.chunks_mut(per * n))
+                    .zip(fin_ref.chunks_mut(per * layout.row))
+                    .zip(d.chunks_mut(per))
+                    .enumerate()
+                    .map(|(c, ((((((e, o), r), te), tr), f), d))| {
+                        let lo = c * per;
+                        let a = acts(lo, lo + e.len());
+                        move || step_chunk(e, a, act_row, layout, o, r, te, tr, f, d)
+                    });
+                // The calling thread steps the first chunk itself.
+                let first = chunks.next();
+                let handles: Vec<_> = chunks.map(|job| s.spawn(job)).collect();
+                let mine = first.map_or(Ok(()), |job| job());
+                handles
+                    .into_iter()
+                    .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+                    .fold(mine, |acc, r| acc.and(r))
+            })
+        });
+        result.map_err(py_err)?;
+        let any_done = d.iter().any(|&x| x);
+        let final_obs = if any_done {
+            for (k, &dk) in d.iter().enumerate() {
+                if !dk {
+                    fin[k * layout.row..(k + 1) * layout.row]
+                        .copy_from_slice(&o[k * layout.row..(k + 1) * layout.row]);
+                }
+            }
+            let f = PyArray1::from_slice(py, &fin)
+                .reshape(self.obs_shape())?
+                .cast_into::<PyArrayDyn<f32>>()?;
+            Some(f)
+        } else {
+            None
+        };
+        self.fin = fin;
+        Ok((obs, rewards, term, trunc, final_obs, done))
     }
 }
 

@@ -49,7 +49,8 @@ class VecEnv:
     (``ValueError`` otherwise; nothing wraps around).
 
     Memory: a batch that would not fit in the memory left to the process is refused with a
-    ``MemoryError`` giving the estimate, before it is built.
+    ``MemoryError`` giving the estimate, before it is built. A ``VecEnv`` is used from one thread
+    at a time; a call while another thread is inside ``step`` raises ``RuntimeError``.
 
     ``threads > 1`` steps the batch on that many threads (worth it from a few hundred
     environments).
