@@ -283,3 +283,73 @@ def test_discrete_indices_out_of_range_name_the_value_given():
         acts["agent_1"] = big
         with pytest.raises(ValueError, match=rf"^action {big} for agent_1 is out of range: its action space is Discrete\(5\)"):
             env.step(acts)
+
+
+def test_vec_env_names_are_exact():
+    with pytest.raises(ValueError, match=r"^unknown scenario `simple_spread_v9`; valid scenarios: simple, .*, or mpe2's module names simple_v3, .*simple_speaker_listener_v4"):
+        VecEnv("simple_spread_v9", 2)
+    with pytest.raises(ValueError, match="unknown scenario `simple_speaker_listener_v3`"):
+        VecEnv("simple_speaker_listener_v3", 2)
+    with pytest.raises(TypeError, match="scenario must be a str"):
+        VecEnv(3, 2)
+    assert VecEnv("simple_speaker_listener_v4", 1).scenario == "simple_speaker_listener"
+
+
+def test_a_vec_env_refuses_to_be_copied():
+    import copy
+    import pickle
+
+    v = VecEnv("simple_spread", 2, seed=0)
+    for how in (pickle.dumps, copy.deepcopy, copy.copy):
+        with pytest.raises(TypeError, match=r"^a VecEnv cannot be pickled or copied \(its environments live in Rust\)"):
+            how(v)
+
+
+def test_stepping_before_reset_raises_as_mpe2_does():
+    """mpe2's environments refuse a step before reset (AttributeError for the parallel and raw
+    ones, PettingZoo's AssertionError behind the order-enforcing wrapper): so do these, with
+    ResetNeeded (a ValueError and an AttributeError) where mpe2 raises AttributeError."""
+    from pcmarl.mpe import ResetNeeded
+
+    msg = r"^call reset\(\) before step\(\): this environment has not been reset"
+    p = simple_spread_v3.parallel_env()
+    with pytest.raises(ResetNeeded, match=msg):
+        p.step({a: 0 for a in p.possible_agents})
+    assert issubclass(ResetNeeded, ValueError) and issubclass(ResetNeeded, AttributeError)
+    with pytest.raises(ResetNeeded, match=msg):
+        simple_spread_v3.raw_env().step(0)
+    with pytest.raises(AssertionError, match=r"reset\(\) needs to be called before step"):
+        simple_spread_v3.env().step(0)
+    p.reset(seed=0)
+    p.step({a: 0 for a in p.possible_agents})
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+@pytest.mark.parametrize("kind", ["parallel_env", "env", "raw_env"])
+def test_a_copy_made_mid_episode_must_be_reset_as_in_mpe2(kind, how):
+    """A pickled or deep-copied env is rebuilt from its constructor arguments (mpe2's EzPickle):
+    stepping it raises until it is reset, as mpe2's copy does; after reset it steps."""
+    import copy
+    import pickle
+
+    from pcmarl.mpe import ResetNeeded
+
+    def copied(e):
+        return copy.deepcopy(e) if how == "deepcopy" else pickle.loads(pickle.dumps(e))
+
+    def step(e):
+        if kind == "parallel_env":
+            e.step({a: 0 for a in e.possible_agents})
+        else:
+            e.step(0)
+
+    env = getattr(simple_spread_v3, kind)()
+    env.reset(seed=3)
+    step(env)
+    c = copied(env)
+    with pytest.raises(ResetNeeded, match=r"call reset\(\) before step\(\)"):
+        step(c)
+    c.reset(seed=3)
+    step(c)
+    # The original goes on undisturbed.
+    step(env)

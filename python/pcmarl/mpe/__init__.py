@@ -29,7 +29,7 @@ from pcmarl.mpe import (
     simple_v3,
     simple_world_comm_v3,
 )
-from pcmarl.mpe._env import MPEAECEnv, MPEParallelEnv
+from pcmarl.mpe._env import MPEAECEnv, MPEParallelEnv, ResetNeeded
 from pcmarl.mpe._vec import VecEnv
 
 #: mpe2's module names mapped to the modules, as ``mpe2.all_modules.mpe_environments``.
@@ -48,6 +48,7 @@ mpe_environments = {
 __all__ = [
     "MPEAECEnv",
     "MPEParallelEnv",
+    "ResetNeeded",
     "VecEnv",
     "mpe_environments",
     "simple_adversary_v3",

@@ -25,6 +25,7 @@ from pcmarl import _native
 __all__ = [
     "MPEParallelEnv",
     "MPEAECEnv",
+    "ResetNeeded",
     "aec_constructor",
     "build",
     "checked_seed",
@@ -45,6 +46,11 @@ _UNSUPPORTED_DEFAULTS = {
 }
 
 _COUNT_ARGS = ("N", "num_good", "num_adversaries", "num_obstacles", "num_food", "num_forests")
+
+
+class ResetNeeded(ValueError, AttributeError):
+    """``step()`` before the first ``reset()``. A ``ValueError``, as this package's other errors of
+    order (stepping an ended episode), and an ``AttributeError``, the type mpe2 raises there."""
 
 
 def checked_seed(seed: Any, num_envs: int = 1) -> int | None:
@@ -187,8 +193,9 @@ class _Window:
 
 
 class _Common(EzPickle):
-    """What the parallel and AEC classes share: the native env, spaces, rendering. Pickling
-    rebuilds from the constructor arguments (gymnasium's ``EzPickle``, as mpe2 does)."""
+    """What the parallel and AEC classes share: the native env, spaces, rendering. Pickling and
+    ``copy.deepcopy`` rebuild from the constructor arguments (gymnasium's ``EzPickle``, as mpe2
+    does): the copy is a new environment, which must be reset before it steps."""
 
     metadata = {
         "render_modes": ["human", "rgb_array"],
@@ -224,6 +231,21 @@ class _Common(EzPickle):
         self._window: _Window | None = None
         self.width = 700
         self.height = 700
+        # mpe2's environments, and their pickled or deep-copied rebuilds, must be reset first.
+        self._has_reset = False
+
+    def _start_episode(self, seed: Any) -> None:
+        self._native.reset(checked_seed(seed))
+        self._has_reset = True
+        self.agents = self.possible_agents[:]
+
+    def _check_reset(self) -> None:
+        if not self._has_reset:
+            raise ResetNeeded(
+                "call reset() before step(): this environment has not been reset (a new "
+                "environment starts unreset, and so does a pickled or deep-copied one, which is "
+                "rebuilt from its constructor arguments as mpe2's is)"
+            )
 
     def observation_space(self, agent: str) -> spaces.Space:
         """Agent's observation space: ``Box(-inf, inf, (dim,), float32)``."""
@@ -269,8 +291,10 @@ class MPEParallelEnv(_Common, ParallelEnv):
     ``step(actions)`` takes a dict with every agent's action (a ``Discrete`` index, or a float
     vector in ``[0, 1]`` that mpe2's flavour clips) and returns dicts of observations (float32),
     rewards (float), terminations, truncations and infos. When the episode ends, ``agents``
-    becomes empty; stepping again raises ``ValueError``. Continuous actions are read as float32,
-    the dtype of the action spaces.
+    becomes empty; stepping again raises ``ValueError``. Stepping before the first ``reset()``
+    raises :class:`ResetNeeded`; a pickled or deep-copied environment is rebuilt from its
+    constructor arguments (as mpe2's is) and must be reset too. Continuous actions are read as
+    float32, the dtype of the action spaces.
     """
 
     def __init__(
@@ -289,12 +313,12 @@ class MPEParallelEnv(_Common, ParallelEnv):
         self, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
         """Starts an episode; ``seed`` draws the same world as mpe2's ``reset(seed=seed)``."""
-        self._native.reset(checked_seed(seed))
-        self.agents = self.possible_agents[:]
+        self._start_episode(seed)
         return self._native.observations(), {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, Any]):
         """Steps every agent; see the class docstring."""
+        self._check_reset()
         out = self._native.step(actions)
         if self._native.done:
             self.agents = []
@@ -338,8 +362,7 @@ class MPEAECEnv(_Common, AECEnv):
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> None:
         """Starts an episode; ``seed`` draws the same world as mpe2's ``reset(seed=seed)``."""
-        self._native.reset(checked_seed(seed))
-        self.agents = self.possible_agents[:]
+        self._start_episode(seed)
         self.rewards = {a: 0.0 for a in self.agents}
         self._cumulative_rewards = {a: 0.0 for a in self.agents}
         self.terminations = {a: False for a in self.agents}
@@ -350,6 +373,7 @@ class MPEAECEnv(_Common, AECEnv):
 
     def step(self, action: Any) -> None:
         """Takes the selected agent's action; the last agent of a cycle moves the world."""
+        self._check_reset()
         if not self.agents:
             # Raises the Rust "the episode has ended" error.
             self._native.step_pending()

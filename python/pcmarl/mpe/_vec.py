@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 from typing import Any
 
 import numpy as np
@@ -12,6 +11,25 @@ from pcmarl import _native
 from pcmarl.mpe._env import FLAVOURS, checked_seed, native_args
 
 __all__ = ["VecEnv"]
+
+
+def scenario_of(name: str) -> str:
+    """The scenario a ``VecEnv`` name stands for: a scenario name (``"simple_spread"``) or mpe2's
+    module name of it (``"simple_spread_v3"``); anything else is a ``ValueError``."""
+    from pcmarl.mpe import mpe_environments  # the package imports this module first
+
+    if not isinstance(name, str):
+        raise TypeError(f"scenario must be a str, got {type(name).__name__}")
+    scenarios = _native.scenarios()
+    modules = [m.__name__.rsplit(".", 1)[1] for m in mpe_environments.values()]
+    if name in scenarios:
+        return name
+    if name in modules:
+        return name.rsplit("_v", 1)[0]
+    raise ValueError(
+        f"unknown scenario `{name}`; valid scenarios: {', '.join(scenarios)}, or mpe2's module "
+        f"names {', '.join(modules)}"
+    )
 
 
 class VecEnv:
@@ -66,12 +84,7 @@ class VecEnv:
         layout: str = "padded",
         **scenario_args: Any,
     ) -> None:
-        name = scenario
-        base = re.sub(r"_v\d+$", "", scenario)
-        if base not in _native.scenarios():
-            raise ValueError(
-                f"unknown scenario `{name}`; valid scenarios: {', '.join(_native.scenarios())}"
-            )
+        base = scenario_of(scenario)
         if flavour not in FLAVOURS:
             raise ValueError(f"unknown flavour `{flavour}`; valid flavours: mpe2, openai")
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
@@ -163,6 +176,12 @@ class VecEnv:
 
     def __len__(self) -> int:
         return self.num_envs
+
+    def __reduce_ex__(self, protocol: Any) -> Any:
+        raise TypeError(
+            "a VecEnv cannot be pickled or copied (its environments live in Rust); make a new "
+            "one with the same arguments"
+        )
 
     def __repr__(self) -> str:
         return (
