@@ -107,7 +107,10 @@ mod tests {
             Err(io::Error::other("disk full"))
         })
         .unwrap_err();
-        assert_eq!(e.to_string(), format!("cannot write {}: disk full", p.display()));
+        assert_eq!(
+            e.to_string(),
+            format!("cannot write {}: disk full", p.display())
+        );
         assert_eq!(std::fs::read(&p).unwrap(), b"old\n");
         assert!(!temporary(&p).exists());
         std::fs::remove_dir_all(&dir).unwrap();
@@ -123,7 +126,10 @@ mod tests {
         write(&p, b"new").unwrap();
         assert_eq!(std::fs::read(&precious).unwrap(), b"precious");
         assert_eq!(std::fs::read(&p).unwrap(), b"new");
-        assert!(!std::fs::symlink_metadata(&p).unwrap().file_type().is_symlink());
+        assert!(!std::fs::symlink_metadata(&p)
+            .unwrap()
+            .file_type()
+            .is_symlink());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -131,7 +137,9 @@ mod tests {
     fn a_missing_directory_is_an_error_naming_the_file() {
         let p = Path::new("/nonexistent-durable-dir/x.png");
         let e = write(p, b"x").unwrap_err();
-        assert!(e.to_string().starts_with("cannot write /nonexistent-durable-dir/x.png: "));
+        assert!(e
+            .to_string()
+            .starts_with("cannot write /nonexistent-durable-dir/x.png: "));
         assert_eq!(e.to_string().matches("os error").count(), 1, "{e}");
     }
 
