@@ -14,7 +14,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use mpe::render::{cam_range, RenderOptions};
 use mpe::{Env, EnvConfig, Error, Flavour, Goals, Space, WorldState};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::exceptions::{PyMemoryError, PyOverflowError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 
@@ -132,30 +132,66 @@ fn read_vector(agent: &str, obj: &Bound<'_, PyAny>, out: &mut Vec<f32>) -> PyRes
     }
 }
 
+/// An integer argument read through `__index__` (Python ints, numpy integers and 0-d integer
+/// arrays; not floats): `Ok(Some(v))`, `Ok(None)` for an integer beyond `i64` (outside every
+/// range this module takes), or the error of a value that is not an integer.
+fn int_arg(obj: &Bound<'_, PyAny>) -> PyResult<Option<i64>> {
+    match obj.extract::<i64>() {
+        Ok(v) => Ok(Some(v)),
+        Err(e) if e.is_instance_of::<PyOverflowError>(obj.py()) => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
+/// The name of an object's type, or of its dtype for numpy values.
+fn type_or_dtype(obj: &Bound<'_, PyAny>) -> String {
+    if obj.hasattr("dtype").unwrap_or(false) {
+        dtype_name(obj)
+    } else {
+        obj.get_type()
+            .name()
+            .map(|n| n.to_string())
+            .unwrap_or_default()
+    }
+}
+
+/// The error of a discrete action outside its space, with the value as given.
+fn index_out_of_range(agent: &str, value: impl std::fmt::Display, n: usize) -> PyErr {
+    PyValueError::new_err(format!(
+        "action {value} for {agent} is out of range: its action space is Discrete({n}), valid indices 0..={}",
+        n.saturating_sub(1)
+    ))
+}
+
 /// Reads one agent's discrete action: a Python int, a numpy integer or a 0-d integer array.
 fn read_index(agent: &str, obj: &Bound<'_, PyAny>, n: usize) -> PyResult<usize> {
-    // Integer extraction goes through `__index__`: Python ints, numpy integers and 0-d integer
-    // arrays pass, floats (Python or numpy) and everything else do not.
-    let v: i64 = obj.extract().map_err(|_| {
-        let got = if obj.hasattr("dtype").unwrap_or(false) {
-            dtype_name(obj)
-        } else {
-            obj.get_type()
-                .name()
-                .map(|n| n.to_string())
-                .unwrap_or_default()
-        };
-        PyTypeError::new_err(format!(
-            "action for {agent} must be an integer (its action space is Discrete({n})), got {got}"
-        ))
-    })?;
-    if v < 0 || v as u64 >= n as u64 {
-        return Err(PyValueError::new_err(format!(
-            "action {v} for {agent} is out of range: its action space is Discrete({n}), valid indices 0..={}",
-            n.saturating_sub(1)
-        )));
+    match int_arg(obj) {
+        Ok(Some(v)) if (0..n as i64).contains(&v) => Ok(v as usize),
+        Ok(_) => Err(index_out_of_range(agent, obj.str()?, n)),
+        Err(_) => Err(PyTypeError::new_err(format!(
+            "action for {agent} must be an integer (its action space is Discrete({n})), got {}",
+            type_or_dtype(obj)
+        ))),
     }
-    Ok(v as usize)
+}
+
+/// The largest frame width or height `render` draws (as the command line's `--size`).
+const MAX_FRAME_SIDE: u32 = 4096;
+
+/// Reads a frame width or height: an integer in `1..=MAX_FRAME_SIDE`, checked before anything
+/// is allocated (a frame of 100000 × 100000 would not fit in memory).
+fn frame_side(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<u32> {
+    match int_arg(obj) {
+        Ok(Some(v)) if (1..=i64::from(MAX_FRAME_SIDE)).contains(&v) => Ok(v as u32),
+        Ok(_) => Err(PyValueError::new_err(format!(
+            "{name} = {} is out of range; valid: 1..={MAX_FRAME_SIDE} pixels",
+            obj.str()?
+        ))),
+        Err(_) => Err(PyTypeError::new_err(format!(
+            "{name} must be an integer number of pixels, got {}",
+            type_or_dtype(obj)
+        ))),
+    }
 }
 
 /// One environment: the engine of `pcmarl.mpe`'s PettingZoo classes.
@@ -498,16 +534,18 @@ impl PyEnv {
         })
     }
 
-    /// Draws the current state as mpe2 does: an `(height, width, 3)` uint8 array.
-    #[pyo3(signature = (width = 700, height = 700, dynamic_rescaling = true))]
+    /// Draws the current state as mpe2 does: an `(height, width, 3)` uint8 array. `width` and
+    /// `height` are integers in `1..=4096` (`MAX_FRAME_SIDE`).
+    #[pyo3(signature = (width, height, dynamic_rescaling = true))]
     fn render<'py>(
         &self,
         py: Python<'py>,
-        width: u32,
-        height: u32,
+        width: &Bound<'py, PyAny>,
+        height: &Bound<'py, PyAny>,
         dynamic_rescaling: bool,
     ) -> PyResult<Bound<'py, PyArray3<u8>>> {
         guard(|| {
+            let (width, height) = (frame_side("width", width)?, frame_side("height", height)?);
             let opts = RenderOptions {
                 width,
                 height,
@@ -579,6 +617,67 @@ impl PyEnv {
             Ok(())
         })
     }
+}
+
+/// A byte count for messages, in the largest unit that keeps it at 1 or more.
+struct Bytes(u128);
+
+impl std::fmt::Display for Bytes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let units = ["bytes", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];
+        let mut v = self.0 as f64;
+        let mut unit = 0;
+        while v >= 1024.0 && unit + 1 < units.len() {
+            v /= 1024.0;
+            unit += 1;
+        }
+        if unit == 0 {
+            write!(f, "{} bytes", self.0)
+        } else {
+            write!(f, "{v:.1} {}", units[unit])
+        }
+    }
+}
+
+/// The number in column `column` after `key` on the line of a /proc file that starts with
+/// `key`, times `scale`.
+fn proc_field(path: &str, key: &str, column: usize, scale: u128) -> Option<u128> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let line = text.lines().find(|l| l.starts_with(key))?;
+    let value: u128 = line[key.len()..]
+        .split_whitespace()
+        .nth(column)?
+        .parse()
+        .ok()?;
+    Some(value * scale)
+}
+
+/// Memory this process can still take: the system's available memory (`MemAvailable`), or
+/// less where an address-space limit (`ulimit -v`) leaves less; 2^44 bytes where neither is
+/// known, so that absurd sizes still fail.
+fn available_memory() -> u128 {
+    let system = proc_field("/proc/meminfo", "MemAvailable:", 0, 1024);
+    // `Max address space  <soft> <hard> bytes`; "unlimited" does not parse.
+    let headroom = proc_field("/proc/self/limits", "Max address space", 0, 1).map(|limit| {
+        limit.saturating_sub(proc_field("/proc/self/status", "VmSize:", 0, 1024).unwrap_or(0))
+    });
+    [system, headroom]
+        .into_iter()
+        .flatten()
+        .min()
+        .unwrap_or(1 << 44)
+}
+
+/// Makes room for `len` elements in all: a `MemoryError` where there is none, instead of the
+/// abort of a failed allocation.
+fn reserve<T>(v: &mut Vec<T>, len: usize) -> PyResult<()> {
+    v.try_reserve_exact(len.saturating_sub(v.len()))
+        .map_err(|_| {
+            PyMemoryError::new_err(format!(
+                "cannot allocate {} for a VecEnv",
+                Bytes(len as u128 * std::mem::size_of::<T>() as u128)
+            ))
+        })
 }
 
 /// A batch of environments stepped together from numpy arrays (see the Python `VecEnv`).
@@ -679,6 +778,37 @@ fn step_chunk(
 }
 
 impl PyVecEnv {
+    /// Bytes one environment of the batch takes: the environment itself and its rows of what
+    /// `reset` and `step` allocate (observations, final observations and their buffer, rewards
+    /// and flags, the actions as given and as read).
+    fn bytes_per_env(&self) -> u128 {
+        let row = self.row_layout(&self.obs_dims).row as u128;
+        let n = self.n_agents as u128;
+        let actions = self.total_act.max(self.n_agents) as u128;
+        self.envs[0].memory_bytes() as u128 + 3 * 4 * row + n * (8 + 1 + 1) + 1 + 2 * 8 * actions
+    }
+
+    /// Refuses a batch of `num_envs` environments like the first one that would not fit in
+    /// the memory left to this process: a `MemoryError` with the figures, before anything else
+    /// is allocated (a failed allocation would abort the interpreter).
+    fn check_memory(&self, num_envs: usize) -> PyResult<()> {
+        let per = self.bytes_per_env();
+        let need = per * num_envs as u128;
+        let limit = available_memory();
+        if need <= limit {
+            return Ok(());
+        }
+        Err(PyMemoryError::new_err(format!(
+            "a VecEnv of {num_envs} {} environments needs about {} ({} each) but about {} of \
+             memory is available; lower num_envs (about {} fit)",
+            self.envs[0].config().scenario,
+            Bytes(need),
+            Bytes(per),
+            Bytes(limit),
+            limit / per
+        )))
+    }
+
     fn row_layout<'a>(&self, obs_dims: &'a [usize]) -> Layout<'a> {
         let direct = self.flat || self.obs_dims.iter().all(|&d| d == self.max_obs);
         Layout {
@@ -707,91 +837,106 @@ impl PyVecEnv {
 
     /// Reads continuous batch actions into env-flat rows (`total_act` per env).
     fn read_vectors(&self, actions: &Bound<'_, PyAny>, out: &mut Vec<f32>) -> PyResult<()> {
-        let b = self.envs.len();
-        let expected: Vec<usize> = if self.flat {
-            vec![b, self.total_act]
-        } else {
-            vec![b, self.n_agents, self.max_act]
-        };
-        let wrong_shape = |got: &[usize]| {
-            PyValueError::new_err(format!(
-                "actions must have shape {expected:?} ({}), got {got:?}",
-                if self.flat {
-                    "num_envs, all agents' action vectors concatenated"
-                } else {
-                    "num_envs, agents, action dim padded to the largest"
-                }
-            ))
-        };
-        let direct = self.flat || self.act_dims.iter().all(|&d| d == self.max_act);
-        let mut fill = |view: numpy::ndarray::ArrayViewD<'_, f32>| -> PyResult<()> {
-            if view.shape() != expected.as_slice() {
-                return Err(wrong_shape(view.shape()));
-            }
-            out.clear();
-            if direct {
-                match view.as_slice() {
-                    Some(s) => out.extend_from_slice(s),
-                    None => out.extend(view.iter().copied()),
-                }
-            } else {
-                let view = view
-                    .into_shape_with_order((b, self.n_agents, self.max_act))
-                    .map_err(|e| PyValueError::new_err(e.to_string()))?;
-                for k in 0..b {
-                    for (i, &d) in self.act_dims.iter().enumerate() {
-                        out.extend((0..d).map(|j| view[[k, i, j]]));
-                    }
-                }
-            }
-            Ok(())
-        };
         if let Ok(a) = actions.cast::<PyArrayDyn<f32>>() {
-            let r = a.readonly();
-            return fill(r.as_array());
+            return self.gather_vectors(a.readonly().as_array(), |x| x, out);
         }
         if let Ok(a) = actions.cast::<PyArrayDyn<f64>>() {
-            let r = a.readonly();
-            let v = r.as_array().mapv(|x| x as f32);
-            return fill(v.view());
+            return self.gather_vectors(a.readonly().as_array(), |x| x as f32, out);
         }
         Err(PyTypeError::new_err(format!(
-            "actions must be a float32 (or float64) numpy array of shape {expected:?}, got {}",
+            "actions must be a float32 (or float64) numpy array of shape {:?}, got {}",
+            self.vector_shape(),
             dtype_name(actions)
         )))
     }
 
-    fn read_indices(&self, actions: &Bound<'_, PyAny>, out: &mut Vec<usize>) -> PyResult<()> {
+    /// Shape of the continuous action array.
+    fn vector_shape(&self) -> Vec<usize> {
         let b = self.envs.len();
-        let expected = [b, self.n_agents];
-        let owned;
-        let a = match actions.cast::<PyArrayDyn<i64>>() {
-            Ok(a) => a.clone(),
-            Err(_) => {
-                let is_int = actions.hasattr("dtype")?
-                    && matches!(
-                        actions
-                            .getattr("dtype")?
-                            .getattr("kind")?
-                            .extract::<String>()?
-                            .as_str(),
-                        "i" | "u"
-                    );
-                if !is_int {
-                    return Err(PyTypeError::new_err(format!(
-                        "actions must be an integer numpy array of shape {expected:?} (Discrete action indices), got {}",
-                        dtype_name(actions)
-                    )));
+        if self.flat {
+            vec![b, self.total_act]
+        } else {
+            vec![b, self.n_agents, self.max_act]
+        }
+    }
+
+    /// Copies a continuous action array (converted by `convert`) into env-flat rows.
+    fn gather_vectors<T: Copy>(
+        &self,
+        view: numpy::ndarray::ArrayViewD<'_, T>,
+        convert: impl Fn(T) -> f32,
+        out: &mut Vec<f32>,
+    ) -> PyResult<()> {
+        let expected = self.vector_shape();
+        if view.shape() != expected.as_slice() {
+            return Err(PyValueError::new_err(format!(
+                "actions must have shape {expected:?} ({}), got {:?}",
+                if self.flat {
+                    "num_envs, all agents' action vectors concatenated"
+                } else {
+                    "num_envs, agents, action dim padded to the largest"
+                },
+                view.shape()
+            )));
+        }
+        let b = self.envs.len();
+        out.clear();
+        reserve(out, b * self.total_act)?;
+        if self.flat || self.act_dims.iter().all(|&d| d == self.max_act) {
+            out.extend(view.iter().map(|&x| convert(x)));
+        } else {
+            let view = view
+                .into_shape_with_order((b, self.n_agents, self.max_act))
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
+            for k in 0..b {
+                for (i, &d) in self.act_dims.iter().enumerate() {
+                    out.extend((0..d).map(|j| convert(view[[k, i, j]])));
                 }
-                let np = actions.py().import("numpy")?;
-                owned = np
-                    .getattr("asarray")?
-                    .call1((actions, np.getattr("int64")?))?;
-                owned.cast::<PyArrayDyn<i64>>()?.clone()
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads discrete batch actions: any integer dtype; uint64 is read as such, the others as
+    /// int64, so that no value changes on the way (2**63 stays 2**63, not a negative index).
+    fn read_indices(&self, actions: &Bound<'_, PyAny>, out: &mut Vec<usize>) -> PyResult<()> {
+        if let Ok(a) = actions.cast::<PyArrayDyn<i64>>() {
+            return self.gather_indices(a.readonly().as_array(), out);
+        }
+        if let Ok(a) = actions.cast::<PyArrayDyn<u64>>() {
+            return self.gather_indices(a.readonly().as_array(), out);
+        }
+        let kind = if actions.hasattr("dtype")? {
+            actions
+                .getattr("dtype")?
+                .getattr("kind")?
+                .extract::<String>()?
+        } else {
+            String::new()
+        };
+        let wide = match kind.as_str() {
+            "i" => "int64",
+            "u" => "uint64",
+            _ => {
+                return Err(PyTypeError::new_err(format!(
+                    "actions must be an integer numpy array of shape {:?} (Discrete action indices), got {}",
+                    [self.envs.len(), self.n_agents],
+                    dtype_name(actions)
+                )))
             }
         };
-        let r = a.readonly();
-        let view = r.as_array();
+        let np = actions.py().import("numpy")?;
+        let converted = np.getattr("asarray")?.call1((actions, np.getattr(wide)?))?;
+        self.read_indices(&converted, out)
+    }
+
+    /// Checks discrete batch actions against each agent's space and copies them out.
+    fn gather_indices<T: Copy + Into<i128> + std::fmt::Display>(
+        &self,
+        view: numpy::ndarray::ArrayViewD<'_, T>,
+        out: &mut Vec<usize>,
+    ) -> PyResult<()> {
+        let expected = [self.envs.len(), self.n_agents];
         if view.shape() != expected {
             return Err(PyValueError::new_err(format!(
                 "actions must have shape {expected:?} (num_envs, agents), got {:?}",
@@ -799,38 +944,22 @@ impl PyVecEnv {
             )));
         }
         out.clear();
+        reserve(out, view.len())?;
         for (j, &x) in view.iter().enumerate() {
             let i = j % self.n_agents;
             let n = self.action_n[i];
-            if x < 0 || x as u64 >= n as u64 {
-                return Err(py_err(Error::ActionOutOfRange {
-                    agent: format!(
-                        "{} in environment {}",
-                        self.envs[0].agents()[i],
-                        j / self.n_agents
-                    ),
-                    index: x.max(0) as usize,
-                    n,
-                })
-                .and_negative(x));
+            let v: i128 = x.into();
+            if !(0..n as i128).contains(&v) {
+                let agent = format!(
+                    "{} in environment {}",
+                    self.envs[0].agents()[i],
+                    j / self.n_agents
+                );
+                return Err(index_out_of_range(&agent, x, n));
             }
-            out.push(x as usize);
+            out.push(v as usize);
         }
         Ok(())
-    }
-}
-
-trait NegativeNote {
-    fn and_negative(self, x: i64) -> PyErr;
-}
-
-impl NegativeNote for PyErr {
-    fn and_negative(self, x: i64) -> PyErr {
-        if x < 0 {
-            PyValueError::new_err(format!("negative action index {x}: {self}"))
-        } else {
-            self
-        }
     }
 }
 
@@ -862,10 +991,8 @@ impl PyVecEnv {
                     )))
                 }
             };
-            let envs = (0..num_envs)
-                .map(|_| build_env(scenario, flavour, &args))
-                .collect::<PyResult<Vec<Env>>>()?;
-            let e = &envs[0];
+            // One environment first: the batch is sized from it before the others are built.
+            let e = build_env(scenario, flavour, &args)?;
             let n = e.num_agents();
             let obs_dims = e.obs_dims().to_vec();
             let act_dims: Vec<usize> = (0..n).map(|i| e.action_dim(i)).collect();
@@ -875,7 +1002,7 @@ impl PyVecEnv {
                     Space::Box { dim, .. } => *dim,
                 })
                 .collect();
-            Ok(PyVecEnv {
+            let mut me = PyVecEnv {
                 n_agents: n,
                 total_obs: e.total_obs_dim(),
                 total_act: e.total_action_dim(),
@@ -888,8 +1015,14 @@ impl PyVecEnv {
                 flat,
                 threads,
                 fin: Vec::new(),
-                envs,
-            })
+                envs: vec![e],
+            };
+            me.check_memory(num_envs)?;
+            reserve(&mut me.envs, num_envs)?;
+            for _ in 1..num_envs {
+                me.envs.push(build_env(scenario, flavour, &args)?);
+            }
+            Ok(me)
         })
     }
 
@@ -956,12 +1089,10 @@ impl PyVecEnv {
     /// Shape of the (continuous) action array.
     #[getter]
     fn action_shape(&self) -> Vec<usize> {
-        if !self.continuous {
-            vec![self.envs.len(), self.n_agents]
-        } else if self.flat {
-            vec![self.envs.len(), self.total_act]
+        if self.continuous {
+            self.vector_shape()
         } else {
-            vec![self.envs.len(), self.n_agents, self.max_act]
+            vec![self.envs.len(), self.n_agents]
         }
     }
 
@@ -969,162 +1100,202 @@ impl PyVecEnv {
     /// each continues its own random stream. Returns the observations.
     #[pyo3(signature = (seed = None))]
     fn reset<'py>(
-        &mut self,
-        py: Python<'py>,
+        slf: &Bound<'py, Self>,
         seed: Option<u64>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
-        guard(|| {
-            let out = self.new_obs(py);
-            let dims = self.obs_dims.clone();
-            let layout = self.row_layout(&dims);
-            let mut scratch = vec![0.0f32; self.total_obs];
-            {
-                // SAFETY: `out` was created above, is contiguous and not shared yet.
-                let o = unsafe { out.as_slice_mut() }
-                    .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-                for (k, env) in self.envs.iter_mut().enumerate() {
-                    let s = seed.map(|s| s.wrapping_add(k as u64));
-                    env.reset_flat(s, &mut scratch).map_err(py_err)?;
-                    layout.scatter(&scratch, &mut o[k * layout.row..(k + 1) * layout.row]);
-                }
-            }
-            Ok(out)
-        })
+        guard(|| exclusive(slf)?.reset_all(slf.py(), seed))
     }
 
     /// Steps every environment (the interpreter is released meanwhile). Ended episodes restart
     /// at once. Returns `(obs, rewards, terminations, truncations, final_obs, ended)`; `final_obs`
     /// is `None` unless some episode ended, otherwise the observation each environment reached
     /// (the last one of an ended episode, `obs` for the others).
-    #[allow(clippy::type_complexity)]
-    fn step<'py>(
+    fn step<'py>(slf: &Bound<'py, Self>, actions: &Bound<'py, PyAny>) -> PyResult<StepOutput<'py>> {
+        guard(|| exclusive(slf)?.step_all(slf.py(), actions))
+    }
+}
+
+/// What `VecEnv.step` returns: `(obs, rewards, terminations, truncations, final_obs, ended)`.
+type StepOutput<'py> = (
+    Bound<'py, PyArrayDyn<f32>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<bool>>,
+    Bound<'py, PyArray2<bool>>,
+    Option<Bound<'py, PyArrayDyn<f32>>>,
+    Bound<'py, PyArray1<bool>>,
+);
+
+/// The batch, borrowed for a call that changes it. While one thread is inside `step` (which
+/// releases the interpreter) another thread's call is refused with this message instead of
+/// PyO3's bare "Already borrowed".
+fn exclusive<'py>(slf: &Bound<'py, PyVecEnv>) -> PyResult<PyRefMut<'py, PyVecEnv>> {
+    slf.try_borrow_mut().map_err(|_| {
+        PyRuntimeError::new_err(
+            "this VecEnv is being used by another thread; a VecEnv is not shared between \
+             threads: make one per thread",
+        )
+    })
+}
+
+impl PyVecEnv {
+    /// Resets every environment: with `seed`, environment `k` as `reset(seed=seed + k)`; without,
+    /// each continues its own random stream. Returns the observations.
+    fn reset_all<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
+        let b = self.envs.len() as u64;
+        if let Some(s) = seed {
+            // Environment k is reset with seed + k: the last one must not wrap around.
+            if s.checked_add(b - 1).is_none() {
+                return Err(PyValueError::new_err(format!(
+                    "seed {s} is too large for num_envs = {b}: environment k is reset with seed + k, \
+                     which must stay below 2**64; use a seed of at most 2**64 - {b}"
+                )));
+            }
+        }
+        let out = self.new_obs(py);
+        let dims = self.obs_dims.clone();
+        let layout = self.row_layout(&dims);
+        let mut scratch = vec![0.0f32; self.total_obs];
+        {
+            // SAFETY: `out` was created above, is contiguous and not shared yet.
+            let o = unsafe { out.as_slice_mut() }
+                .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+            for (k, env) in self.envs.iter_mut().enumerate() {
+                let s = seed.map(|s| s + k as u64);
+                env.reset_flat(s, &mut scratch).map_err(py_err)?;
+                layout.scatter(&scratch, &mut o[k * layout.row..(k + 1) * layout.row]);
+            }
+        }
+        Ok(out)
+    }
+
+    /// Steps every environment (the interpreter is released meanwhile). Ended episodes restart
+    /// at once. Returns `(obs, rewards, terminations, truncations, final_obs, ended)`; `final_obs`
+    /// is `None` unless some episode ended, otherwise the observation each environment reached
+    /// (the last one of an ended episode, `obs` for the others).
+    fn step_all<'py>(
         &mut self,
         py: Python<'py>,
         actions: &Bound<'py, PyAny>,
-    ) -> PyResult<(
-        Bound<'py, PyArrayDyn<f32>>,
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray2<bool>>,
-        Bound<'py, PyArray2<bool>>,
-        Option<Bound<'py, PyArrayDyn<f32>>>,
-        Bound<'py, PyArray1<bool>>,
-    )> {
-        guard(|| {
-            let b = self.envs.len();
-            let n = self.n_agents;
-            let mut vectors = Vec::new();
-            let mut indices = Vec::new();
-            if self.continuous {
-                self.read_vectors(actions, &mut vectors)?;
-                if let Some(j) = vectors.iter().position(|x| !x.is_finite()) {
-                    let (k, mut rest) = (j / self.total_act, j % self.total_act);
-                    let mut i = 0;
-                    while rest >= self.act_dims[i] {
-                        rest -= self.act_dims[i];
-                        i += 1;
-                    }
-                    return Err(py_err(Error::NonFiniteAction {
-                        agent: format!("{} in environment {k}", self.envs[0].agents()[i]),
-                        index: rest,
-                        value: vectors[j],
-                    }));
+    ) -> PyResult<StepOutput<'py>> {
+        let b = self.envs.len();
+        let n = self.n_agents;
+        let mut vectors = Vec::new();
+        let mut indices = Vec::new();
+        if self.continuous {
+            self.read_vectors(actions, &mut vectors)?;
+            if let Some(j) = vectors.iter().position(|x| !x.is_finite()) {
+                let (k, mut rest) = (j / self.total_act, j % self.total_act);
+                let mut i = 0;
+                while rest >= self.act_dims[i] {
+                    rest -= self.act_dims[i];
+                    i += 1;
                 }
-            } else {
-                self.read_indices(actions, &mut indices)?;
+                return Err(py_err(Error::NonFiniteAction {
+                    agent: format!("{} in environment {k}", self.envs[0].agents()[i]),
+                    index: rest,
+                    value: vectors[j],
+                }));
             }
-            let dims = self.obs_dims.clone();
-            let layout = self.row_layout(&dims);
-            let obs = if layout.direct {
-                // SAFETY: every element is written below before the array is returned (a direct
-                // layout fills each row completely); on error the array is dropped unread.
-                unsafe { PyArrayDyn::<f32>::new(py, self.obs_shape(), false) }
-            } else {
-                self.new_obs(py)
-            };
-            let rewards = PyArray2::<f64>::zeros(py, [b, n], false);
-            let term = PyArray2::<bool>::zeros(py, [b, n], false);
-            let trunc = PyArray2::<bool>::zeros(py, [b, n], false);
-            let done = PyArray1::<bool>::zeros(py, b, false);
-            let mut fin = std::mem::take(&mut self.fin);
-            fin.resize(b * layout.row, 0.0);
-            let act_row = self.total_act;
-            let threads = self.threads.min(b).max(1);
-            // SAFETY: the arrays were created above, are contiguous and not shared yet.
-            let (o, r, te, tr, d) = unsafe {
-                (
-                    obs.as_slice_mut(),
-                    rewards.as_slice_mut(),
-                    term.as_slice_mut(),
-                    trunc.as_slice_mut(),
-                    done.as_slice_mut(),
-                )
-            };
-            let err = |e: numpy::AsSliceError| PyRuntimeError::new_err(e.to_string());
-            let (o, r, te, tr, d) = (
-                o.map_err(err)?,
-                r.map_err(err)?,
-                te.map_err(err)?,
-                tr.map_err(err)?,
-                d.map_err(err)?,
-            );
-            let envs = &mut self.envs;
-            let fin_ref = &mut fin;
-            let result: Result<(), Error> = py.detach(|| {
-                let acts = |lo: usize, hi: usize| {
-                    if vectors.is_empty() && !indices.is_empty() {
-                        BatchActions::Indices(&indices[lo * n..hi * n])
-                    } else {
-                        BatchActions::Vectors(&vectors[lo * act_row..hi * act_row])
-                    }
-                };
-                if threads == 1 {
-                    return step_chunk(envs, acts(0, b), act_row, layout, o, r, te, tr, fin_ref, d);
+        } else {
+            self.read_indices(actions, &mut indices)?;
+        }
+        let dims = self.obs_dims.clone();
+        let layout = self.row_layout(&dims);
+        let obs = if layout.direct {
+            // SAFETY: every element is written below before the array is returned (a direct
+            // layout fills each row completely); on error the array is dropped unread.
+            unsafe { PyArrayDyn::<f32>::new(py, self.obs_shape(), false) }
+        } else {
+            self.new_obs(py)
+        };
+        let rewards = PyArray2::<f64>::zeros(py, [b, n], false);
+        let term = PyArray2::<bool>::zeros(py, [b, n], false);
+        let trunc = PyArray2::<bool>::zeros(py, [b, n], false);
+        let done = PyArray1::<bool>::zeros(py, b, false);
+        let mut fin = std::mem::take(&mut self.fin);
+        reserve(&mut fin, b * layout.row)?;
+        fin.resize(b * layout.row, 0.0);
+        let act_row = self.total_act;
+        let threads = self.threads.min(b).max(1);
+        // SAFETY: the arrays were created above, are contiguous and not shared yet.
+        let (o, r, te, tr, d) = unsafe {
+            (
+                obs.as_slice_mut(),
+                rewards.as_slice_mut(),
+                term.as_slice_mut(),
+                trunc.as_slice_mut(),
+                done.as_slice_mut(),
+            )
+        };
+        let err = |e: numpy::AsSliceError| PyRuntimeError::new_err(e.to_string());
+        let (o, r, te, tr, d) = (
+            o.map_err(err)?,
+            r.map_err(err)?,
+            te.map_err(err)?,
+            tr.map_err(err)?,
+            d.map_err(err)?,
+        );
+        let envs = &mut self.envs;
+        let fin_ref = &mut fin;
+        let result: Result<(), Error> = py.detach(|| {
+            let acts = |lo: usize, hi: usize| {
+                if vectors.is_empty() && !indices.is_empty() {
+                    BatchActions::Indices(&indices[lo * n..hi * n])
+                } else {
+                    BatchActions::Vectors(&vectors[lo * act_row..hi * act_row])
                 }
-                let per = b.div_ceil(threads);
-                std::thread::scope(|s| {
-                    let mut chunks = envs
-                        .chunks_mut(per)
-                        .zip(o.chunks_mut(per * layout.row))
-                        .zip(r.chunks_mut(per * n))
-                        .zip(te.chunks_mut(per * n))
-                        .zip(tr.chunks_mut(per * n))
-                        .zip(fin_ref.chunks_mut(per * layout.row))
-                        .zip(d.chunks_mut(per))
-                        .enumerate()
-                        .map(|(c, ((((((e, o), r), te), tr), f), d))| {
-                            let lo = c * per;
-                            let a = acts(lo, lo + e.len());
-                            move || step_chunk(e, a, act_row, layout, o, r, te, tr, f, d)
-                        });
-                    // The calling thread steps the first chunk itself.
-                    let first = chunks.next();
-                    let handles: Vec<_> = chunks.map(|job| s.spawn(job)).collect();
-                    let mine = first.map_or(Ok(()), |job| job());
-                    handles
-                        .into_iter()
-                        .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
-                        .fold(mine, |acc, r| acc.and(r))
-                })
-            });
-            result.map_err(py_err)?;
-            let any_done = d.iter().any(|&x| x);
-            let final_obs = if any_done {
-                for (k, &dk) in d.iter().enumerate() {
-                    if !dk {
-                        fin[k * layout.row..(k + 1) * layout.row]
-                            .copy_from_slice(&o[k * layout.row..(k + 1) * layout.row]);
-                    }
-                }
-                let f = PyArray1::from_slice(py, &fin)
-                    .reshape(self.obs_shape())?
-                    .cast_into::<PyArrayDyn<f32>>()?;
-                Some(f)
-            } else {
-                None
             };
-            self.fin = fin;
-            Ok((obs, rewards, term, trunc, final_obs, done))
-        })
+            if threads == 1 {
+                return step_chunk(envs, acts(0, b), act_row, layout, o, r, te, tr, fin_ref, d);
+            }
+            let per = b.div_ceil(threads);
+            std::thread::scope(|s| {
+                let mut chunks = envs
+                    .chunks_mut(per)
+                    .zip(o.chunks_mut(per * layout.row))
+                    .zip(r.chunks_mut(per * n))
+                    .zip(te.chunks_mut(per * n))
+                    .zip(tr.chunks_mut(per * n))
+                    .zip(fin_ref.chunks_mut(per * layout.row))
+                    .zip(d.chunks_mut(per))
+                    .enumerate()
+                    .map(|(c, ((((((e, o), r), te), tr), f), d))| {
+                        let lo = c * per;
+                        let a = acts(lo, lo + e.len());
+                        move || step_chunk(e, a, act_row, layout, o, r, te, tr, f, d)
+                    });
+                // The calling thread steps the first chunk itself.
+                let first = chunks.next();
+                let handles: Vec<_> = chunks.map(|job| s.spawn(job)).collect();
+                let mine = first.map_or(Ok(()), |job| job());
+                handles
+                    .into_iter()
+                    .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+                    .fold(mine, |acc, r| acc.and(r))
+            })
+        });
+        result.map_err(py_err)?;
+        let any_done = d.iter().any(|&x| x);
+        let final_obs = if any_done {
+            for (k, &dk) in d.iter().enumerate() {
+                if !dk {
+                    fin[k * layout.row..(k + 1) * layout.row]
+                        .copy_from_slice(&o[k * layout.row..(k + 1) * layout.row]);
+                }
+            }
+            let f = PyArray1::from_slice(py, &fin)
+                .reshape(self.obs_shape())?
+                .cast_into::<PyArrayDyn<f32>>()?;
+            Some(f)
+        } else {
+            None
+        };
+        self.fin = fin;
+        Ok((obs, rewards, term, trunc, final_obs, done))
     }
 }
 
@@ -1173,5 +1344,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_panic_detached_for_test, m)?)?;
     m.add_function(wrap_pyfunction!(scenarios, m)?)?;
     m.add_function(wrap_pyfunction!(scenario_args, m)?)?;
+    m.add("MAX_FRAME_SIDE", MAX_FRAME_SIDE)?;
     Ok(())
 }

@@ -2,16 +2,34 @@
 
 from __future__ import annotations
 
-import re
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
 from pcmarl import _native
-from pcmarl.mpe._env import FLAVOURS, native_args
+from pcmarl.mpe._env import FLAVOURS, checked_seed, native_args
 
 __all__ = ["VecEnv"]
+
+
+def scenario_of(name: str) -> str:
+    """The scenario a ``VecEnv`` name stands for: a scenario name (``"simple_spread"``) or mpe2's
+    module name of it (``"simple_spread_v3"``); anything else is a ``ValueError``."""
+    from pcmarl.mpe import mpe_environments  # the package imports this module first
+
+    if not isinstance(name, str):
+        raise TypeError(f"scenario must be a str, got {type(name).__name__}")
+    scenarios = _native.scenarios()
+    modules = [m.__name__.rsplit(".", 1)[1] for m in mpe_environments.values()]
+    if name in scenarios:
+        return name
+    if name in modules:
+        return name.rsplit("_v", 1)[0]
+    raise ValueError(
+        f"unknown scenario `{name}`; valid scenarios: {', '.join(scenarios)}, or mpe2's module "
+        f"names {', '.join(modules)}"
+    )
 
 
 class VecEnv:
@@ -45,7 +63,12 @@ class VecEnv:
     random stream, as a single environment's ``reset()`` without a seed. So environment ``k`` of
     a seeded ``VecEnv`` equals ``parallel_env(...)`` reset with ``seed=s + k`` and then reset
     without a seed after each episode. ``seed`` given to the constructor is used by the first
-    ``reset()`` that gives none.
+    ``reset()`` that gives none. Seeds are 64-bit: ``s + num_envs - 1`` must be below 2**64
+    (``ValueError`` otherwise; nothing wraps around).
+
+    Memory: a batch that would not fit in the memory left to the process is refused with a
+    ``MemoryError`` giving the estimate, before it is built. A ``VecEnv`` is used from one thread
+    at a time; a call while another thread is inside ``step`` raises ``RuntimeError``.
 
     ``threads > 1`` steps the batch on that many threads (worth it from a few hundred
     environments).
@@ -61,12 +84,7 @@ class VecEnv:
         layout: str = "padded",
         **scenario_args: Any,
     ) -> None:
-        name = scenario
-        base = re.sub(r"_v\d+$", "", scenario)
-        if base not in _native.scenarios():
-            raise ValueError(
-                f"unknown scenario `{name}`; valid scenarios: {', '.join(_native.scenarios())}"
-            )
+        base = scenario_of(scenario)
         if flavour not in FLAVOURS:
             raise ValueError(f"unknown flavour `{flavour}`; valid flavours: mpe2, openai")
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
@@ -111,7 +129,7 @@ class VecEnv:
         self.observation_shape: tuple[int, ...] = tuple(self._env.observation_shape)
         #: Shape of the action array ``step`` takes.
         self.action_shape: tuple[int, ...] = tuple(self._env.action_shape)
-        self._seed = seed
+        self._seed = checked_seed(seed, self.num_envs)
         self._started = False
 
     def observation_space(self, agent: str) -> spaces.Space:
@@ -129,11 +147,7 @@ class VecEnv:
         ``(observations, infos)``."""
         if seed is None and not self._started:
             seed = self._seed
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
-            raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
-        if seed is not None and seed < 0:
-            raise ValueError(f"seed must be non-negative, got {seed}")
-        obs = self._env.reset(None if seed is None else int(seed))
+        obs = self._env.reset(checked_seed(seed, self.num_envs))
         self._started = True
         return obs, {}
 
@@ -162,6 +176,12 @@ class VecEnv:
 
     def __len__(self) -> int:
         return self.num_envs
+
+    def __reduce_ex__(self, protocol: Any) -> Any:
+        raise TypeError(
+            "a VecEnv cannot be pickled or copied (its environments live in Rust); make a new "
+            "one with the same arguments"
+        )
 
     def __repr__(self) -> str:
         return (
