@@ -18,6 +18,12 @@ if ! cmp -s python/requirements-test.txt "$stamp"; then
   pip install -q -r python/requirements-test.txt
   cp python/requirements-test.txt "$stamp"
 fi
+# mpe2 1.2.0 beside the pinned 1.1.1, on a path of its own, for the tests of 1.2's names.
+mpe2_12="$venv/mpe2-1.2.0"
+if [ ! -f "$mpe2_12/mpe2/__init__.py" ]; then
+  pip install -q --no-deps --target "$mpe2_12" mpe2==1.2.0
+fi
+export MPE2_1_2_PATH="$mpe2_12"
 # The wheel (abi3: one file for CPython >= 3.9 on Linux x86-64), with maturin's progress.
 wheels="$root/target/wheels"
 rm -f "$wheels"/pcmarl-*.whl

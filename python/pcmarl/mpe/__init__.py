@@ -5,17 +5,21 @@ Switching from mpe2::
     from pcmarl.mpe import simple_spread_v3          # was: from mpe2 import simple_spread_v3
     env = simple_spread_v3.parallel_env(N=3, continuous_actions=True)
 
-Modules (mpe2's names): simple_v3, simple_adversary_v3, simple_crypto_v3, simple_push_v3,
-simple_reference_v3, simple_speaker_listener_v4, simple_spread_v3, simple_tag_v3,
-simple_world_comm_v3. Batches: :class:`VecEnv`.
+Modules, under both generations of mpe2's names: mpe2 1.2.0's simple_v3, simple_adversary_v3,
+simple_crypto_v3, simple_push_v3, simple_reference_v3, simple_speaker_listener_v4,
+simple_spread_v4, simple_tag_v4, simple_world_comm_v3 (:data:`mpe_environments`, as
+``mpe2.all_modules.mpe_environments``), and mpe2 1.1.1's simple_spread_v3 and simple_tag_v3
+(:data:`mpe_environments_1_1`). Each is also registered with PettingZoo's registry as
+``pcmarl/NAME`` (``pettingzoo.make("parallel", "pcmarl/simple_spread_v4")``). Batches: :class:`VecEnv`.
 
 In every module, ``parallel_env(...)`` returns a :class:`pettingzoo.ParallelEnv`, ``env(...)`` the
 AEC environment (wrapped in PettingZoo's ``OrderEnforcingWrapper``, as mpe2 wraps it) and
-``raw_env(...)`` the AEC environment unwrapped, all with mpe2 1.1.1's arguments and defaults plus
-``flavour``. ``continuous_actions=None`` is the flavour's default (mpe2: ``Discrete`` actions,
+``raw_env(...)`` the AEC environment unwrapped, all with the arguments and defaults of the mpe2
+version whose name they carry, plus ``flavour``. ``continuous_actions=None`` is the flavour's default (mpe2: ``Discrete`` actions,
 openai: action vectors). ``flavour="openai"`` reproduces the original openai code of the MADDPG
-papers. mpe2's ``benchmark_data``, ``curriculum``, ``terminate_on_success`` and
-``num_*_neighbors`` options are accepted at their defaults only (others raise ``ValueError``).
+papers. mpe2's ``benchmark_data``, ``curriculum``, ``terminate_on_success``,
+``num_*_neighbors``, ``radius`` and ``knn_mode`` options are accepted at their defaults only
+(others raise ``ValueError``).
 """
 
 from pcmarl.mpe import (
@@ -25,25 +29,15 @@ from pcmarl.mpe import (
     simple_reference_v3,
     simple_speaker_listener_v4,
     simple_spread_v3,
+    simple_spread_v4,
     simple_tag_v3,
+    simple_tag_v4,
     simple_v3,
     simple_world_comm_v3,
 )
 from pcmarl.mpe._env import MPEAECEnv, MPEParallelEnv, ResetNeeded
 from pcmarl.mpe._vec import VecEnv
-
-#: mpe2's module names mapped to the modules, as ``mpe2.all_modules.mpe_environments``.
-mpe_environments = {
-    "mpe/simple_v3": simple_v3,
-    "mpe/simple_adversary_v3": simple_adversary_v3,
-    "mpe/simple_crypto_v3": simple_crypto_v3,
-    "mpe/simple_push_v3": simple_push_v3,
-    "mpe/simple_reference_v3": simple_reference_v3,
-    "mpe/simple_speaker_listener_v4": simple_speaker_listener_v4,
-    "mpe/simple_spread_v3": simple_spread_v3,
-    "mpe/simple_tag_v3": simple_tag_v3,
-    "mpe/simple_world_comm_v3": simple_world_comm_v3,
-}
+from pcmarl.mpe.all_modules import mpe_environments, mpe_environments_1_1, register_environments
 
 __all__ = [
     "MPEAECEnv",
@@ -51,13 +45,19 @@ __all__ = [
     "ResetNeeded",
     "VecEnv",
     "mpe_environments",
+    "mpe_environments_1_1",
+    "register_environments",
     "simple_adversary_v3",
     "simple_crypto_v3",
     "simple_push_v3",
     "simple_reference_v3",
     "simple_speaker_listener_v4",
     "simple_spread_v3",
+    "simple_spread_v4",
     "simple_tag_v3",
+    "simple_tag_v4",
     "simple_v3",
     "simple_world_comm_v3",
 ]
+
+register_environments()

@@ -35,14 +35,16 @@ __all__ = [
 
 FLAVOURS = ("mpe2", "openai")
 
-# mpe2 1.1.1 arguments that select features this package does not implement; they are accepted
-# at their defaults only.
+# mpe2 arguments that select features this package does not implement (1.1.1's, and 1.2.0's
+# partial observability `radius` / `knn_mode`); they are accepted at their defaults only.
 _UNSUPPORTED_DEFAULTS = {
     "benchmark_data": False,
     "curriculum": False,
     "terminate_on_success": False,
     "num_agent_neighbors": None,
     "num_landmark_neighbors": None,
+    "radius": None,
+    "knn_mode": "compact",
 }
 
 _COUNT_ARGS = ("N", "num_good", "num_adversaries", "num_obstacles", "num_food", "num_forests")

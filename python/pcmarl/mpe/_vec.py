@@ -15,13 +15,16 @@ __all__ = ["VecEnv"]
 
 def scenario_of(name: str) -> str:
     """The scenario a ``VecEnv`` name stands for: a scenario name (``"simple_spread"``) or mpe2's
-    module name of it (``"simple_spread_v3"``); anything else is a ``ValueError``."""
-    from pcmarl.mpe import mpe_environments  # the package imports this module first
+    module name of it, of either generation (``"simple_spread_v4"``, ``"simple_spread_v3"``);
+    anything else is a ``ValueError``."""
+    # The package imports this module first.
+    from pcmarl.mpe import mpe_environments, mpe_environments_1_1
 
     if not isinstance(name, str):
         raise TypeError(f"scenario must be a str, got {type(name).__name__}")
     scenarios = _native.scenarios()
-    modules = [m.__name__.rsplit(".", 1)[1] for m in mpe_environments.values()]
+    every = {**mpe_environments, **mpe_environments_1_1}
+    modules = [m.__name__.rsplit(".", 1)[1] for m in every.values()]
     if name in scenarios:
         return name
     if name in modules:

@@ -2,9 +2,9 @@
 
 A good agent tries to reach its goal landmark; an adversary pushes it away.
 
-Arguments and defaults (mpe2 1.1.1's; the conventions are in :mod:`pcmarl.mpe`)::
+Arguments and defaults (mpe2 1.2.0's, a superset of 1.1.1's; the conventions are in :mod:`pcmarl.mpe`)::
 
-    simple_push_v3.parallel_env(max_cycles=25, continuous_actions=None, render_mode=None, dynamic_rescaling=True, benchmark_data=False, flavour="mpe2")
+    simple_push_v3.parallel_env(max_cycles=25, continuous_actions=None, render_mode=None, dynamic_rescaling=True, benchmark_data=False, num_agent_neighbors=None, num_landmark_neighbors=None, radius=None, knn_mode="compact", flavour="mpe2")
 """
 
 from __future__ import annotations
@@ -20,6 +20,10 @@ def parallel_env(
     render_mode: str | None = None,
     dynamic_rescaling: bool = True,
     benchmark_data: bool = False,
+    num_agent_neighbors: int | None = None,
+    num_landmark_neighbors: int | None = None,
+    radius: float | None = None,
+    knn_mode: str = "compact",
     flavour: str = "mpe2",
 ) -> MPEParallelEnv:
     """The parallel environment (PettingZoo ``ParallelEnv``); see the module docstring."""

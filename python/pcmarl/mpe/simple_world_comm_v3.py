@@ -2,9 +2,9 @@
 
 Predators with a leader who sees through forests chase prey that collect food.
 
-Arguments and defaults (mpe2 1.1.1's; the conventions are in :mod:`pcmarl.mpe`)::
+Arguments and defaults (mpe2 1.2.0's, a superset of 1.1.1's; the conventions are in :mod:`pcmarl.mpe`)::
 
-    simple_world_comm_v3.parallel_env(num_good=2, num_adversaries=4, num_obstacles=1, num_food=2, max_cycles=25, num_forests=2, continuous_actions=None, render_mode=None, dynamic_rescaling=True, benchmark_data=False, flavour="mpe2")
+    simple_world_comm_v3.parallel_env(num_good=2, num_adversaries=4, num_obstacles=1, num_food=2, max_cycles=25, num_forests=2, continuous_actions=None, render_mode=None, dynamic_rescaling=True, benchmark_data=False, num_agent_neighbors=None, num_landmark_neighbors=None, radius=None, knn_mode="compact", flavour="mpe2")
 """
 
 from __future__ import annotations
@@ -25,6 +25,10 @@ def parallel_env(
     render_mode: str | None = None,
     dynamic_rescaling: bool = True,
     benchmark_data: bool = False,
+    num_agent_neighbors: int | None = None,
+    num_landmark_neighbors: int | None = None,
+    radius: float | None = None,
+    knn_mode: str = "compact",
     flavour: str = "mpe2",
 ) -> MPEParallelEnv:
     """The parallel environment (PettingZoo ``ParallelEnv``); see the module docstring."""
