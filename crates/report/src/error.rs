@@ -57,7 +57,7 @@ pub enum ReportError {
         /// What is wrong.
         message: String,
     },
-    /// A figure that could not be drawn or written.
+    /// A figure that could not be drawn.
     #[error("{path}: could not draw the figure: {message}")]
     Plot {
         /// The figure file.
@@ -65,6 +65,9 @@ pub enum ReportError {
         /// What went wrong.
         message: String,
     },
+    /// An output file that could not be written (its old contents, if any, are kept).
+    #[error(transparent)]
+    Write(#[from] durable::Error),
 }
 
 impl ReportError {

@@ -11,9 +11,10 @@ use crate::configs::{ConfigMetrics, Metric, RunRecord};
 use crate::error::ReportError;
 use crate::stats::Estimate;
 
-/// Writes `contents` to `path`, naming the path on failure.
+/// Writes `contents` to `path` atomically (through [`durable`]: the old file or the new one,
+/// never part of one), naming the path on failure.
 pub(crate) fn write_file(path: &Path, contents: &[u8]) -> Result<(), ReportError> {
-    fs::write(path, contents).map_err(|e| ReportError::io(path, e))
+    Ok(durable::write(path, contents)?)
 }
 
 fn csv_bytes(path: &Path, rows: Vec<Vec<String>>) -> Result<Vec<u8>, ReportError> {

@@ -5,6 +5,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use image::codecs::png::PngEncoder;
+use image::{ColorType, ImageEncoder, ImageError};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
@@ -242,6 +244,9 @@ trait Figure {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
 }
 
+/// Draws `figure` as `<stem>.png` and `<stem>.svg` in `out_dir`. Both are drawn in memory and
+/// written through [`durable`], so a full disk or a kill never leaves part of a figure under
+/// its name, and a failed write says which file and why.
 fn save<F: Figure>(figure: &F, out_dir: &Path, stem: &str) -> Result<Vec<PathBuf>, ReportError> {
     let png = out_dir.join(format!("{stem}.png"));
     let svg = out_dir.join(format!("{stem}.svg"));
@@ -250,16 +255,28 @@ fn save<F: Figure>(figure: &F, out_dir: &Path, stem: &str) -> Result<Vec<PathBuf
         move |message: String| ReportError::Plot { path, message }
     };
     ensure_font().map_err(fail(&png))?;
+    let (width, height) = figure.size();
+    let mut pixels = vec![0u8; width as usize * height as usize * 3];
     {
-        let root = BitMapBackend::new(&png, figure.size()).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut pixels, (width, height)).into_drawing_area();
         figure.draw(&root).map_err(fail(&png))?;
         root.present().map_err(|e| fail(&png)(e.to_string()))?;
     }
+    durable::write_with(&png, |w| {
+        PngEncoder::new(w)
+            .write_image(&pixels, width, height, ColorType::Rgb8)
+            .map_err(|e| match e {
+                ImageError::IoError(e) => e,
+                other => std::io::Error::other(other),
+            })
+    })?;
+    let mut text = String::new();
     {
-        let root = SVGBackend::new(&svg, figure.size()).into_drawing_area();
+        let root = SVGBackend::with_string(&mut text, (width, height)).into_drawing_area();
         figure.draw(&root).map_err(fail(&svg))?;
         root.present().map_err(|e| fail(&svg)(e.to_string()))?;
     }
+    durable::write(&svg, text.as_bytes())?;
     Ok(vec![png, svg])
 }
 

@@ -749,3 +749,90 @@ fn new_seeds_join_a_kept_windows_csv() {
         );
     }
 }
+
+/// The text `pcmarl` prints for an error: its message and each cause (anyhow's `{:#}`).
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text.push_str(&format!(": {c}"));
+        cause = c.source();
+    }
+    text
+}
+
+/// Every output goes through a temporary and a rename: a link in place of an output is
+/// replaced, the file it points to is left alone, and no temporary is left behind.
+#[test]
+fn every_output_replaces_its_file_and_never_writes_into_it() {
+    let root = scratch("atomic");
+    let runs = root.join("runs");
+    synthetic_runs(&runs);
+    let options = Options {
+        resamples: 200,
+        ..Options::default()
+    };
+    let out = root.join("out");
+    let first = build_with(&runs, &out, &options).unwrap();
+    let precious = root.join("precious");
+    fs::create_dir_all(&precious).unwrap();
+    let mut before = Vec::new();
+    for file in &first.files {
+        before.push(fs::read(file).unwrap());
+        let target = precious.join(file.file_name().unwrap());
+        fs::write(&target, "precious").unwrap();
+        fs::remove_file(file).unwrap();
+        std::os::unix::fs::symlink(&target, file).unwrap();
+    }
+    let again = build_with(&runs, &out, &options).unwrap();
+    assert_eq!(again.files, first.files);
+    for (file, bytes) in first.files.iter().zip(before) {
+        let name = file.file_name().unwrap();
+        assert_eq!(
+            fs::read(precious.join(name)).unwrap(),
+            b"precious",
+            "{name:?} written through"
+        );
+        assert!(fs::symlink_metadata(file).unwrap().is_file(), "{name:?}");
+        assert!(fs::read(file).unwrap() == bytes, "{name:?} differs");
+    }
+    let mut names: Vec<_> = fs::read_dir(&out)
+        .unwrap()
+        .map(|e| out.join(e.unwrap().file_name()))
+        .collect();
+    names.sort();
+    let mut files = first.files.clone();
+    files.sort();
+    assert_eq!(names, files, "files left beside the outputs");
+}
+
+/// A write that fails says which file and why, once, in words: for a table and for a figure.
+#[test]
+fn an_output_that_cannot_be_written_is_one_readable_error() {
+    let root = scratch("unwritable");
+    let runs = root.join("runs");
+    write_run(&runs.join("a"), "MADDPG", 0, 150, 150, -50.0);
+    for name in [
+        "fig_curves_table3_simple_spread.png",
+        "fig_curves_table3_simple_spread.svg",
+        "metrics_runs.csv",
+    ] {
+        let out = root.join(format!("out-{name}"));
+        let blocked = out.join(name);
+        // A directory where the file goes: creating or renaming over it fails.
+        fs::create_dir_all(&blocked).unwrap();
+        let options = Options {
+            resamples: 100,
+            ..Options::default()
+        };
+        let msg = chain(&build_with(&runs, &out, &options).unwrap_err());
+        assert_eq!(
+            msg,
+            format!(
+                "cannot write {}: Is a directory (os error 21)",
+                blocked.display()
+            )
+        );
+        assert!(!out.join(format!(".{name}.tmp")).exists());
+    }
+}
