@@ -260,26 +260,9 @@ type Loaded = (Input, Option<Vec<RunWindows>>, Vec<RunRecord>);
 fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError> {
     let dirs = runs::find_run_dirs(dir)?;
     let windows_csv = dir.join(windows::WINDOWS_CSV);
+    let runs_csv = dir.join("metrics_runs.csv");
     let kept = if windows_csv.is_file() {
-        let windows = windows::read_windows_csv(&windows_csv)?;
-        if let Some(w) = windows
-            .iter()
-            .find(|w| w.window != params.window.max(1) || w.start_episode != params.start_episode)
-        {
-            return Err(ReportError::Input {
-                path: windows_csv,
-                message: format!(
-                    "run {} was cut into windows of {} episodes from episode {}; this report asks \
-                     for windows of {} from episode {}",
-                    w.dir.display(),
-                    w.window,
-                    w.start_episode,
-                    params.window,
-                    params.start_episode
-                ),
-            });
-        }
-        Some(windows)
+        Some(read_kept_windows(&windows_csv, &runs_csv, params)?)
     } else {
         None
     };
@@ -320,7 +303,6 @@ fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError>
         let records = configs::run_records(&windows);
         return Ok((Input::Windows, Some(windows), records));
     }
-    let runs_csv = dir.join("metrics_runs.csv");
     if runs_csv.is_file() {
         let records = output::read_runs_csv(&runs_csv)?;
         if records.is_empty() {
@@ -345,4 +327,71 @@ fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError>
     Err(ReportError::NoRuns {
         dir: dir.to_path_buf(),
     })
+}
+
+/// Reads a previous report's `windows.csv` (checked whole by [`windows::read_windows_csv`]),
+/// refuses one cut for other parameters than `params`, and, when the report's
+/// `metrics_runs.csv` is beside it, one that does not give the same runs: a report writes both
+/// files, so a disagreement means one of them was cut or comes from another report (a
+/// `windows.csv` cut after a run's last row is whole in itself).
+fn read_kept_windows(
+    windows_csv: &Path,
+    runs_csv: &Path,
+    params: &MetricsParams,
+) -> Result<Vec<RunWindows>, ReportError> {
+    let windows = windows::read_windows_csv(windows_csv)?;
+    let refuse = |message: String| ReportError::Input {
+        path: windows_csv.to_path_buf(),
+        message,
+    };
+    if let Some(w) = windows
+        .iter()
+        .find(|w| w.window != params.window.max(1) || w.start_episode != params.start_episode)
+    {
+        return Err(refuse(format!(
+            "run {} was cut into windows of {} episodes from episode {}; this report asks for \
+             windows of {} from episode {}",
+            w.dir.display(),
+            w.window,
+            w.start_episode,
+            params.window,
+            params.start_episode
+        )));
+    }
+    if runs_csv.is_file() {
+        let listed = output::read_runs_csv(runs_csv)?;
+        if let Some(difference) = disagreement(&configs::run_records(&windows), &listed) {
+            return Err(refuse(format!(
+                "{difference}: the two files of one report disagree, so windows.csv is cut or \
+                 one of them comes from another report; rebuild the report from the run \
+                 directories"
+            )));
+        }
+    }
+    Ok(windows)
+}
+
+/// The first run on which the records derived from a `windows.csv` and those listed in the
+/// `metrics_runs.csv` beside it disagree; `None` when they are the same.
+fn disagreement(derived: &[RunRecord], listed: &[RunRecord]) -> Option<String> {
+    let find = |list: &[RunRecord], dir: &Path| list.iter().find(|r| r.dir == dir).cloned();
+    if let Some(r) = listed.iter().find(|r| find(derived, &r.dir).is_none()) {
+        return Some(format!(
+            "run {} of metrics_runs.csv is not in it",
+            r.dir.display()
+        ));
+    }
+    if let Some(r) = derived.iter().find(|r| find(listed, &r.dir).is_none()) {
+        return Some(format!(
+            "its run {} is not in metrics_runs.csv",
+            r.dir.display()
+        ));
+    }
+    let r = derived
+        .iter()
+        .find(|r| find(listed, &r.dir).as_ref() != Some(*r))?;
+    Some(format!(
+        "its run {} differs from that run's row in metrics_runs.csv",
+        r.dir.display()
+    ))
 }

@@ -105,7 +105,7 @@ pub fn region(log: &EpisodeLog, start_episode: u64) -> Option<(usize, Region)> {
             },
         )),
         None => {
-            let first = n - (n / 3).max(1);
+            let first = last_third_start(n);
             Some((
                 first,
                 Region::LastThird {
@@ -115,6 +115,11 @@ pub fn region(log: &EpisodeLog, start_episode: u64) -> Option<(usize, Region)> {
             ))
         }
     }
+}
+
+/// The first row of the last third of `n > 0` rows (at least one row).
+pub(crate) fn last_third_start(n: usize) -> usize {
+    n - (n / 3).max(1)
 }
 
 /// The metrics of one run; `None` when it has logged no episode.

@@ -17,6 +17,22 @@ pub(crate) fn write_file(path: &Path, contents: &[u8]) -> Result<(), ReportError
     Ok(durable::write(path, contents)?)
 }
 
+/// Reads a CSV file a report wrote, refusing one that does not end with a newline: every
+/// line the report writes ends with one, so the file was cut (a full disk, a killed copy).
+pub(crate) fn read_whole_csv(path: &Path) -> Result<String, ReportError> {
+    let text = fs::read_to_string(path).map_err(|e| ReportError::io(path, e))?;
+    if !text.is_empty() && !text.ends_with('\n') {
+        return Err(ReportError::Csv {
+            path: path.to_path_buf(),
+            line: text.lines().count() as u64,
+            message: "the file does not end with a newline: it was cut (a full disk, or a \
+                      killed write or copy); rebuild the report from the run directories"
+                .to_string(),
+        });
+    }
+    Ok(text)
+}
+
 fn csv_bytes(path: &Path, rows: Vec<Vec<String>>) -> Result<Vec<u8>, ReportError> {
     let fail = |e: csv::Error| ReportError::io(path, std::io::Error::other(e.to_string()));
     let mut w = csv::Writer::from_writer(Vec::new());
@@ -96,7 +112,7 @@ pub fn parse_region(text: &str) -> Option<crate::metrics::Region> {
 
 /// Reads a `metrics_runs.csv` written by [`write_runs_csv`] back into run records.
 pub fn read_runs_csv(path: &Path) -> Result<Vec<RunRecord>, ReportError> {
-    let text = fs::read_to_string(path).map_err(|e| ReportError::io(path, e))?;
+    let text = read_whole_csv(path)?;
     parse_runs_csv(&text).map_err(|(line, message)| ReportError::Csv {
         path: path.to_path_buf(),
         line,

@@ -13,7 +13,6 @@
 //! present in a figure when some window mean of it is finite and non-zero.
 
 use std::collections::BTreeSet;
-use std::fs;
 use std::path::{Path, PathBuf};
 
 use crate::error::ReportError;
@@ -181,6 +180,47 @@ impl RunWindows {
         self.indicators.iter().position(|&i| i == which)
     }
 
+    /// Whether the windows are exactly those its `episodes_done` episodes (numbered from 0),
+    /// `window` and `start_episode` give; else what differs.
+    fn check_windows(&self) -> Result<(), String> {
+        let n = self.episodes_done;
+        let after_from = if n == 0 {
+            0
+        } else if self.start_episode < n as u64 {
+            self.start_episode as usize
+        } else {
+            metrics::last_third_start(n)
+        };
+        for (set, windows, from) in [("all", &self.all, 0), ("after", &self.after, after_from)] {
+            let want: Vec<(u64, u64, usize)> = spans(from, n, self.window)
+                .into_iter()
+                .map(|(a, b)| (a as u64, b as u64 - 1, b - a))
+                .collect();
+            let have: Vec<(u64, u64, usize)> = windows
+                .iter()
+                .map(|w| (w.first_episode, w.last_episode, w.episodes))
+                .collect();
+            if want != have {
+                let last = |v: &[(u64, u64, usize)]| {
+                    v.last().map_or("none".to_string(), |w| {
+                        format!("the last ending at episode {}", w.1)
+                    })
+                };
+                return Err(format!(
+                    "run {} has {} `{set}` windows ({}), but its {n} episodes in windows of {} \
+                     make {} ({})",
+                    self.dir.display(),
+                    have.len(),
+                    last(&have),
+                    self.window,
+                    want.len(),
+                    last(&want),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The offset of `after` in `all` when `after` is its tail.
     fn after_offset(&self) -> Option<usize> {
         let k = self.all.len().checked_sub(self.after.len())?;
@@ -290,7 +330,7 @@ pub fn write_windows_csv(path: &Path, runs: &[RunWindows]) -> Result<PathBuf, Re
 
 /// Reads a `windows.csv` written by [`write_windows_csv`]; runs in file order.
 pub fn read_windows_csv(path: &Path) -> Result<Vec<RunWindows>, ReportError> {
-    let text = fs::read_to_string(path).map_err(|e| ReportError::io(path, e))?;
+    let text = crate::output::read_whole_csv(path)?;
     parse_windows(&text).map_err(|(line, message)| ReportError::Csv {
         path: path.to_path_buf(),
         line,
@@ -338,6 +378,8 @@ fn parse_windows(text: &str) -> Result<Vec<RunWindows>, (u64, String)> {
         .collect();
 
     let mut runs: Vec<RunWindows> = Vec::new();
+    // The line of each run's first row.
+    let mut first_lines: Vec<u64> = Vec::new();
     for record in reader.records() {
         let record = record.map_err(|e| (e.position().map_or(0, |p| p.line()), e.to_string()))?;
         let line = record.position().map_or(0, |p| p.line());
@@ -365,6 +407,19 @@ fn parse_windows(text: &str) -> Result<Vec<RunWindows>, (u64, String)> {
         let dir = PathBuf::from(field(7));
         let new_run = runs.last().is_none_or(|r| r.dir != dir);
         if new_run {
+            if let Some(i) = runs.iter().position(|r| r.dir == dir) {
+                return Err((
+                    line,
+                    format!(
+                        "run {} appears again (its rows began at line {}): a report writes each \
+                         run's rows together, so the file was edited or joined from two; \
+                         rebuild the report from the run directories",
+                        dir.display(),
+                        first_lines[i]
+                    ),
+                ));
+            }
+            first_lines.push(line);
             let config = RunConfig {
                 experiment: field(0).to_string(),
                 scenario: field(1).to_string(),
@@ -432,23 +487,40 @@ fn parse_windows(text: &str) -> Result<Vec<RunWindows>, (u64, String)> {
             other => return Err(bad("set", other)),
         }
     }
+    for (run, line) in runs.iter().zip(first_lines) {
+        run.check_windows().map_err(|m| {
+            (
+                line,
+                format!(
+                    "{m}: the file is cut or was edited; rebuild the report from the run \
+                     directories"
+                ),
+            )
+        })?;
+    }
     Ok(runs)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::fs;
 
     fn run(n: usize) -> Run {
+        run_of(n, 1, 10)
+    }
+
+    /// A run of `n` episodes of `planned`, with seed `seed` in `runs/x<seed>`.
+    fn run_of(n: usize, seed: i64, planned: i64) -> Run {
         Run {
-            dir: PathBuf::from("runs/x"),
+            dir: PathBuf::from(format!("runs/x{seed}")),
             config: RunConfig {
                 experiment: "table3".into(),
                 label: "MADDPG".into(),
                 scenario: "simple_tag".into(),
                 agents: None,
-                seed: Some(1),
-                episodes: Some(10),
+                seed: Some(seed),
+                episodes: Some(planned),
             },
             log: EpisodeLog {
                 episode: (0..n as u64).collect(),
@@ -514,5 +586,76 @@ mod tests {
         write_windows_csv(&path, std::slice::from_ref(&w)).unwrap();
         assert_eq!(read_windows_csv(&path).unwrap(), vec![w]);
         let _ = fs::remove_file(path);
+    }
+
+    #[test]
+    fn windows_that_do_not_match_the_episodes_are_refused() {
+        let params = MetricsParams {
+            window: 2,
+            start_episode: 4,
+        };
+        let w = RunWindows::from_run(&run(10), &params);
+        assert_eq!(w.check_windows(), Ok(()));
+        let mut fewer = w.clone();
+        fewer.episodes_done = 8;
+        let e = fewer.check_windows().unwrap_err();
+        assert!(
+            e.contains(
+                "has 5 `all` windows (the last ending at episode 9), but its 8 episodes in \
+                 windows of 2 make 4 (the last ending at episode 7)"
+            ),
+            "{e}"
+        );
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(128))]
+
+        /// Any prefix of a report's windows.csv is refused, or is the whole file. Without the
+        /// report's metrics_runs.csv beside it, a cut right after a run's last row leaves whole
+        /// runs and is read as those runs (nothing in the file says more were there).
+        #[test]
+        fn a_cut_windows_csv_is_refused_unless_whole(
+            lengths in proptest::collection::vec(0usize..40, 1..5),
+            cut in proptest::prelude::any::<proptest::sample::Index>(),
+            at_line_end in proptest::prelude::any::<bool>(),
+            with_runs_csv in proptest::prelude::any::<bool>(),
+        ) {
+            let params = MetricsParams { window: 4, start_episode: 20 };
+            let full: Vec<RunWindows> = lengths
+                .iter()
+                .enumerate()
+                .map(|(seed, &n)| RunWindows::from_run(&run_of(n, seed as i64, 40), &params))
+                .collect();
+            let dir = std::env::temp_dir().join(format!("windows-cut-{}", std::process::id()));
+            fs::create_dir_all(&dir).unwrap();
+            let (windows_csv, runs_csv) = (dir.join(WINDOWS_CSV), dir.join("metrics_runs.csv"));
+            write_windows_csv(&windows_csv, &full).unwrap();
+            let _ = fs::remove_file(&runs_csv);
+            if with_runs_csv {
+                let records = crate::configs::run_records(&full);
+                crate::output::write_runs_csv(&runs_csv, &records).unwrap();
+            }
+            let text = fs::read(&windows_csv).unwrap();
+            // Half the cuts right after a newline: whole rows, the hard case.
+            let line_ends: Vec<usize> =
+                (1..=text.len()).filter(|&i| text[i - 1] == b'\n').collect();
+            let at = if at_line_end {
+                *cut.get(&line_ends)
+            } else {
+                cut.index(text.len() + 1)
+            };
+            fs::write(&windows_csv, &text[..at]).unwrap();
+            let read = crate::load_input(&dir, &params).map(|(_, windows, _)| windows.unwrap());
+            if at == text.len() {
+                proptest::prop_assert_eq!(read.unwrap(), full);
+            } else if with_runs_csv {
+                proptest::prop_assert!(read.is_err(), "a cut at {} of {}", at, text.len());
+            } else if let Ok(runs) = read {
+                proptest::prop_assert!(runs.len() < full.len());
+                proptest::prop_assert_eq!(&runs[..], &full[..runs.len()]);
+            }
+            fs::remove_dir_all(&dir).unwrap();
+        }
     }
 }

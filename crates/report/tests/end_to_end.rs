@@ -836,3 +836,49 @@ fn an_output_that_cannot_be_written_is_one_readable_error() {
         assert!(!out.join(format!(".{name}.tmp")).exists());
     }
 }
+
+/// A previous report's windows.csv cut short (a full disk, a killed copy) is refused, not
+/// rebuilt from as a report of fewer runs or of cut numbers.
+#[test]
+fn a_cut_windows_csv_is_refused_not_rebuilt_from() {
+    let root = scratch("cut");
+    let runs = root.join("runs");
+    synthetic_runs(&runs);
+    let options = Options {
+        resamples: 100,
+        ..Options::default()
+    };
+    let first = root.join("first");
+    build_with(&runs, &first, &options).unwrap();
+    let text = fs::read_to_string(first.join("windows.csv")).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let line_cut = |n: usize| lines[..n].join("\n") + "\n";
+    let cuts = [
+        ("half of the lines", line_cut(lines.len() / 2)),
+        ("all but the last line", line_cut(lines.len() - 1)),
+        ("inside the last field", text[..text.len() - 4].to_string()),
+        (
+            "without the last newline",
+            text[..text.len() - 1].to_string(),
+        ),
+    ];
+    for with_runs_csv in [true, false] {
+        for (what, cut) in &cuts {
+            let dir = root.join(format!("case-{with_runs_csv}-{}", what.replace(' ', "-")));
+            fs::create_dir_all(&dir).unwrap();
+            fs::write(dir.join("windows.csv"), cut).unwrap();
+            if with_runs_csv {
+                fs::copy(first.join("metrics_runs.csv"), dir.join("metrics_runs.csv")).unwrap();
+            }
+            let out = dir.join("out");
+            let e = build_with(&dir, &out, &options).expect_err(what);
+            let msg = chain(&e);
+            assert!(
+                msg.starts_with(&dir.join("windows.csv").display().to_string())
+                    && msg.contains("rebuild the report from the run directories"),
+                "{what}: {msg}"
+            );
+            assert!(!out.exists());
+        }
+    }
+}
