@@ -4,10 +4,11 @@
 use std::cmp::Ordering;
 use std::collections::BTreeMap;
 use std::fmt;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::error::ReportError;
 use crate::metrics::RunMetrics;
 use crate::stats::{self, Estimate};
 use crate::windows::RunWindows;
@@ -164,6 +165,83 @@ pub fn sort_records(records: &mut [RunRecord]) {
             .then(a.seed.cmp(&b.seed))
             .then_with(|| a.dir.cmp(&b.dir))
     });
+}
+
+/// Where the runs of a report come from: what the advice of an error about them says.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Source<'a> {
+    /// Run directories under this directory (with a kept `windows.csv`, maybe).
+    Dirs(&'a Path),
+    /// This file of a previous report.
+    Report(&'a Path),
+}
+
+impl Source<'_> {
+    /// What to do: for run directories, `fix` (a phrase ending in "move it" or the like)
+    /// followed by "out of DIR"; for a previous report, rebuild it from its run directories.
+    fn remedy(&self, fix: &str) -> String {
+        match self {
+            Source::Dirs(root) => format!("{fix} out of {}", root.display()),
+            Source::Report(file) => format!(
+                "{} holds the data as it was reported; fix the run directories and rebuild the \
+                 report from them",
+                file.display()
+            ),
+        }
+    }
+
+    /// What to do about one run that cannot be reported.
+    pub(crate) fn remedy_one(&self) -> String {
+        self.remedy("restore the run from a copy, retrain it, or move it")
+    }
+}
+
+/// Refuses records that cannot be reported as they are: a metric that is not a finite number.
+pub(crate) fn check_records(records: &[RunRecord], source: &Source) -> Result<(), ReportError> {
+    for r in records {
+        let run_error = |message: String| ReportError::Run {
+            dir: r.dir.clone(),
+            message,
+        };
+        if let Some(m) = &r.metrics {
+            let values = [
+                ("max", m.max),
+                ("mean", m.mean),
+                ("std", m.std),
+                ("std_all", m.std_all),
+            ];
+            if let Some((name, v)) = values.into_iter().find(|(_, v)| !v.is_finite()) {
+                return Err(run_error(format!(
+                    "its `{name}` of the window means of column `return_all` is {v}, not a \
+                     finite number: the returns are too large to add up (a diverged run); {}",
+                    source.remedy_one()
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Refuses a configuration whose across-seed estimate of a run metric is not a finite number
+/// (the runs' values are each finite but too large to add up).
+pub(crate) fn check_aggregates(configs: &[ConfigMetrics]) -> Result<(), ReportError> {
+    for c in configs {
+        for m in [Metric::Max, Metric::Mean, Metric::Std, Metric::StdAll] {
+            let Some(e) = c.get(m) else { continue };
+            if let Some(v) = [e.value, e.lo, e.hi].into_iter().find(|v| !v.is_finite()) {
+                return Err(ReportError::Aggregate {
+                    config: c.key.to_string(),
+                    message: format!(
+                        "the across-seed `{}` is {v}, not a finite number: the runs' values are \
+                         too large to add up (diverged runs); move them out of the directory \
+                         the report reads",
+                        m.name()
+                    ),
+                });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// A per-run metric, or a rate derived from one.

@@ -68,6 +68,22 @@ pub enum ReportError {
     /// An output file that could not be written (its old contents, if any, are kept).
     #[error(transparent)]
     Write(#[from] durable::Error),
+    /// One run whose data cannot be reported as it is.
+    #[error("run {dir}: {message}")]
+    Run {
+        /// The run directory (as found, or as recorded in a previous report).
+        dir: PathBuf,
+        /// What is wrong, and what to do about it.
+        message: String,
+    },
+    /// A configuration whose across-seed statistics are not finite numbers.
+    #[error("configuration {config}: {message}")]
+    Aggregate {
+        /// The configuration (experiment / scenario / agents / label).
+        config: String,
+        /// What is wrong, and what to do about it.
+        message: String,
+    },
 }
 
 impl ReportError {

@@ -155,8 +155,9 @@ pub fn build_with(
     options: &Options,
 ) -> Result<Summary, ReportError> {
     let (input, windows, records) = load_input(runs_dir, &options.params)?;
-    fs::create_dir_all(out_dir).map_err(|e| ReportError::io(out_dir, e))?;
     let configs = configs::aggregate(&records, options.resamples);
+    configs::check_aggregates(&configs)?;
+    fs::create_dir_all(out_dir).map_err(|e| ReportError::io(out_dir, e))?;
     let claims = claims::check_claims(&configs, options.resamples);
     let robust = robust::robust_stats(&records, options.resamples);
 
@@ -256,7 +257,8 @@ type Loaded = (Input, Option<Vec<RunWindows>>, Vec<RunRecord>);
 
 /// Reads the input of a report: the run directories under `dir` (with the runs of a
 /// `windows.csv` at its top, when there is one), else a previous report's `windows.csv` in
-/// `dir`, else its `metrics_runs.csv`.
+/// `dir`, else its `metrics_runs.csv`; and refuses runs that cannot be reported as they are
+/// ([`configs::check_records`]).
 fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError> {
     let dirs = runs::find_run_dirs(dir)?;
     let windows_csv = dir.join(windows::WINDOWS_CSV);
@@ -266,12 +268,15 @@ fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError>
     } else {
         None
     };
-    if !dirs.is_empty() {
+    let (input, windows, records, source) = if !dirs.is_empty() {
+        let source = configs::Source::Dirs(dir);
         // One run's full log at a time: only its windows are kept.
-        let mut windows: Vec<RunWindows> = dirs
-            .iter()
-            .map(|d| runs::load_run(d).map(|run| RunWindows::from_run(&run, params)))
-            .collect::<Result<_, _>>()?;
+        let mut windows: Vec<RunWindows> = Vec::with_capacity(dirs.len());
+        for d in &dirs {
+            let run = RunWindows::from_run(&runs::load_run(d)?, params);
+            run.check_finite(&source)?;
+            windows.push(run);
+        }
         let mut input = Input::RunDirs;
         if let Some(kept) = kept {
             // A kept windows.csv beside run directories: its runs join them (new seeds added
@@ -292,24 +297,13 @@ fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError>
             windows.sort_by(|a, b| key(a).cmp(&key(b)).then_with(|| a.dir.cmp(&b.dir)));
         }
         let records = configs::run_records(&windows);
-        return Ok((input, Some(windows), records));
-    }
-    if let Some(windows) = kept {
-        if windows.is_empty() {
-            return Err(ReportError::NoRuns {
-                dir: dir.to_path_buf(),
-            });
-        }
+        (input, Some(windows), records, source)
+    } else if let Some(windows) = kept {
         let records = configs::run_records(&windows);
-        return Ok((Input::Windows, Some(windows), records));
-    }
-    if runs_csv.is_file() {
+        let source = configs::Source::Report(&windows_csv);
+        (Input::Windows, Some(windows), records, source)
+    } else if runs_csv.is_file() {
         let records = output::read_runs_csv(&runs_csv)?;
-        if records.is_empty() {
-            return Err(ReportError::NoRuns {
-                dir: dir.to_path_buf(),
-            });
-        }
         if let Some(r) = records.iter().find(|r| {
             matches!(r.metrics.map(|m| m.region), Some(Region::After { start }) if start != params.start_episode)
         }) {
@@ -322,11 +316,20 @@ fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError>
                 ),
             });
         }
-        return Ok((Input::RunMetrics, None, records));
+        let source = configs::Source::Report(&runs_csv);
+        (Input::RunMetrics, None, records, source)
+    } else {
+        return Err(ReportError::NoRuns {
+            dir: dir.to_path_buf(),
+        });
+    };
+    if records.is_empty() {
+        return Err(ReportError::NoRuns {
+            dir: dir.to_path_buf(),
+        });
     }
-    Err(ReportError::NoRuns {
-        dir: dir.to_path_buf(),
-    })
+    configs::check_records(&records, &source)?;
+    Ok((input, windows, records))
 }
 
 /// Reads a previous report's `windows.csv` (checked whole by [`windows::read_windows_csv`]),
@@ -357,6 +360,10 @@ fn read_kept_windows(
             params.window,
             params.start_episode
         )));
+    }
+    let source = configs::Source::Report(windows_csv);
+    for w in &windows {
+        w.check_finite(&source)?;
     }
     if runs_csv.is_file() {
         let listed = output::read_runs_csv(runs_csv)?;

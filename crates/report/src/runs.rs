@@ -65,7 +65,7 @@ impl fmt::Display for Indicator {
 /// The columns of `episodes.csv` that the report uses, one entry per finished episode.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct EpisodeLog {
-    /// 0-based episode numbers, strictly increasing.
+    /// 0-based episode numbers: 0, 1, 2, … (checked when read).
     pub episode: Vec<u64>,
     /// All-agent summed return of each episode.
     pub return_all: Vec<f64>,
@@ -330,14 +330,7 @@ fn parse_complete(input: &[u8]) -> Result<EpisodeLog, (u64, String)> {
         let line = record.position().map_or(0, |p| p.line());
         let field = |col: usize| record.get(col).unwrap_or("");
         let episode = parse_episode(field(episode_col)).map_err(|m| (line, m))?;
-        if let Some(&last) = log.episode.last() {
-            if episode <= last {
-                return Err((
-                    line,
-                    format!("episode {episode} does not follow episode {last}"),
-                ));
-            }
-        }
+        check_follows(log.episode.last().copied(), episode).map_err(|m| (line, m))?;
         log.episode.push(episode);
         log.return_all
             .push(parse_number("return_all", field(return_col)).map_err(|m| (line, m))?);
@@ -349,6 +342,20 @@ fn parse_complete(input: &[u8]) -> Result<EpisodeLog, (u64, String)> {
         }
     }
     Ok(log)
+}
+
+/// Episode numbers start at 0 and go up by one: a log with a row lost, repeated or moved is
+/// refused, not reported as a shorter run.
+fn check_follows(last: Option<u64>, episode: u64) -> Result<(), String> {
+    let fix = "a row was lost, repeated or moved; restore the file from a copy or retrain the run";
+    match last {
+        None if episode != 0 => Err(format!("the first episode is {episode}, not 0: {fix}")),
+        Some(last) if last.checked_add(1) != Some(episode) => Err(format!(
+            "episode {episode} does not follow episode {last} (each row's episode is the \
+             previous one plus 1): {fix}"
+        )),
+        _ => Ok(()),
+    }
 }
 
 fn parse_episode(text: &str) -> Result<u64, String> {

@@ -15,6 +15,7 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
+use crate::configs::Source;
 use crate::error::ReportError;
 use crate::metrics::{self, MetricsParams, Region, RunMetrics};
 use crate::runs::{EpisodeLog, Indicator, Run, RunConfig};
@@ -178,6 +179,42 @@ impl RunWindows {
     /// The position of an indicator in [`Window::indicators`], if the log had it.
     pub fn indicator_index(&self, which: Indicator) -> Option<usize> {
         self.indicators.iter().position(|&i| i == which)
+    }
+
+    /// Refuses a run with a window mean that is not a finite number: every logged value is
+    /// finite, but values near ±1.8e308 overflow when a window adds them up.
+    pub(crate) fn check_finite(&self, source: &Source) -> Result<(), ReportError> {
+        for w in self.all.iter().chain(&self.after) {
+            let columns = std::iter::once(("return_all", w.return_all))
+                .chain(
+                    self.teams
+                        .iter()
+                        .map(String::as_str)
+                        .zip(w.teams.iter().copied()),
+                )
+                .chain(
+                    self.indicators
+                        .iter()
+                        .map(|i| i.column())
+                        .zip(w.indicators.iter().copied()),
+                );
+            for (column, value) in columns {
+                if !value.is_finite() {
+                    return Err(ReportError::Run {
+                        dir: self.dir.clone(),
+                        message: format!(
+                            "the mean of column `{column}` over episodes {}..={} is {value}, not \
+                             a finite number: its values are too large to add up (a diverged \
+                             run); {}",
+                            w.first_episode,
+                            w.last_episode,
+                            source.remedy_one()
+                        ),
+                    });
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Whether the windows are exactly those its `episodes_done` episodes (numbered from 0),

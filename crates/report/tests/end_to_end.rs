@@ -761,6 +761,92 @@ fn chain(e: &dyn std::error::Error) -> String {
     text
 }
 
+/// The message of a report of `runs` that must be refused; nothing is written.
+fn refusal(runs: &Path) -> String {
+    let out = runs.with_file_name("out");
+    let e = build(runs, &out).expect_err("the report must be refused");
+    assert!(!out.exists(), "a refused report wrote {}", out.display());
+    chain(&e)
+}
+
+/// Rewrites column `return_all` of a run's episodes.csv: `value(episode)`.
+fn set_returns(run: &Path, value: impl Fn(usize) -> f64) {
+    let path = run.join("episodes.csv");
+    let text = fs::read_to_string(&path).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    for (e, line) in lines.iter_mut().skip(1).enumerate() {
+        let mut cells: Vec<String> = line.split(',').map(String::from).collect();
+        cells[1] = format!("{:e}", value(e));
+        *line = cells.join(",");
+    }
+    fs::write(&path, lines.join("\n") + "\n").unwrap();
+}
+
+#[test]
+fn returns_that_overflow_when_added_up_are_refused_with_the_run_and_column() {
+    let root = scratch("overflow");
+    // 1e308 in every row: a window's sum is inf.
+    let big = root.join("big");
+    write_run(&big.join("r"), "MADDPG", 1, 20, 20, 0.0);
+    set_returns(&big.join("r"), |_| 1e308);
+    let msg = refusal(&big);
+    assert!(
+        msg.starts_with(&format!(
+            "run {}: the mean of column `return_all`",
+            big.join("r").display()
+        )) && msg.contains("is inf, not a finite number"),
+        "{msg}"
+    );
+    // Finite window means ±1.5e306 whose squares overflow: the STD over all windows is inf.
+    let wide = root.join("wide");
+    write_run(&wide.join("r"), "MADDPG", 1, 200, 200, 0.0);
+    set_returns(
+        &wide.join("r"),
+        |e| if e < 100 { 1.5e306 } else { -1.5e306 },
+    );
+    let msg = refusal(&wide);
+    assert!(
+        msg.contains(&wide.join("r").display().to_string())
+            && msg.contains("`std_all` of the window means of column `return_all` is inf"),
+        "{msg}"
+    );
+    // Each run's mean is finite (one episode each), their across-seed mean is not.
+    let seeds = root.join("seeds");
+    for seed in 1..=2 {
+        let run = seeds.join(format!("s{seed}"));
+        write_run(&run, "MADDPG", seed, 1, 1, 0.0);
+        set_returns(&run, |_| 1.7e308);
+    }
+    let msg = refusal(&seeds);
+    assert!(
+        msg.starts_with("configuration table3 / simple_spread / MADDPG: the across-seed `max`"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn a_gap_in_the_episode_numbers_is_refused_with_its_line() {
+    let runs = scratch("gap").join("runs");
+    write_run(&runs.join("r"), "MADDPG", 1, 20, 20, 0.0);
+    let path = runs.join("r/episodes.csv");
+    let text = fs::read_to_string(&path).unwrap();
+    let without_7: Vec<&str> = text.lines().filter(|l| !l.starts_with("7,")).collect();
+    fs::write(&path, without_7.join("\n") + "\n").unwrap();
+    let msg = refusal(&runs);
+    assert!(
+        msg.contains("episodes.csv, line 9: episode 8 does not follow episode 6"),
+        "{msg}"
+    );
+    // A log whose first rows are gone.
+    let tail: Vec<&str> = text.lines().filter(|l| !l.starts_with("0,")).collect();
+    fs::write(&path, tail.join("\n") + "\n").unwrap();
+    let msg = refusal(&runs);
+    assert!(
+        msg.contains("line 2: the first episode is 1, not 0"),
+        "{msg}"
+    );
+}
+
 /// Every output goes through a temporary and a rename: a link in place of an output is
 /// replaced, the file it points to is left alone, and no temporary is left behind.
 #[test]
