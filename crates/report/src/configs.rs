@@ -196,13 +196,27 @@ impl Source<'_> {
     }
 }
 
-/// Refuses records that cannot be reported as they are: a metric that is not a finite number.
+/// Refuses records that cannot be reported as they are: a run that logged more episodes than
+/// it plans (rows of another run: two writers, or a log appended to), a metric that is not a
+/// finite number, two runs of one configuration with the same seed (a copied run directory, or
+/// two grids sharing seeds under one directory), and seeds of one configuration with different
+/// budgets (their regions and curves are not comparable).
 pub(crate) fn check_records(records: &[RunRecord], source: &Source) -> Result<(), ReportError> {
     for r in records {
         let run_error = |message: String| ReportError::Run {
             dir: r.dir.clone(),
             message,
         };
+        if let Some(planned) = r.episodes_planned {
+            if r.episodes_done as i128 > i128::from(planned) {
+                return Err(run_error(format!(
+                    "{} episodes are logged but its configuration plans {planned}: the log holds \
+                     rows of another run (two writers, or rows appended); {}",
+                    r.episodes_done,
+                    source.remedy_one()
+                )));
+            }
+        }
         if let Some(m) = &r.metrics {
             let values = [
                 ("max", m.max),
@@ -217,6 +231,43 @@ pub(crate) fn check_records(records: &[RunRecord], source: &Source) -> Result<()
                     source.remedy_one()
                 )));
             }
+        }
+    }
+    let mut first_of: BTreeMap<&ConfigKey, &RunRecord> = BTreeMap::new();
+    let mut by_seed: BTreeMap<(&ConfigKey, i64), &RunRecord> = BTreeMap::new();
+    for r in records {
+        let pooling = |first: &RunRecord, message: String| ReportError::Pooling {
+            first: first.dir.clone(),
+            second: r.dir.clone(),
+            message,
+        };
+        if let Some(seed) = r.seed {
+            if let Some(other) = by_seed.insert((&r.key, seed), r) {
+                return Err(pooling(
+                    other,
+                    format!(
+                        "have the same configuration ({}) and seed {seed}: one is a copy of the \
+                         other, or two grids share seeds; {}",
+                        r.key,
+                        source.remedy("remove one or move it")
+                    ),
+                ));
+            }
+        }
+        let first = *first_of.entry(&r.key).or_insert(r);
+        if first.episodes_planned != r.episodes_planned {
+            let budget = |p: Option<i64>| p.map_or("no".to_string(), |p| p.to_string());
+            return Err(pooling(
+                first,
+                format!(
+                    "are seeds of one configuration ({}) with different budgets ({} and {} \
+                     episodes planned): their regions and curves cannot be pooled; {}",
+                    r.key,
+                    budget(first.episodes_planned),
+                    budget(r.episodes_planned),
+                    source.remedy("report each budget on its own: move the runs of one budget")
+                ),
+            ));
         }
     }
     Ok(())

@@ -76,6 +76,16 @@ pub enum ReportError {
         /// What is wrong, and what to do about it.
         message: String,
     },
+    /// Two runs that cannot be pooled as seeds of one configuration.
+    #[error("runs {first} and {second} {message}")]
+    Pooling {
+        /// The first run directory.
+        first: PathBuf,
+        /// The second run directory.
+        second: PathBuf,
+        /// What is wrong, and what to do about it.
+        message: String,
+    },
     /// A configuration whose across-seed statistics are not finite numbers.
     #[error("configuration {config}: {message}")]
     Aggregate {

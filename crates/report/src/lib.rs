@@ -15,6 +15,14 @@
 //! `windows.csv` are joined to its runs (new seeds added to a committed report without its run
 //! directories; a run in both is taken from its directory).
 //!
+//! Every output is written through [`durable`] (a temporary file, an fsync and a rename): a full
+//! disk or a kill leaves the old file or the new one, never part of one. Input that cannot be
+//! reported honestly is refused before anything is written, with a message naming the runs and
+//! what to do: a run with more episodes than it plans, a gap in its episode numbers, window means
+//! or metrics that overflow, two runs of one configuration with the same seed (a copied
+//! directory) or with different budgets, and a `windows.csv` that is cut, does not hold the
+//! windows its runs' episodes give, or disagrees with the `metrics_runs.csv` beside it.
+//!
 //! All STDs are population STDs. With the paper's numbers:
 //!
 //! ```no_run

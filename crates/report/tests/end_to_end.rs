@@ -85,8 +85,8 @@ fn synthetic_runs(root: &Path) {
             &root.join(format!("deeper/still/MADDPG-3PC/seed{seed}")),
             "MADDPG-3PC",
             seed,
-            if seed == 0 { 600 } else { 700 },
-            if seed == 0 { 600 } else { 900 },
+            if seed == 0 { 900 } else { 700 },
+            900,
             -100.0,
         );
     }
@@ -780,6 +780,55 @@ fn set_returns(run: &Path, value: impl Fn(usize) -> f64) {
         *line = cells.join(",");
     }
     fs::write(&path, lines.join("\n") + "\n").unwrap();
+}
+
+#[test]
+fn a_copied_run_directory_is_refused_not_counted_as_a_seed() {
+    let runs = scratch("copy").join("runs");
+    for name in ["run", "run.bak"] {
+        write_run(&runs.join(name), "MADDPG-3PC", 1, 50, 50, -10.0);
+    }
+    let msg = refusal(&runs);
+    for part in [
+        format!(
+            "runs {} and {}",
+            runs.join("run").display(),
+            runs.join("run.bak").display()
+        ),
+        "same configuration (table3 / simple_spread / MADDPG-3PC) and seed 1".into(),
+        format!("move it out of {}", runs.display()),
+    ] {
+        assert!(msg.contains(&part), "{part:?} not in {msg}");
+    }
+}
+
+#[test]
+fn runs_of_different_budgets_are_not_pooled_as_seeds() {
+    let runs = scratch("budgets").join("runs");
+    write_run(&runs.join("long"), "MADDPG", 1, 150, 150, -10.0);
+    write_run(&runs.join("short"), "MADDPG", 2, 30, 30, -10.0);
+    let msg = refusal(&runs);
+    for part in [
+        runs.join("long").display().to_string(),
+        runs.join("short").display().to_string(),
+        "different budgets (150 and 30 episodes planned)".into(),
+    ] {
+        assert!(msg.contains(&part), "{part:?} not in {msg}");
+    }
+}
+
+#[test]
+fn more_episodes_than_planned_are_refused() {
+    let runs = scratch("extra").join("runs");
+    write_run(&runs.join("r"), "MADDPG", 1, 40, 20, -10.0);
+    let msg = refusal(&runs);
+    assert!(
+        msg.starts_with(&format!(
+            "run {}: 40 episodes are logged",
+            runs.join("r").display()
+        )) && msg.contains("plans 20"),
+        "{msg}"
+    );
 }
 
 #[test]
