@@ -57,12 +57,41 @@ pub enum ReportError {
         /// What is wrong.
         message: String,
     },
-    /// A figure that could not be drawn or written.
+    /// A figure that could not be drawn.
     #[error("{path}: could not draw the figure: {message}")]
     Plot {
         /// The figure file.
         path: PathBuf,
         /// What went wrong.
+        message: String,
+    },
+    /// An output file that could not be written (its old contents, if any, are kept).
+    #[error(transparent)]
+    Write(#[from] durable::Error),
+    /// One run whose data cannot be reported as it is.
+    #[error("run {dir}: {message}")]
+    Run {
+        /// The run directory (as found, or as recorded in a previous report).
+        dir: PathBuf,
+        /// What is wrong, and what to do about it.
+        message: String,
+    },
+    /// Two runs that cannot be pooled as seeds of one configuration.
+    #[error("runs {first} and {second} {message}")]
+    Pooling {
+        /// The first run directory.
+        first: PathBuf,
+        /// The second run directory.
+        second: PathBuf,
+        /// What is wrong, and what to do about it.
+        message: String,
+    },
+    /// A configuration whose across-seed statistics are not finite numbers.
+    #[error("configuration {config}: {message}")]
+    Aggregate {
+        /// The configuration (experiment / scenario / agents / label).
+        config: String,
+        /// What is wrong, and what to do about it.
         message: String,
     },
 }

@@ -15,6 +15,14 @@
 //! `windows.csv` are joined to its runs (new seeds added to a committed report without its run
 //! directories; a run in both is taken from its directory).
 //!
+//! Every output is written through [`durable`] (a temporary file, an fsync and a rename): a full
+//! disk or a kill leaves the old file or the new one, never part of one. Input that cannot be
+//! reported honestly is refused before anything is written, with a message naming the runs and
+//! what to do: a run with more episodes than it plans, a gap in its episode numbers, window means
+//! or metrics that overflow, two runs of one configuration with the same seed (a copied
+//! directory) or with different budgets, and a `windows.csv` that is cut, does not hold the
+//! windows its runs' episodes give, or disagrees with the `metrics_runs.csv` beside it.
+//!
 //! All STDs are population STDs. With the paper's numbers:
 //!
 //! ```no_run
@@ -155,8 +163,9 @@ pub fn build_with(
     options: &Options,
 ) -> Result<Summary, ReportError> {
     let (input, windows, records) = load_input(runs_dir, &options.params)?;
-    fs::create_dir_all(out_dir).map_err(|e| ReportError::io(out_dir, e))?;
     let configs = configs::aggregate(&records, options.resamples);
+    configs::check_aggregates(&configs)?;
+    fs::create_dir_all(out_dir).map_err(|e| ReportError::io(out_dir, e))?;
     let claims = claims::check_claims(&configs, options.resamples);
     let robust = robust::robust_stats(&records, options.resamples);
 
@@ -256,39 +265,26 @@ type Loaded = (Input, Option<Vec<RunWindows>>, Vec<RunRecord>);
 
 /// Reads the input of a report: the run directories under `dir` (with the runs of a
 /// `windows.csv` at its top, when there is one), else a previous report's `windows.csv` in
-/// `dir`, else its `metrics_runs.csv`.
+/// `dir`, else its `metrics_runs.csv`; and refuses runs that cannot be reported as they are
+/// ([`configs::check_records`]).
 fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError> {
     let dirs = runs::find_run_dirs(dir)?;
     let windows_csv = dir.join(windows::WINDOWS_CSV);
+    let runs_csv = dir.join("metrics_runs.csv");
     let kept = if windows_csv.is_file() {
-        let windows = windows::read_windows_csv(&windows_csv)?;
-        if let Some(w) = windows
-            .iter()
-            .find(|w| w.window != params.window.max(1) || w.start_episode != params.start_episode)
-        {
-            return Err(ReportError::Input {
-                path: windows_csv,
-                message: format!(
-                    "run {} was cut into windows of {} episodes from episode {}; this report asks \
-                     for windows of {} from episode {}",
-                    w.dir.display(),
-                    w.window,
-                    w.start_episode,
-                    params.window,
-                    params.start_episode
-                ),
-            });
-        }
-        Some(windows)
+        Some(read_kept_windows(&windows_csv, &runs_csv, params)?)
     } else {
         None
     };
-    if !dirs.is_empty() {
+    let (input, windows, records, source) = if !dirs.is_empty() {
+        let source = configs::Source::Dirs(dir);
         // One run's full log at a time: only its windows are kept.
-        let mut windows: Vec<RunWindows> = dirs
-            .iter()
-            .map(|d| runs::load_run(d).map(|run| RunWindows::from_run(&run, params)))
-            .collect::<Result<_, _>>()?;
+        let mut windows: Vec<RunWindows> = Vec::with_capacity(dirs.len());
+        for d in &dirs {
+            let run = RunWindows::from_run(&runs::load_run(d)?, params);
+            run.check_finite(&source)?;
+            windows.push(run);
+        }
         let mut input = Input::RunDirs;
         if let Some(kept) = kept {
             // A kept windows.csv beside run directories: its runs join them (new seeds added
@@ -309,25 +305,13 @@ fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError>
             windows.sort_by(|a, b| key(a).cmp(&key(b)).then_with(|| a.dir.cmp(&b.dir)));
         }
         let records = configs::run_records(&windows);
-        return Ok((input, Some(windows), records));
-    }
-    if let Some(windows) = kept {
-        if windows.is_empty() {
-            return Err(ReportError::NoRuns {
-                dir: dir.to_path_buf(),
-            });
-        }
+        (input, Some(windows), records, source)
+    } else if let Some(windows) = kept {
         let records = configs::run_records(&windows);
-        return Ok((Input::Windows, Some(windows), records));
-    }
-    let runs_csv = dir.join("metrics_runs.csv");
-    if runs_csv.is_file() {
+        let source = configs::Source::Report(&windows_csv);
+        (Input::Windows, Some(windows), records, source)
+    } else if runs_csv.is_file() {
         let records = output::read_runs_csv(&runs_csv)?;
-        if records.is_empty() {
-            return Err(ReportError::NoRuns {
-                dir: dir.to_path_buf(),
-            });
-        }
         if let Some(r) = records.iter().find(|r| {
             matches!(r.metrics.map(|m| m.region), Some(Region::After { start }) if start != params.start_episode)
         }) {
@@ -340,9 +324,89 @@ fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError>
                 ),
             });
         }
-        return Ok((Input::RunMetrics, None, records));
+        let source = configs::Source::Report(&runs_csv);
+        (Input::RunMetrics, None, records, source)
+    } else {
+        return Err(ReportError::NoRuns {
+            dir: dir.to_path_buf(),
+        });
+    };
+    if records.is_empty() {
+        return Err(ReportError::NoRuns {
+            dir: dir.to_path_buf(),
+        });
     }
-    Err(ReportError::NoRuns {
-        dir: dir.to_path_buf(),
-    })
+    configs::check_records(&records, &source)?;
+    Ok((input, windows, records))
+}
+
+/// Reads a previous report's `windows.csv` (checked whole by [`windows::read_windows_csv`]),
+/// refuses one cut for other parameters than `params`, and, when the report's
+/// `metrics_runs.csv` is beside it, one that does not give the same runs: a report writes both
+/// files, so a disagreement means one of them was cut or comes from another report (a
+/// `windows.csv` cut after a run's last row is whole in itself).
+fn read_kept_windows(
+    windows_csv: &Path,
+    runs_csv: &Path,
+    params: &MetricsParams,
+) -> Result<Vec<RunWindows>, ReportError> {
+    let windows = windows::read_windows_csv(windows_csv)?;
+    let refuse = |message: String| ReportError::Input {
+        path: windows_csv.to_path_buf(),
+        message,
+    };
+    if let Some(w) = windows
+        .iter()
+        .find(|w| w.window != params.window.max(1) || w.start_episode != params.start_episode)
+    {
+        return Err(refuse(format!(
+            "run {} was cut into windows of {} episodes from episode {}; this report asks for \
+             windows of {} from episode {}",
+            w.dir.display(),
+            w.window,
+            w.start_episode,
+            params.window,
+            params.start_episode
+        )));
+    }
+    let source = configs::Source::Report(windows_csv);
+    for w in &windows {
+        w.check_finite(&source)?;
+    }
+    if runs_csv.is_file() {
+        let listed = output::read_runs_csv(runs_csv)?;
+        if let Some(difference) = disagreement(&configs::run_records(&windows), &listed) {
+            return Err(refuse(format!(
+                "{difference}: the two files of one report disagree, so windows.csv is cut or \
+                 one of them comes from another report; rebuild the report from the run \
+                 directories"
+            )));
+        }
+    }
+    Ok(windows)
+}
+
+/// The first run on which the records derived from a `windows.csv` and those listed in the
+/// `metrics_runs.csv` beside it disagree; `None` when they are the same.
+fn disagreement(derived: &[RunRecord], listed: &[RunRecord]) -> Option<String> {
+    let find = |list: &[RunRecord], dir: &Path| list.iter().find(|r| r.dir == dir).cloned();
+    if let Some(r) = listed.iter().find(|r| find(derived, &r.dir).is_none()) {
+        return Some(format!(
+            "run {} of metrics_runs.csv is not in it",
+            r.dir.display()
+        ));
+    }
+    if let Some(r) = derived.iter().find(|r| find(listed, &r.dir).is_none()) {
+        return Some(format!(
+            "its run {} is not in metrics_runs.csv",
+            r.dir.display()
+        ));
+    }
+    let r = derived
+        .iter()
+        .find(|r| find(listed, &r.dir).as_ref() != Some(*r))?;
+    Some(format!(
+        "its run {} differs from that run's row in metrics_runs.csv",
+        r.dir.display()
+    ))
 }

@@ -11,9 +11,26 @@ use crate::configs::{ConfigMetrics, Metric, RunRecord};
 use crate::error::ReportError;
 use crate::stats::Estimate;
 
-/// Writes `contents` to `path`, naming the path on failure.
+/// Writes `contents` to `path` atomically (through [`durable`]: the old file or the new one,
+/// never part of one), naming the path on failure.
 pub(crate) fn write_file(path: &Path, contents: &[u8]) -> Result<(), ReportError> {
-    fs::write(path, contents).map_err(|e| ReportError::io(path, e))
+    Ok(durable::write(path, contents)?)
+}
+
+/// Reads a CSV file a report wrote, refusing one that does not end with a newline: every
+/// line the report writes ends with one, so the file was cut (a full disk, a killed copy).
+pub(crate) fn read_whole_csv(path: &Path) -> Result<String, ReportError> {
+    let text = fs::read_to_string(path).map_err(|e| ReportError::io(path, e))?;
+    if !text.is_empty() && !text.ends_with('\n') {
+        return Err(ReportError::Csv {
+            path: path.to_path_buf(),
+            line: text.lines().count() as u64,
+            message: "the file does not end with a newline: it was cut (a full disk, or a \
+                      killed write or copy); rebuild the report from the run directories"
+                .to_string(),
+        });
+    }
+    Ok(text)
 }
 
 fn csv_bytes(path: &Path, rows: Vec<Vec<String>>) -> Result<Vec<u8>, ReportError> {
@@ -95,7 +112,7 @@ pub fn parse_region(text: &str) -> Option<crate::metrics::Region> {
 
 /// Reads a `metrics_runs.csv` written by [`write_runs_csv`] back into run records.
 pub fn read_runs_csv(path: &Path) -> Result<Vec<RunRecord>, ReportError> {
-    let text = fs::read_to_string(path).map_err(|e| ReportError::io(path, e))?;
+    let text = read_whole_csv(path)?;
     parse_runs_csv(&text).map_err(|(line, message)| ReportError::Csv {
         path: path.to_path_buf(),
         line,

@@ -85,8 +85,8 @@ fn synthetic_runs(root: &Path) {
             &root.join(format!("deeper/still/MADDPG-3PC/seed{seed}")),
             "MADDPG-3PC",
             seed,
-            if seed == 0 { 600 } else { 700 },
-            if seed == 0 { 600 } else { 900 },
+            if seed == 0 { 900 } else { 700 },
+            900,
             -100.0,
         );
     }
@@ -747,5 +747,273 @@ fn new_seeds_join_a_kept_windows_csv() {
             fs::read(full.join(f)).unwrap() == fs::read(out.join(f)).unwrap(),
             "{f} differs from the report of all the run directories"
         );
+    }
+}
+
+/// The text `pcmarl` prints for an error: its message and each cause (anyhow's `{:#}`).
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text.push_str(&format!(": {c}"));
+        cause = c.source();
+    }
+    text
+}
+
+/// The message of a report of `runs` that must be refused; nothing is written.
+fn refusal(runs: &Path) -> String {
+    let out = runs.with_file_name("out");
+    let e = build(runs, &out).expect_err("the report must be refused");
+    assert!(!out.exists(), "a refused report wrote {}", out.display());
+    chain(&e)
+}
+
+/// Rewrites column `return_all` of a run's episodes.csv: `value(episode)`.
+fn set_returns(run: &Path, value: impl Fn(usize) -> f64) {
+    let path = run.join("episodes.csv");
+    let text = fs::read_to_string(&path).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    for (e, line) in lines.iter_mut().skip(1).enumerate() {
+        let mut cells: Vec<String> = line.split(',').map(String::from).collect();
+        cells[1] = format!("{:e}", value(e));
+        *line = cells.join(",");
+    }
+    fs::write(&path, lines.join("\n") + "\n").unwrap();
+}
+
+#[test]
+fn a_copied_run_directory_is_refused_not_counted_as_a_seed() {
+    let runs = scratch("copy").join("runs");
+    for name in ["run", "run.bak"] {
+        write_run(&runs.join(name), "MADDPG-3PC", 1, 50, 50, -10.0);
+    }
+    let msg = refusal(&runs);
+    for part in [
+        format!(
+            "runs {} and {}",
+            runs.join("run").display(),
+            runs.join("run.bak").display()
+        ),
+        "same configuration (table3 / simple_spread / MADDPG-3PC) and seed 1".into(),
+        format!("move it out of {}", runs.display()),
+    ] {
+        assert!(msg.contains(&part), "{part:?} not in {msg}");
+    }
+}
+
+#[test]
+fn runs_of_different_budgets_are_not_pooled_as_seeds() {
+    let runs = scratch("budgets").join("runs");
+    write_run(&runs.join("long"), "MADDPG", 1, 150, 150, -10.0);
+    write_run(&runs.join("short"), "MADDPG", 2, 30, 30, -10.0);
+    let msg = refusal(&runs);
+    for part in [
+        runs.join("long").display().to_string(),
+        runs.join("short").display().to_string(),
+        "different budgets (150 and 30 episodes planned)".into(),
+    ] {
+        assert!(msg.contains(&part), "{part:?} not in {msg}");
+    }
+}
+
+#[test]
+fn more_episodes_than_planned_are_refused() {
+    let runs = scratch("extra").join("runs");
+    write_run(&runs.join("r"), "MADDPG", 1, 40, 20, -10.0);
+    let msg = refusal(&runs);
+    assert!(
+        msg.starts_with(&format!(
+            "run {}: 40 episodes are logged",
+            runs.join("r").display()
+        )) && msg.contains("plans 20"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn returns_that_overflow_when_added_up_are_refused_with_the_run_and_column() {
+    let root = scratch("overflow");
+    // 1e308 in every row: a window's sum is inf.
+    let big = root.join("big");
+    write_run(&big.join("r"), "MADDPG", 1, 20, 20, 0.0);
+    set_returns(&big.join("r"), |_| 1e308);
+    let msg = refusal(&big);
+    assert!(
+        msg.starts_with(&format!(
+            "run {}: the mean of column `return_all`",
+            big.join("r").display()
+        )) && msg.contains("is inf, not a finite number"),
+        "{msg}"
+    );
+    // Finite window means ±1.5e306 whose squares overflow: the STD over all windows is inf.
+    let wide = root.join("wide");
+    write_run(&wide.join("r"), "MADDPG", 1, 200, 200, 0.0);
+    set_returns(
+        &wide.join("r"),
+        |e| if e < 100 { 1.5e306 } else { -1.5e306 },
+    );
+    let msg = refusal(&wide);
+    assert!(
+        msg.contains(&wide.join("r").display().to_string())
+            && msg.contains("`std_all` of the window means of column `return_all` is inf"),
+        "{msg}"
+    );
+    // Each run's mean is finite (one episode each), their across-seed mean is not.
+    let seeds = root.join("seeds");
+    for seed in 1..=2 {
+        let run = seeds.join(format!("s{seed}"));
+        write_run(&run, "MADDPG", seed, 1, 1, 0.0);
+        set_returns(&run, |_| 1.7e308);
+    }
+    let msg = refusal(&seeds);
+    assert!(
+        msg.starts_with("configuration table3 / simple_spread / MADDPG: the across-seed `max`"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn a_gap_in_the_episode_numbers_is_refused_with_its_line() {
+    let runs = scratch("gap").join("runs");
+    write_run(&runs.join("r"), "MADDPG", 1, 20, 20, 0.0);
+    let path = runs.join("r/episodes.csv");
+    let text = fs::read_to_string(&path).unwrap();
+    let without_7: Vec<&str> = text.lines().filter(|l| !l.starts_with("7,")).collect();
+    fs::write(&path, without_7.join("\n") + "\n").unwrap();
+    let msg = refusal(&runs);
+    assert!(
+        msg.contains("episodes.csv, line 9: episode 8 does not follow episode 6"),
+        "{msg}"
+    );
+    // A log whose first rows are gone.
+    let tail: Vec<&str> = text.lines().filter(|l| !l.starts_with("0,")).collect();
+    fs::write(&path, tail.join("\n") + "\n").unwrap();
+    let msg = refusal(&runs);
+    assert!(
+        msg.contains("line 2: the first episode is 1, not 0"),
+        "{msg}"
+    );
+}
+
+/// Every output goes through a temporary and a rename: a link in place of an output is
+/// replaced, the file it points to is left alone, and no temporary is left behind.
+#[test]
+fn every_output_replaces_its_file_and_never_writes_into_it() {
+    let root = scratch("atomic");
+    let runs = root.join("runs");
+    synthetic_runs(&runs);
+    let options = Options {
+        resamples: 200,
+        ..Options::default()
+    };
+    let out = root.join("out");
+    let first = build_with(&runs, &out, &options).unwrap();
+    let precious = root.join("precious");
+    fs::create_dir_all(&precious).unwrap();
+    let mut before = Vec::new();
+    for file in &first.files {
+        before.push(fs::read(file).unwrap());
+        let target = precious.join(file.file_name().unwrap());
+        fs::write(&target, "precious").unwrap();
+        fs::remove_file(file).unwrap();
+        std::os::unix::fs::symlink(&target, file).unwrap();
+    }
+    let again = build_with(&runs, &out, &options).unwrap();
+    assert_eq!(again.files, first.files);
+    for (file, bytes) in first.files.iter().zip(before) {
+        let name = file.file_name().unwrap();
+        assert_eq!(
+            fs::read(precious.join(name)).unwrap(),
+            b"precious",
+            "{name:?} written through"
+        );
+        assert!(fs::symlink_metadata(file).unwrap().is_file(), "{name:?}");
+        assert!(fs::read(file).unwrap() == bytes, "{name:?} differs");
+    }
+    let mut names: Vec<_> = fs::read_dir(&out)
+        .unwrap()
+        .map(|e| out.join(e.unwrap().file_name()))
+        .collect();
+    names.sort();
+    let mut files = first.files.clone();
+    files.sort();
+    assert_eq!(names, files, "files left beside the outputs");
+}
+
+/// A write that fails says which file and why, once, in words: for a table and for a figure.
+#[test]
+fn an_output_that_cannot_be_written_is_one_readable_error() {
+    let root = scratch("unwritable");
+    let runs = root.join("runs");
+    write_run(&runs.join("a"), "MADDPG", 0, 150, 150, -50.0);
+    for name in [
+        "fig_curves_table3_simple_spread.png",
+        "fig_curves_table3_simple_spread.svg",
+        "metrics_runs.csv",
+    ] {
+        let out = root.join(format!("out-{name}"));
+        let blocked = out.join(name);
+        // A directory where the file goes: creating or renaming over it fails.
+        fs::create_dir_all(&blocked).unwrap();
+        let options = Options {
+            resamples: 100,
+            ..Options::default()
+        };
+        let msg = chain(&build_with(&runs, &out, &options).unwrap_err());
+        assert_eq!(
+            msg,
+            format!(
+                "cannot write {}: Is a directory (os error 21)",
+                blocked.display()
+            )
+        );
+        assert!(!out.join(format!(".{name}.tmp")).exists());
+    }
+}
+
+/// A previous report's windows.csv cut short (a full disk, a killed copy) is refused, not
+/// rebuilt from as a report of fewer runs or of cut numbers.
+#[test]
+fn a_cut_windows_csv_is_refused_not_rebuilt_from() {
+    let root = scratch("cut");
+    let runs = root.join("runs");
+    synthetic_runs(&runs);
+    let options = Options {
+        resamples: 100,
+        ..Options::default()
+    };
+    let first = root.join("first");
+    build_with(&runs, &first, &options).unwrap();
+    let text = fs::read_to_string(first.join("windows.csv")).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let line_cut = |n: usize| lines[..n].join("\n") + "\n";
+    let cuts = [
+        ("half of the lines", line_cut(lines.len() / 2)),
+        ("all but the last line", line_cut(lines.len() - 1)),
+        ("inside the last field", text[..text.len() - 4].to_string()),
+        (
+            "without the last newline",
+            text[..text.len() - 1].to_string(),
+        ),
+    ];
+    for with_runs_csv in [true, false] {
+        for (what, cut) in &cuts {
+            let dir = root.join(format!("case-{with_runs_csv}-{}", what.replace(' ', "-")));
+            fs::create_dir_all(&dir).unwrap();
+            fs::write(dir.join("windows.csv"), cut).unwrap();
+            if with_runs_csv {
+                fs::copy(first.join("metrics_runs.csv"), dir.join("metrics_runs.csv")).unwrap();
+            }
+            let out = dir.join("out");
+            let e = build_with(&dir, &out, &options).expect_err(what);
+            let msg = chain(&e);
+            assert!(
+                msg.starts_with(&dir.join("windows.csv").display().to_string())
+                    && msg.contains("rebuild the report from the run directories"),
+                "{what}: {msg}"
+            );
+            assert!(!out.exists());
+        }
     }
 }
