@@ -10,7 +10,7 @@ metrics_runs.csv, the rows to take from it and, optionally, the label they get:
         --take 'docs/results/table3/metrics_runs.csv|simple_spread|MADDPG' \
         --take 'docs/results/smoothing/metrics_runs.csv|simple_spread|3PC simplex ς0.2|MADDPG-3PC'
 
-`--take FILE|SCENARIO|LABEL[|NEW LABEL]`: rows of FILE whose scenario and label match (`*`
+`--take FILE|SCENARIO|LABEL[|NEW LABEL]` (or `--maybe`, which may match nothing): rows of FILE whose scenario and label match (`*`
 matches any), relabelled; unfinished runs are left out. Every row's `experiment` becomes `--experiment`. Two rows of one
 scenario, agent count, label and seed are refused (a run taken twice is not a second seed), and
 so are files whose columns differ. The output is written whole or not at all.
@@ -37,6 +37,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--take", action="append", required=True, type=parse_take,
                     metavar="FILE|SCENARIO|LABEL[|NEW]")
+    ap.add_argument("--maybe", action="append", default=[], type=parse_take,
+                    metavar="FILE|SCENARIO|LABEL[|NEW]",
+                    help="as --take, but matching no (finished) row is not an error")
     ap.add_argument("--experiment", required=True, help="the experiment name of every row")
     ap.add_argument("--out", required=True, help="the joined metrics_runs.csv to write")
     args = ap.parse_args(argv)
@@ -44,7 +47,8 @@ def main(argv=None):
     header = None
     rows = []
     seen = {}
-    for path, scenario, label, new_label in args.take:
+    takes = [(t, True) for t in args.take] + [(t, False) for t in args.maybe]
+    for (path, scenario, label, new_label), required in takes:
         with open(path, newline="", encoding="utf-8") as f:
             reader = csv.DictReader(f)
             if header is None:
@@ -68,7 +72,7 @@ def main(argv=None):
                 seen[key] = path
                 rows.append(row)
                 taken += 1
-        if taken == 0:
+        if taken == 0 and required:
             raise SystemExit(f"error: --take {path}|{scenario}|{label} matched no row")
     rows.sort(key=lambda r: (r["scenario"], r["agents"], r["label"], int(r["seed"])))
     out_dir = os.path.dirname(os.path.abspath(args.out))
