@@ -411,15 +411,14 @@ fn regular_file(path: &Path) -> anyhow::Result<()> {
             "{} is not a regular file (a FIFO, device or directory); a checkpoint is a file pcmarl wrote",
             path.display()
         ),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            let target = std::fs::read_link(path)
-                .map(|t| format!(" to {}", t.display()))
-                .unwrap_or_default();
-            bail!(
-                "{} is a link{target} that leads nowhere; restore the checkpoint it pointed to, or delete the run directory to train again",
-                path.display()
-            )
-        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => match std::fs::read_link(path) {
+            Ok(target) => bail!(
+                "{} is a link to {} that leads nowhere; restore the checkpoint it pointed to, or delete the run directory to train again",
+                path.display(),
+                target.display()
+            ),
+            Err(_) => bail!("cannot read checkpoint {}: {e}", path.display()),
+        },
         Err(e) => bail!("cannot read checkpoint {}: {e}", path.display()),
     }
 }

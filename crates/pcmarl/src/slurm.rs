@@ -372,13 +372,13 @@ mod script_values {
 
     fn options_with(field: usize, v: &str) -> SlurmOptions {
         let mut o = SlurmOptions::default();
-        let v = Some(v.to_string());
+        let v = v.to_string();
         match field {
-            0 => o.partition = v,
-            1 => o.time = v,
-            2 => o.mem = v,
-            3 => o.account = v,
-            _ => o.extra = vec![v.unwrap()],
+            0 => o.partition = Some(v),
+            1 => o.time = Some(v),
+            2 => o.mem = Some(v),
+            3 => o.account = Some(v),
+            _ => o.extra = vec![v],
         }
         o
     }

@@ -749,7 +749,8 @@ mod tests {
         honest
             .check_consistent(&config, &dir.join(checkpoint::FILE))
             .unwrap();
-        let forgeries: [(&str, fn(&mut Meta)); 5] = [
+        type Forgery = (&'static str, fn(&mut Meta));
+        let forgeries: [Forgery; 5] = [
             ("episodes back", |m| m.episodes_done = 2),
             ("episodes beyond", |m| {
                 m.episodes_done = 1_000_000_000_000_000_000
