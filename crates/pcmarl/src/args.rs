@@ -452,6 +452,19 @@ pub struct TrainArgs {
     /// Threads of the update rounds (0: every core; results are the same for any count).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Write TensorBoard event files into DIR/tb (`--tensorboard` alone: true).
+    #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true")]
+    pub tensorboard: Option<bool>,
+    /// Episodes between the TensorBoard diagnostics (losses, speed).
+    #[arg(long, value_parser = at_least_one())]
+    pub diagnostics_every: Option<usize>,
+    /// Episodes between evaluations of the deterministic policies into DIR/evaluations.csv
+    /// (0: none).
+    #[arg(long)]
+    pub eval_every: Option<usize>,
+    /// Episodes each evaluation plays.
+    #[arg(long, value_parser = at_least_one())]
+    pub eval_episodes: Option<usize>,
     /// Report label (default: derived from the algorithm).
     #[arg(long)]
     pub label: Option<String>,
@@ -485,7 +498,8 @@ impl TrainArgs {
         overrides!(self, c, given;
             scenario, flavour, algorithm, critics, phi, smoothing, sigma, noise_clip,
             clamp_noisy_actions, smooth_replay_actions, critic_loss, target_init, lr, gamma, tau, batch, hidden, update_every, buffer,
-            episodes, episode_len, seed, checkpoint_every, threads, label, experiment;
+            episodes, episode_len, seed, checkpoint_every, threads, tensorboard, diagnostics_every,
+            eval_every, eval_episodes, label, experiment;
             agents, adversaries, good, noise_geometry);
         for kv in &self.args {
             let (k, v) = kv
@@ -612,5 +626,22 @@ mod tests {
             assert!(e.contains(args[1]), "{e}");
         }
         assert!(parse(&["mpe", "render", "--size", "100000"]).is_err());
+    }
+
+    #[test]
+    fn tensorboard_is_a_flag_that_also_takes_a_value() {
+        let config = |args: &[&str]| match parse(args).unwrap().command {
+            Command::Train(t) => t.config().unwrap(),
+            _ => unreachable!(),
+        };
+        let c = config(&["train", "--tensorboard", "--eval-every", "50"]);
+        assert!(c.tensorboard);
+        assert_eq!(
+            (c.eval_every, c.eval_episodes, c.diagnostics_every),
+            (50, 10, 100)
+        );
+        assert!(!config(&["train", "--tensorboard", "false"]).tensorboard);
+        assert!(!config(&["train"]).tensorboard);
+        assert!(parse(&["train", "--eval-episodes", "0"]).is_err());
     }
 }

@@ -231,6 +231,18 @@ pub struct TrainConfig {
     /// (`pcmarl reproduce --jobs J` gives each run its share). Results are bit-identical for
     /// any value, so a run may resume with another; not compared between configs.
     pub threads: usize,
+    /// Write TensorBoard event files into the run's `tb/` directory (see
+    /// [`crate::run::tensorboard`]). Like the other monitoring keys below, it does not change
+    /// results and is not compared between configs.
+    pub tensorboard: bool,
+    /// Episodes between the TensorBoard diagnostics: each agent's losses of the last update
+    /// round, episodes per second and the median round time.
+    pub diagnostics_every: usize,
+    /// Episodes between evaluations of the deterministic policies (0: none), each a row of
+    /// `evaluations.csv` (see [`crate::run::monitor`]).
+    pub eval_every: usize,
+    /// Episodes each evaluation plays.
+    pub eval_episodes: usize,
 }
 
 impl Default for TrainConfig {
@@ -270,6 +282,10 @@ impl Default for TrainConfig {
             seed: 1,
             checkpoint_every: 10_000,
             threads: 0,
+            tensorboard: false,
+            diagnostics_every: 100,
+            eval_every: 0,
+            eval_episodes: 10,
         }
     }
 }
@@ -478,6 +494,8 @@ impl TrainConfig {
         for (key, v) in [
             ("episodes", self.episodes),
             ("checkpoint_every", self.checkpoint_every),
+            ("diagnostics_every", self.diagnostics_every),
+            ("eval_episodes", self.eval_episodes),
         ] {
             if v == 0 {
                 return Err(ConfigError::new(key, "0 is out of range; valid: 1 or more"));
@@ -563,28 +581,36 @@ impl TrainConfig {
         c
     }
 
-    /// Whether two configs describe the same run: equal in every key but `threads`, which
-    /// does not change results, once [resolved](TrainConfig::resolved).
-    pub fn same_run(&self, other: &TrainConfig) -> bool {
+    /// This config with the keys that do not change a run's results at their defaults:
+    /// `threads` and the monitoring keys (`tensorboard`, `diagnostics_every`, `eval_every`,
+    /// `eval_episodes`). What a checkpoint records, so that its bytes do not depend on them.
+    pub fn results_only(&self) -> TrainConfig {
+        let d = TrainConfig::default();
         TrainConfig {
-            threads: 0,
-            ..self.resolved()
-        } == TrainConfig {
-            threads: 0,
-            ..other.resolved()
+            threads: d.threads,
+            tensorboard: d.tensorboard,
+            diagnostics_every: d.diagnostics_every,
+            eval_every: d.eval_every,
+            eval_episodes: d.eval_episodes,
+            ..self.clone()
         }
     }
 
+    /// Whether two configs describe the same run: equal in every key that changes results
+    /// (all but those [`TrainConfig::results_only`] resets), once
+    /// [resolved](TrainConfig::resolved).
+    pub fn same_run(&self, other: &TrainConfig) -> bool {
+        self.resolved().results_only() == other.resolved().results_only()
+    }
+
     /// The keys whose values differ between this config (called `this`) and `other`, as
-    /// ``"`key` is A in this, B in other"`` phrases (`threads` left out: see
-    /// [`TrainConfig::same_run`]).
+    /// ``"`key` is A in this, B in other"`` phrases (those that do not change results left
+    /// out: see [`TrainConfig::same_run`]).
     pub fn differences(&self, other: &TrainConfig, this: &str, other_name: &str) -> Vec<String> {
-        let (mut ta, mut tb) = (
-            toml::Table::try_from(self.resolved()).unwrap_or_default(),
-            toml::Table::try_from(other.resolved()).unwrap_or_default(),
+        let (ta, tb) = (
+            toml::Table::try_from(self.resolved().results_only()).unwrap_or_default(),
+            toml::Table::try_from(other.resolved().results_only()).unwrap_or_default(),
         );
-        ta.remove("threads");
-        tb.remove("threads");
         let mut keys: Vec<&String> = ta.keys().chain(tb.keys()).collect();
         keys.sort();
         keys.dedup();
@@ -728,6 +754,8 @@ mod tests {
             ("hidden", "[]", "hidden"),
             ("episodes", "0", "episodes"),
             ("checkpoint_every", "0", "checkpoint_every"),
+            ("diagnostics_every", "0", "diagnostics_every"),
+            ("eval_episodes", "0", "eval_episodes"),
             ("scenario_args.N", "0", "scenario_args"),
             ("scenario_args.bogus", "1", "scenario_args.bogus"),
             ("agents", "0", "agents"),
@@ -798,5 +826,25 @@ mod tests {
         assert_eq!(d.len(), 2, "{d:?}");
         assert_eq!(d[0], "`episodes` is 60000 in the checkpoint, 100 here");
         assert!(a.differences(&a, "a", "b").is_empty());
+    }
+
+    #[test]
+    fn monitoring_keys_are_not_part_of_the_run() {
+        let a = TrainConfig::default();
+        let mut b = a.clone();
+        for (key, value) in [
+            ("tensorboard", "true"),
+            ("diagnostics_every", "7"),
+            ("eval_every", "50"),
+            ("eval_episodes", "3"),
+            ("threads", "2"),
+        ] {
+            b.set(key, value).unwrap();
+        }
+        assert!(b.tensorboard && b.eval_every == 50);
+        assert!(a.same_run(&b));
+        assert!(a.differences(&b, "a", "b").is_empty());
+        assert_eq!(b.results_only(), a);
+        assert_eq!(TrainConfig::parse(&b.to_toml()).unwrap(), b);
     }
 }

@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use crate::checkpoint;
 use crate::config::TrainConfig;
+use crate::run::csv_log::RowValues;
 
 /// A trained policy and the environment it was trained in.
 pub struct Policy {
@@ -81,57 +82,90 @@ pub struct EvalEpisode {
     pub min_dist: f64,
 }
 
+impl EvalEpisode {
+    /// The episode's values as a row of episodes.csv has them.
+    pub fn values(&self) -> RowValues {
+        RowValues {
+            total: self.return_all,
+            agents: self.returns.clone(),
+            indicators: [
+                self.collisions as f64,
+                self.occupied_landmarks,
+                self.captures as f64,
+                self.min_dist,
+            ],
+        }
+    }
+}
+
 impl Policy {
-    /// Plays `episodes` episodes (stochastic Gumbel-softmax actions, or the deterministic
-    /// `softmax(logits)`), the first reset seeded with `seed`; `on_step` sees the env after each step.
+    /// Plays `episodes` episodes (see [`play`]).
     pub fn play(
         &mut self,
         episodes: usize,
         deterministic: bool,
         seed: u64,
-        mut on_step: impl FnMut(&mpe::Env),
+        on_step: impl FnMut(&mpe::Env),
     ) -> anyhow::Result<Vec<EvalEpisode>> {
-        let n = self.env.num_agents();
-        let mut obs = vec![0.0f32; self.env.total_obs_dim()];
-        let mut actions = vec![0.0f32; self.env.total_action_dim()];
-        let mut rewards = vec![0.0f64; n];
-        let mut out = Vec::with_capacity(episodes);
-        for k in 0..episodes {
-            self.env.reset_flat((k == 0).then_some(seed), &mut obs)?;
-            on_step(&self.env);
-            let mut ep = EvalEpisode {
-                return_all: 0.0,
-                returns: vec![0.0; n],
-                collisions: 0,
-                occupied_landmarks: 0.0,
-                captures: 0,
-                min_dist: 0.0,
-            };
-            for _ in 0..self.config.episode_len {
-                if deterministic {
-                    self.learner.act_deterministic(&obs, &mut actions);
-                } else {
-                    self.learner.act(&obs, &mut actions);
-                }
-                self.env.step_flat(&actions, &mut obs, &mut rewards)?;
-                on_step(&self.env);
-                for (r, x) in ep.returns.iter_mut().zip(&rewards) {
-                    *r += x;
-                }
-                let ind = self.env.indicators();
-                ep.collisions += ind.collisions as u64;
-                ep.captures += ind.captures as u64;
-                ep.occupied_landmarks += ind.occupied_landmarks as f64;
-                ep.min_dist += ind.min_dist;
-            }
-            let len = self.config.episode_len as f64;
-            ep.occupied_landmarks /= len;
-            ep.min_dist /= len;
-            ep.return_all = ep.returns.iter().sum();
-            out.push(ep);
-        }
-        Ok(out)
+        let len = self.config.episode_len;
+        let (env, learner) = (&mut self.env, &mut self.learner);
+        play(env, learner, len, episodes, deterministic, seed, on_step)
     }
+}
+
+/// Plays `episodes` episodes of `episode_len` steps in `env` with `learner`'s actors
+/// (stochastic Gumbel-softmax actions, or the deterministic `softmax(logits)`, which draws
+/// nothing from the learner's random stream), the first reset seeded with `seed` and the
+/// later ones continuing its stream; `on_step` sees the env after each step.
+pub fn play(
+    env: &mut mpe::Env,
+    learner: &mut Learner<f32>,
+    episode_len: usize,
+    episodes: usize,
+    deterministic: bool,
+    seed: u64,
+    mut on_step: impl FnMut(&mpe::Env),
+) -> anyhow::Result<Vec<EvalEpisode>> {
+    let n = env.num_agents();
+    let mut obs = vec![0.0f32; env.total_obs_dim()];
+    let mut actions = vec![0.0f32; env.total_action_dim()];
+    let mut rewards = vec![0.0f64; n];
+    let mut out = Vec::with_capacity(episodes);
+    for k in 0..episodes {
+        env.reset_flat((k == 0).then_some(seed), &mut obs)?;
+        on_step(env);
+        let mut ep = EvalEpisode {
+            return_all: 0.0,
+            returns: vec![0.0; n],
+            collisions: 0,
+            occupied_landmarks: 0.0,
+            captures: 0,
+            min_dist: 0.0,
+        };
+        for _ in 0..episode_len {
+            if deterministic {
+                learner.act_deterministic(&obs, &mut actions);
+            } else {
+                learner.act(&obs, &mut actions);
+            }
+            env.step_flat(&actions, &mut obs, &mut rewards)?;
+            on_step(env);
+            for (r, x) in ep.returns.iter_mut().zip(&rewards) {
+                *r += x;
+            }
+            let ind = env.indicators();
+            ep.collisions += ind.collisions as u64;
+            ep.captures += ind.captures as u64;
+            ep.occupied_landmarks += ind.occupied_landmarks as f64;
+            ep.min_dist += ind.min_dist;
+        }
+        let len = episode_len as f64;
+        ep.occupied_landmarks /= len;
+        ep.min_dist /= len;
+        ep.return_all = ep.returns.iter().sum();
+        out.push(ep);
+    }
+    Ok(out)
 }
 
 /// Mean and population standard deviation.

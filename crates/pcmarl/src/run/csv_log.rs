@@ -23,9 +23,12 @@ pub fn header(agents: &[String], adversary: &[bool]) -> String {
     if adversary.iter().any(|&a| !a) {
         cols.push("return_good".into());
     }
-    cols.extend(["collisions", "occupied_landmarks", "captures", "min_dist"].map(String::from));
+    cols.extend(INDICATORS.map(String::from));
     cols.join(",")
 }
+
+/// The task indicators' columns, the last of a row.
+pub const INDICATORS: [&str; 4] = ["collisions", "occupied_landmarks", "captures", "min_dist"];
 
 /// An agent name as a column suffix (`agent 0` → `agent_0`).
 pub fn column_safe(name: &str) -> String {
@@ -51,28 +54,60 @@ pub fn team_returns(returns: &[f64], adversary: &[bool]) -> Vec<(String, f64)> {
     teams
 }
 
+/// What a row says after its episode number: one episode's returns and task indicators
+/// (episodes.csv), or their means over several (evaluations.csv).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RowValues {
+    /// The all-agent summed return.
+    pub total: f64,
+    /// Each agent's return.
+    pub agents: Vec<f64>,
+    /// The task indicators, in the order of [`INDICATORS`].
+    pub indicators: [f64; 4],
+}
+
+impl RowValues {
+    /// One training episode's values.
+    pub fn of_episode(total: f64, agent_returns: &[f64], ind: &EpisodeIndicators) -> RowValues {
+        RowValues {
+            total,
+            agents: agent_returns.to_vec(),
+            indicators: [
+                ind.collisions as f64,
+                ind.occupied_mean(),
+                ind.captures as f64,
+                ind.min_dist_mean(),
+            ],
+        }
+    }
+
+    /// The means of several rows' values (the team returns of a row of means are the sums of
+    /// its agents' means).
+    pub fn mean(rows: &[RowValues]) -> RowValues {
+        let n = rows.len().max(1) as f64;
+        let mean = |f: &dyn Fn(&RowValues) -> f64| rows.iter().map(f).sum::<f64>() / n;
+        let agents = rows.first().map_or(0, |r| r.agents.len());
+        RowValues {
+            total: mean(&|r| r.total),
+            agents: (0..agents).map(|i| mean(&|r| r.agents[i])).collect(),
+            indicators: std::array::from_fn(|k| mean(&|r| r.indicators[k])),
+        }
+    }
+}
+
 /// One row (with its newline).
-pub fn row(
-    episode: usize,
-    total: f64,
-    agent_returns: &[f64],
-    adversary: &[bool],
-    ind: &EpisodeIndicators,
-) -> String {
-    let mut row = format!("{episode},{total}");
-    for r in agent_returns {
+pub fn row(episode: usize, values: &RowValues, adversary: &[bool]) -> String {
+    let mut row = format!("{episode},{}", values.total);
+    for r in &values.agents {
         row.push_str(&format!(",{r}"));
     }
-    for (_, r) in team_returns(agent_returns, adversary) {
+    for (_, r) in team_returns(&values.agents, adversary) {
         row.push_str(&format!(",{r}"));
     }
-    row.push_str(&format!(
-        ",{},{},{},{}\n",
-        ind.collisions,
-        ind.occupied_mean(),
-        ind.captures,
-        ind.min_dist_mean()
-    ));
+    for x in values.indicators {
+        row.push_str(&format!(",{x}"));
+    }
+    row.push('\n');
     row
 }
 
@@ -88,6 +123,25 @@ pub fn complete_rows(path: &Path) -> anyhow::Result<Option<usize>> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => bail!("cannot read {}: {e}", path.display()),
     }
+}
+
+/// The number of complete rows at the start of the log at `path` whose episode (the first
+/// column) is below `episodes`: the rows of a log written every few episodes (evaluations.csv)
+/// that a checkpoint at `episodes` covers. 0 where the file does not exist.
+pub fn rows_before(path: &Path, episodes: usize) -> anyhow::Result<usize> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(e) => bail!("cannot read {}: {e}", path.display()),
+    };
+    Ok(text
+        .split_inclusive('\n')
+        .skip(1)
+        .take_while(|l| {
+            let episode = l.split(',').next().and_then(|e| e.parse::<usize>().ok());
+            l.ends_with('\n') && episode.is_some_and(|e| e < episodes)
+        })
+        .count())
 }
 
 /// The log of a run, open for appending.
@@ -177,8 +231,17 @@ mod tests {
             min_dist_sum: 2.5,
             steps: 5,
         };
-        let r = row(7, 0.5, &[-1.0, 1.5], &[true, false], &ind);
+        let values = RowValues::of_episode(0.5, &[-1.0, 1.5], &ind);
+        let r = row(7, &values, &[true, false]);
         assert_eq!(r, "7,0.5,-1,1.5,-1,1.5,3,1,1,0.5\n");
+        let mean = RowValues::mean(&[
+            values.clone(),
+            RowValues::of_episode(1.5, &[0.0, 1.5], &ind),
+        ]);
+        assert_eq!(
+            row(8, &mean, &[true, false]),
+            "8,1,-0.5,1.5,-0.5,1.5,3,1,1,0.5\n"
+        );
         assert_eq!(h.split(',').count(), r.trim_end().split(',').count());
     }
 
@@ -189,6 +252,10 @@ mod tests {
         let p = dir.join("episodes.csv");
         std::fs::write(&p, "h\n0,1\n1,2\n2,3").unwrap();
         assert_eq!(complete_rows(&p).unwrap(), Some(2));
+        assert_eq!(
+            [0, 1, 2, 3].map(|e| rows_before(&p, e).unwrap()),
+            [0, 1, 2, 2]
+        );
         let mut log = CsvLog::open(&p, "h", 1).unwrap();
         log.append("1,5\n").unwrap();
         log.sync().unwrap();

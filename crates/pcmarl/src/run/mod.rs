@@ -1,5 +1,6 @@
 //! A training run on disk. A run directory holds the resolved `config.toml`, the per-episode
-//! `episodes.csv`, `checkpoint.safetensors` and, once finished, `summary.json`.
+//! `episodes.csv`, `checkpoint.safetensors` and, once finished, `summary.json`; with the
+//! monitoring keys also `tb/` (TensorBoard event files) and `evaluations.csv` ([`monitor`]).
 //!
 //! What is guaranteed:
 //! - **One writer.** A process that trains a run holds its lock ([`lock`]); a second writer is
@@ -8,7 +9,8 @@
 //!   carries a digest of its tensors and metadata that every load verifies; temporaries left by
 //!   a killed write are removed when the run is next opened.
 //! - **Exact resume.** A run killed at any moment and resumed ends with the same CSV and
-//!   checkpoint, byte for byte, as an uninterrupted one.
+//!   checkpoint, byte for byte, as an uninterrupted one (and the same evaluations.csv; its
+//!   TensorBoard events hold each step once).
 //! - **Signals.** SIGINT or SIGTERM finish the current episode, write a checkpoint and end with
 //!   [`Outcome::Interrupted`] (the program then exits with 128 + the signal number); a second
 //!   signal exits at once.
@@ -16,7 +18,9 @@
 pub mod csv_log;
 pub mod files;
 pub mod lock;
+pub mod monitor;
 pub mod summary;
+pub mod tensorboard;
 pub mod unbuffered;
 
 use std::path::{Path, PathBuf};
@@ -38,6 +42,8 @@ pub const CONFIG_FILE: &str = "config.toml";
 pub const EPISODES_FILE: &str = "episodes.csv";
 /// Name of the end-of-run summary.
 pub const SUMMARY_FILE: &str = "summary.json";
+/// Name of the log of periodic evaluations (`eval_every`; `pcmarl eval` writes `eval.csv`).
+pub const EVALUATIONS_FILE: &str = "evaluations.csv";
 
 /// How a call that trains a run ended.
 #[derive(Clone, Debug)]
@@ -320,12 +326,10 @@ impl Prepared {
         Meta {
             format: checkpoint::FORMAT.into(),
             version: env!("CARGO_PKG_VERSION").into(),
-            // `threads` does not change results: left out, so that checkpoints of the same
-            // run on different thread counts are the same bytes.
-            config: TrainConfig {
-                threads: 0,
-                ..config.clone()
-            },
+            // `threads` and the monitoring keys do not change results: left out, so that
+            // checkpoints of the same run on different thread counts, with or without
+            // TensorBoard and evaluations, are the same bytes.
+            config: config.results_only(),
             agents: self.names.clone(),
             adversary: self.adversary.clone(),
             obs_dims: self.obs_dims.clone(),
@@ -504,6 +508,11 @@ fn execute(
     let header = csv_log::header(&run.names, &run.adversary);
     let csv_path = dir.join(EPISODES_FILE);
     let mut csv = csv_log::CsvLog::open(&csv_path, &header, run.done)?;
+    let mut monitor = monitor::Monitor::open(config, dir, &run.names, &run.adversary, run.done)?;
+    if show_progress && config.tensorboard {
+        let logdir = dir.join(tensorboard::DIR);
+        eprintln!("watch it with: tensorboard --logdir {}", logdir.display());
+    }
 
     let bar = progress_bar(config.episodes as u64, run.done as u64, show_progress);
     let mut recent: std::collections::VecDeque<f64> = Default::default();
@@ -532,13 +541,10 @@ fn execute(
         }
         let t = Instant::now();
         let ind = run.trainer.env().episode;
-        csv.append(&csv_log::row(
-            ep,
-            report.total_return,
-            &report.agent_returns,
-            &run.adversary,
-            &ind,
-        ))?;
+        let values =
+            csv_log::RowValues::of_episode(report.total_return, &report.agent_returns, &ind);
+        csv.append(&csv_log::row(ep, &values, &run.adversary))?;
+        monitor.after_episode(ep, &values, &mut run.trainer)?;
         recent.push_back(report.total_return);
         if recent.len() > summary::FINAL_WINDOW {
             recent.pop_front();
@@ -549,6 +555,7 @@ fn execute(
         if finished % config.checkpoint_every == 0 || finished == config.episodes || stop.is_some()
         {
             csv.sync()?;
+            monitor.sync()?;
             lock.verify()?;
             // The last one (end of the run, or a signal) is written before returning.
             let last = finished == config.episodes || stop.is_some();
@@ -726,13 +733,8 @@ mod tests {
         let header = csv_log::header(&run.names, &run.adversary);
         let mut log = header + "\n";
         for ep in 0..meta.episodes_done.min(100) {
-            log.push_str(&csv_log::row(
-                ep,
-                0.0,
-                &[0.0; 3],
-                &run.adversary,
-                &Default::default(),
-            ));
+            let values = csv_log::RowValues::of_episode(0.0, &[0.0; 3], &Default::default());
+            log.push_str(&csv_log::row(ep, &values, &run.adversary));
         }
         std::fs::write(dir.join(EPISODES_FILE), log).unwrap();
         dir

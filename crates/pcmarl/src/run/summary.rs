@@ -22,7 +22,8 @@ pub struct Timing {
     pub env_s: f64,
     /// Seconds in the learner: acting, replay pushes and update rounds.
     pub learner_s: f64,
-    /// Seconds writing the CSV, progress and checkpoints.
+    /// Seconds writing the CSV, progress and checkpoints (and TensorBoard events and
+    /// periodic evaluations, when on).
     pub logging_s: f64,
     /// Seconds in update rounds (part of `learner_s`).
     #[serde(default)]

@@ -1,0 +1,205 @@
+//! Watching a run: TensorBoard event files and periodic evaluations leave training
+//! bit-identical, agree with episodes.csv and `pcmarl eval`, and survive a kill between
+//! checkpoints without a duplicate or a gap.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use common::*;
+use pcmarl::run::tensorboard;
+
+/// Monitoring flags: diagnostics every 10 episodes, an evaluation of 3 episodes every 50.
+const MONITOR: &[&str] = &[
+    "--tensorboard",
+    "--diagnostics-every",
+    "10",
+    "--eval-every",
+    "50",
+    "--eval-episodes",
+    "3",
+];
+
+fn args(dir: &Path, episodes: usize, monitored: bool, checkpoint_every: usize) -> Vec<String> {
+    let mut a = small_args(dir, episodes);
+    let at = a.iter().position(|x| x == "--checkpoint-every").unwrap();
+    a[at + 1] = checkpoint_every.to_string();
+    if monitored {
+        a.extend(MONITOR.iter().map(|s| s.to_string()));
+    }
+    a
+}
+
+fn train(args: &[String]) {
+    let (code, _, err) = pcmarl(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(code, 0, "{err}");
+}
+
+fn read(dir: &Path, file: &str) -> Vec<u8> {
+    std::fs::read(dir.join(file)).unwrap_or_else(|e| panic!("{}: {e}", dir.join(file).display()))
+}
+
+/// A CSV's column `name` by the value of its first column.
+fn column(dir: &Path, file: &str, name: &str) -> BTreeMap<i64, f64> {
+    let text = String::from_utf8(read(dir, file)).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let k = header.iter().position(|h| *h == name).unwrap();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            (cells[0].parse().unwrap(), cells[k].parse().unwrap())
+        })
+        .collect()
+}
+
+/// Every scalar of the run's event files by tag, as (step, value) in the order written.
+fn scalars(dir: &Path) -> BTreeMap<String, Vec<(i64, f32)>> {
+    let mut by_tag: BTreeMap<String, Vec<(i64, f32)>> = BTreeMap::new();
+    for event in tensorboard::read_dir(&dir.join(tensorboard::DIR)).unwrap() {
+        for (tag, value) in event.scalars {
+            by_tag.entry(tag).or_default().push((event.step, value));
+        }
+    }
+    by_tag
+}
+
+/// Checks that each tag's steps are written once each, in order, that the per-episode tags
+/// cover every episode, and that `return/all` and `eval/return/all` are the CSVs' values.
+fn check_events(dir: &Path, episodes: i64) {
+    let by_tag = scalars(dir);
+    for (tag, points) in &by_tag {
+        assert!(
+            points.windows(2).all(|w| w[0].0 < w[1].0),
+            "{tag}: a step repeated or out of order"
+        );
+    }
+    let steps = |tag: &str| -> Vec<i64> { by_tag[tag].iter().map(|p| p.0).collect() };
+    let every_episode: Vec<i64> = (0..episodes).collect();
+    for tag in [
+        "return/all",
+        "return/agent_0",
+        "return/good",
+        "task/min_dist",
+    ] {
+        assert_eq!(steps(tag), every_episode, "{tag}");
+    }
+    let every = |k: i64| (1..=episodes / k).map(|n| n * k - 1).collect::<Vec<_>>();
+    assert_eq!(steps("speed/episodes_per_sec"), every(10));
+    assert_eq!(steps("eval/return/all"), every(50));
+    assert!(by_tag.contains_key("agent/agent_0/critic_loss"));
+    for (tag, file, col) in [
+        ("return/all", "episodes.csv", "return_all"),
+        ("eval/return/all", "evaluations.csv", "return_all"),
+        ("task/min_dist", "episodes.csv", "min_dist"),
+    ] {
+        let logged: Vec<(i64, f32)> = column(dir, file, col)
+            .into_iter()
+            .map(|(step, v)| (step, v as f32))
+            .collect();
+        assert_eq!(by_tag[tag], logged, "{tag} against {file}");
+    }
+}
+
+#[test]
+fn monitoring_leaves_training_bit_identical_and_evaluations_match_pcmarl_eval() {
+    let root = scratch("monitor-same");
+    let (plain, watched) = (root.join("plain"), root.join("watched"));
+    train(&args(&plain, 150, false, 40));
+    train(&args(&watched, 150, true, 40));
+    for f in ["episodes.csv", "checkpoint.safetensors"] {
+        assert!(
+            read(&plain, f) == read(&watched, f),
+            "{f} differs with monitoring on"
+        );
+    }
+    assert!(!plain.join("tb").exists() && !plain.join("evaluations.csv").exists());
+    check_events(&watched, 150);
+
+    // The third evaluation (k = 2, after 150 episodes) is `pcmarl eval --deterministic` of
+    // the final checkpoint with the seed 1 + 1,000,003 + 2.
+    let out = root.join("eval");
+    let (code, _, err) = pcmarl(&[
+        "eval",
+        watched.to_str().unwrap(),
+        "--deterministic",
+        "--episodes",
+        "3",
+        "--seed",
+        "1000006",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    for col in ["return_all", "return_agent_1", "min_dist"] {
+        let played = column(&out, "eval.csv", col);
+        let mean = played.values().sum::<f64>() / played.len() as f64;
+        assert_eq!(
+            column(&watched, "evaluations.csv", col)[&149],
+            mean,
+            "{col}"
+        );
+    }
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn a_run_killed_between_checkpoints_logs_each_step_and_evaluation_once() {
+    let root = scratch("monitor-kill");
+    let reference = root.join("reference");
+    train(&args(&reference, 400, true, 100));
+    check_events(&reference, 400);
+
+    let killed = root.join("killed");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pcmarl"))
+        .args(args(&killed, 400, true, 100))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Stopped once events past the first checkpoint are on disk, then killed: the event
+    // file and evaluations.csv hold episodes that the resumed run trains again.
+    let last_step = || {
+        tensorboard::read_dir(&killed.join(tensorboard::DIR))
+            .ok()
+            .and_then(|events| events.last().map(|e| e.step))
+            .unwrap_or(-1)
+    };
+    let checkpoint = killed.join("checkpoint.safetensors");
+    while (last_step() < 160 || !checkpoint.exists()) && child.try_wait().unwrap().is_none() {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    // SAFETY: a plain system call on the child's pid, which is not reaped yet.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGSTOP) };
+    let checkpointed = pcmarl::checkpoint::load(&checkpoint)
+        .unwrap()
+        .meta
+        .episodes_done;
+    let written = last_step() + 1;
+    child.kill().unwrap(); // SIGKILL
+    let status = child.wait().unwrap();
+    assert!(!status.success(), "the run finished before it was killed");
+    eprintln!("killed with {written} episodes of events, {checkpointed} checkpointed");
+    assert!(
+        written as usize > checkpointed,
+        "no event past the checkpoint"
+    );
+
+    let (code, _, err) = pcmarl(&["train", "--quiet", "--resume", killed.to_str().unwrap()]);
+    assert_eq!(code, 0, "resume failed: {err}");
+    for f in ["episodes.csv", "checkpoint.safetensors", "evaluations.csv"] {
+        assert!(
+            read(&reference, f) == read(&killed, f),
+            "{f} differs from the uninterrupted run's"
+        );
+    }
+    check_events(&killed, 400);
+    let (a, b) = (scalars(&reference), scalars(&killed));
+    for tag in ["return/all", "eval/return/all", "eval/task/min_dist"] {
+        assert_eq!(a[tag], b[tag], "{tag}");
+    }
+    std::fs::remove_dir_all(&root).unwrap();
+}
