@@ -110,7 +110,12 @@ class VecEnv:
     def observation_shape(self) -> list[int]: ...
     @property
     def action_shape(self) -> list[int]: ...
-    def reset(self, seed: Optional[int] = None) -> npt.NDArray[np.float32]: ...
+    def reset(
+        self,
+        seed: Optional[int] = None,
+        seeds: Optional[Sequence[Optional[int]]] = None,
+        mask: Optional[npt.NDArray[np.bool_]] = None,
+    ) -> npt.NDArray[np.float32]: ...
     def step(
         self, actions: npt.NDArray[Any]
     ) -> tuple[

@@ -48,6 +48,12 @@ def check_against_singles(vec, singles, seed, steps, rng):
         o, _ = env.reset(seed=seed + k)
         for a, x in single_obs(vec, obs, k).items():
             assert np.array_equal(x, o[a])
+    return step_against_singles(vec, singles, steps, rng)
+
+
+def step_against_singles(vec, singles, steps, rng):
+    """Steps the batch and the single environments alike (a single environment restarts without
+    a seed when its episode ends), checking they agree; returns how many episodes ended."""
     ended_seen = 0
     for t in range(steps):
         acts = vec.sample_actions(rng)
@@ -236,3 +242,132 @@ def test_a_vec_env_used_by_two_threads_at_once_says_so():
         t.join()
     assert len(errors) == 1
     vec.step(np.zeros((2, 3), np.int64))
+
+
+@pytest.mark.parametrize("layout", ["padded", "flat"])
+@pytest.mark.parametrize("continuous", [False, True], ids=["discrete", "continuous"])
+def test_gymnasium_vector_conventions(continuous, layout):
+    """Spaces, metadata, SAME_STEP infos, seed lists, partial resets and refused options, as
+    gymnasium's vector environments have them (simple_world_comm: agents of different
+    observation and action lengths)."""
+    import gymnasium
+    from gymnasium.vector import AutoresetMode
+
+    vec = VecEnv("simple_world_comm", 3, continuous_actions=continuous, layout=layout, max_cycles=4)
+    assert isinstance(vec, gymnasium.vector.VectorEnv)
+    assert vec.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    assert "render_modes" in vec.metadata
+    # One environment's spaces: Dicts keyed by agent name, in agent order.
+    for single, per_agent, method in (
+        (vec.single_observation_space, vec.observation_spaces, vec.observation_space),
+        (vec.single_action_space, vec.action_spaces, vec.action_space),
+    ):
+        assert isinstance(single, gymnasium.spaces.Dict)
+        assert list(single.keys()) == vec.agents
+        for a in vec.agents:
+            assert single[a] == per_agent[a] == method(a)
+    single = ours("simple_world_comm_v3").parallel_env(continuous_actions=continuous)
+    for a in vec.agents:
+        assert vec.observation_space(a) == single.observation_space(a)
+        assert vec.action_space(a) == single.action_space(a)
+    # The batched spaces describe the arrays.
+    assert vec.observation_space.shape == vec.observation_shape
+    assert vec.observation_space.dtype == np.float32
+    assert vec.action_space.shape == vec.action_shape
+    assert vec.action_space.dtype == (np.float32 if continuous else np.int64)
+    obs, infos = vec.reset(seed=0)
+    assert infos == {} and vec.observation_space.contains(obs)
+    vec.action_space.seed(0)
+    ended = 0
+    for _ in range(9):
+        acts = vec.action_space.sample()
+        assert vec.action_space.contains(vec.sample_actions(np.random.default_rng(0)))
+        obs, rew, term, trunc, infos = vec.step(acts)
+        assert vec.observation_space.contains(obs)
+        done = term.any(axis=1) | trunc.any(axis=1)
+        if done.any():
+            ended += 1
+            assert vec.observation_space.contains(infos["final_obs"])
+            assert infos["final_info"] == {}
+            assert np.array_equal(infos["_final_info"], done)
+            assert np.array_equal(infos["_final_obs"], done)
+        else:
+            assert infos == {}
+    assert ended == 2
+    # Seeds: a list of one per environment (None: continue the stream), or an int (seed + k).
+    ref, _ = vec.reset(seed=7)
+    obs, _ = vec.reset(seed=[7, None, np.uint64(9)])
+    assert np.array_equal(obs[0], ref[0])
+    env = ours("simple_world_comm_v3").parallel_env(continuous_actions=continuous)
+    env.reset(seed=8)
+    for k, o in ((1, env.reset()[0]), (2, env.reset(seed=9)[0])):
+        for a, x in single_obs(vec, obs, k).items():
+            assert np.array_equal(x, o[a]), (k, a)
+    # A partial reset: only the marked environments restart.
+    obs, _ = vec.step(vec.action_space.sample())[:2]
+    again, infos = vec.reset(seed=7, options={"reset_mask": np.array([False, True, False])})
+    assert infos == {}
+    assert np.array_equal(again[[0, 2]], obs[[0, 2]])
+    assert np.array_equal(again[1], ref[1])
+    # Refused: unknown options, bad masks, seed lists of the wrong length.
+    with pytest.raises(ValueError, match=r"^unknown reset option 'mask'; valid options: 'reset_mask'$"):
+        vec.reset(options={"mask": np.ones(3, bool)})
+    with pytest.raises(ValueError, match=r"unknown reset option 'foo'"):
+        vec.reset(options={"reset_mask": np.ones(3, bool), "foo": 1})
+    with pytest.raises(TypeError, match="must be a dict"):
+        vec.reset(options=[("reset_mask", np.ones(3, bool))])
+    with pytest.raises(TypeError, match=r"reset_mask'\] must be a numpy array, got list"):
+        vec.reset(options={"reset_mask": [True, False, True]})
+    with pytest.raises(ValueError, match=r"must have shape \(3,\), got \(2,\)"):
+        vec.reset(options={"reset_mask": np.ones(2, bool)})
+    with pytest.raises(ValueError, match=r"must have shape \(3,\), got \(3, 1\)"):
+        vec.reset(options={"reset_mask": np.ones((3, 1), bool)})
+    with pytest.raises(TypeError, match="must have dtype bool, got int64"):
+        vec.reset(options={"reset_mask": np.ones(3, np.int64)})
+    with pytest.raises(ValueError, match="at least one environment"):
+        vec.reset(options={"reset_mask": np.zeros(3, bool)})
+    with pytest.raises(ValueError, match=r"one per environment \(num_envs = 3\), got 2"):
+        vec.reset(seed=[1, 2])
+    with pytest.raises(TypeError, match=r"^seed\[1\]: seed must be an int or None, got float$"):
+        vec.reset(seed=[1, 2.0, 3])
+    with pytest.raises(ValueError, match=r"^seed\[2\]: seed must be non-negative"):
+        vec.reset(seed=[1, 2, -3])
+    fresh = VecEnv("simple_world_comm", 3)
+    with pytest.raises(ValueError, match="first reset"):
+        fresh.reset(options={"reset_mask": np.array([True, False, True])})
+    fresh.reset(options={"reset_mask": np.ones(3, bool)})
+    # The native class checks too.
+    with pytest.raises(ValueError, match=r"mask must have one entry per environment \(3\), got 2"):
+        vec._env.reset(mask=np.ones(2, bool))
+    with pytest.raises(ValueError, match="not both"):
+        vec._env.reset(seed=1, seeds=[1, 2, 3])
+
+
+@pytest.mark.parametrize("continuous", [False, True], ids=["discrete", "continuous"])
+@pytest.mark.parametrize("module", ["simple_tag_v3", "simple_speaker_listener_v4"])
+def test_partially_reset_environments_equal_single_environments(module, continuous):
+    """Environment k reset alone (with a seed or continuing its stream) equals a single
+    environment reset alike, bit for bit, and the others go on undisturbed, through later
+    episodes too."""
+    vec = VecEnv(SCENARIO[module], 3, continuous_actions=continuous, max_cycles=7)
+    singles = [ours(module).parallel_env(continuous_actions=continuous, max_cycles=7) for _ in range(3)]
+    rng = np.random.default_rng(3)
+    check_against_singles(vec, singles, 20, 5, rng)
+    for mask, seed in (
+        ([False, True, False], [None, 42, None]),
+        ([True, False, True], 100),
+        ([False, False, True], None),
+        ([True, True, False], [5, None, 6]),
+    ):
+        before = vec._env.reset(mask=np.zeros(3, bool))  # nothing reset: the current rows
+        obs, _ = vec.reset(seed=seed, options={"reset_mask": np.array(mask)})
+        for k, env in enumerate(singles):
+            if mask[k]:
+                s = seed[k] if isinstance(seed, list) else None if seed is None else seed + k
+                o, _ = env.reset(seed=s)
+                for a, x in single_obs(vec, obs, k).items():
+                    assert np.array_equal(x, o[a]), (mask, k, a)
+                assert not np.array_equal(obs[k], before[k])
+            else:
+                assert np.array_equal(obs[k], before[k])
+        assert step_against_singles(vec, singles, 11, rng) >= 3

@@ -13,7 +13,10 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use mpe::render::{cam_range, RenderOptions};
 use mpe::{Env, EnvConfig, Error, Flavour, Goals, Space, WorldState};
-use numpy::{PyArray1, PyArray2, PyArray3, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{
+    PyArray1, PyArray2, PyArray3, PyArrayDyn, PyArrayMethods, PyReadonlyArray1,
+    PyUntypedArrayMethods,
+};
 use pyo3::exceptions::{PyMemoryError, PyOverflowError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
@@ -1096,14 +1099,29 @@ impl PyVecEnv {
         }
     }
 
-    /// Resets every environment: with `seed`, environment `k` as `reset(seed=seed + k)`; without,
-    /// each continues its own random stream. Returns the observations.
-    #[pyo3(signature = (seed = None))]
+    /// Resets the environments: with `seed`, environment `k` as `reset(seed=seed + k)`; with
+    /// `seeds` (one per environment, `None` entries allowed), environment `k` as
+    /// `reset(seed=seeds[k])`; without either, each continues its own random stream. With `mask`
+    /// (a bool array of one entry per environment) only the environments it marks are reset; the
+    /// others keep their state and their rows are their current observations. Returns the
+    /// observations.
+    #[pyo3(signature = (seed = None, seeds = None, mask = None))]
     fn reset<'py>(
         slf: &Bound<'py, Self>,
         seed: Option<u64>,
+        seeds: Option<Vec<Option<u64>>>,
+        mask: Option<PyReadonlyArray1<'py, bool>>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
-        guard(|| exclusive(slf)?.reset_all(slf.py(), seed))
+        guard(|| {
+            let mask = match &mask {
+                Some(m) => Some(
+                    m.as_slice()
+                        .map_err(|e| PyValueError::new_err(format!("mask: {e}")))?,
+                ),
+                None => None,
+            };
+            exclusive(slf)?.reset_some(slf.py(), seed, seeds.as_deref(), mask)
+        })
     }
 
     /// Steps every environment (the interpreter is released meanwhile). Ended episodes restart
@@ -1138,14 +1156,34 @@ fn exclusive<'py>(slf: &Bound<'py, PyVecEnv>) -> PyResult<PyRefMut<'py, PyVecEnv
 }
 
 impl PyVecEnv {
-    /// Resets every environment: with `seed`, environment `k` as `reset(seed=seed + k)`; without,
-    /// each continues its own random stream. Returns the observations.
-    fn reset_all<'py>(
+    /// Resets the environments `mask` marks (all without one): environment `k` with `seed + k`,
+    /// `seeds[k]` or, without either, continuing its random stream. The rows of the others are
+    /// their current observations. Returns the observations.
+    fn reset_some<'py>(
         &mut self,
         py: Python<'py>,
         seed: Option<u64>,
+        seeds: Option<&[Option<u64>]>,
+        mask: Option<&[bool]>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
         let b = self.envs.len() as u64;
+        if seed.is_some() && seeds.is_some() {
+            return Err(PyValueError::new_err(
+                "give seed (environment k gets seed + k) or seeds (one per environment), not both",
+            ));
+        }
+        for (what, len) in [
+            ("seeds", seeds.map(<[_]>::len)),
+            ("mask", mask.map(<[_]>::len)),
+        ] {
+            if let Some(len) = len {
+                if len as u64 != b {
+                    return Err(PyValueError::new_err(format!(
+                        "{what} must have one entry per environment ({b}), got {len}"
+                    )));
+                }
+            }
+        }
         if let Some(s) = seed {
             // Environment k is reset with seed + k: the last one must not wrap around.
             if s.checked_add(b - 1).is_none() {
@@ -1164,8 +1202,17 @@ impl PyVecEnv {
             let o = unsafe { out.as_slice_mut() }
                 .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
             for (k, env) in self.envs.iter_mut().enumerate() {
-                let s = seed.map(|s| s + k as u64);
-                env.reset_flat(s, &mut scratch).map_err(py_err)?;
+                if mask.is_none_or(|m| m[k]) {
+                    let s = match seeds {
+                        Some(seeds) => seeds[k],
+                        None => seed.map(|s| s + k as u64),
+                    };
+                    env.reset_flat(s, &mut scratch).map_err(py_err)?;
+                } else {
+                    for (o, &x) in scratch.iter_mut().zip(env.observations_f64()) {
+                        *o = x as f32;
+                    }
+                }
                 layout.scatter(&scratch, &mut o[k * layout.row..(k + 1) * layout.row]);
             }
         }

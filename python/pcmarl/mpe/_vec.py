@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector import VectorEnv as GymVectorEnv
+from gymnasium.vector.utils import batch_space
 
 from pcmarl import _native
 from pcmarl.mpe._env import FLAVOURS, checked_seed, native_args
@@ -35,7 +39,24 @@ def scenario_of(name: str) -> str:
     )
 
 
-class VecEnv:
+#: The keys ``VecEnv.reset`` takes in ``options``.
+RESET_OPTIONS = ("reset_mask",)
+
+
+class BatchSpace(spaces.Box):
+    """The ``Box`` of a batch's arrays (``VecEnv.observation_space`` / ``action_space``), also
+    callable as PettingZoo's per-agent method: ``space(agent)`` is that agent's space of a single
+    environment."""
+
+    def __init__(self, box: spaces.Box, agent_spaces: dict[str, spaces.Space]) -> None:
+        super().__init__(box.low, box.high, box.shape, box.dtype)
+        self.agent_spaces = agent_spaces
+
+    def __call__(self, agent: str) -> spaces.Space:
+        return self.agent_spaces[agent]
+
+
+class VecEnv(GymVectorEnv):
     """``num_envs`` copies of one scenario, stepped together with the interpreter released.
 
     ``VecEnv(scenario, num_envs, flavour="mpe2", seed=None, threads=1, layout="padded",
@@ -75,7 +96,42 @@ class VecEnv:
 
     ``threads > 1`` steps the batch on that many threads (worth it from a few hundred
     environments).
+
+    Gymnasium's vector conventions, for a multi-agent batch (the class is a
+    ``gymnasium.vector.VectorEnv``):
+
+    - ``single_observation_space`` / ``single_action_space``: one environment's spaces, a
+      ``gymnasium.spaces.Dict`` keyed by agent name in agent order (each agent's ``Box`` or
+      ``Discrete``, as the PettingZoo environments').
+    - ``observation_space`` / ``action_space``: the arrays ``reset``/``step`` return and take,
+      made with gymnasium's ``batch_space`` from one environment's row of the array: a float32
+      ``Box`` of shape ``observation_shape`` (padding entries bounded to 0, so ``contains`` checks
+      they are zero); for actions a float32 ``Box`` of shape ``action_shape`` in [0, 1], or, for
+      ``Discrete`` scenarios, the int64 ``Box`` of shape ``(B, A)`` that ``batch_space`` makes of
+      a ``MultiDiscrete`` (agent ``i``'s entries in 0..n_i - 1). Both are also callable as the
+      PettingZoo methods: ``observation_space(agent)`` and ``action_space(agent)`` give one
+      agent's space of a single environment (as do ``observation_spaces[agent]`` and
+      ``action_spaces[agent]``).
+    - ``metadata["autoreset_mode"]`` is ``AutoresetMode.SAME_STEP``. On steps where episodes end,
+      besides ``final_obs``/``_final_obs`` above (one array, where gymnasium's own vector envs give
+      an object array of per-environment observations), ``infos["final_info"]`` is the ended
+      episodes' last infos batched as gymnasium does and ``infos["_final_info"]`` their mask; a
+      ``VecEnv`` reports no per-environment infos, so ``final_info`` is ``{}`` and the mask is what
+      tells. ``metadata["render_modes"]`` is empty: a ``VecEnv`` does not render (render a
+      ``parallel_env`` reset with the same seed).
+    - ``reset(seed=..., options=...)``: ``seed`` is ``None``, an int (environment ``k`` gets
+      ``seed + k``) or a sequence of ``num_envs`` seeds, each an int or ``None`` (that environment
+      continues its own stream). ``options={"reset_mask": mask}``, ``mask`` a bool numpy array of
+      shape ``(num_envs,)`` with at least one ``True``, resets only the marked environments (each
+      with its seed from ``seed`` as above; the others' seeds are ignored); the others keep their
+      state and their rows of the returned observations are their current observations. The first
+      ``reset`` resets every environment. Any other ``options`` key is a ``ValueError``.
     """
+
+    metadata: dict[str, Any] = {
+        "autoreset_mode": AutoresetMode.SAME_STEP,
+        "render_modes": [],
+    }
 
     def __init__(
         self,
@@ -132,25 +188,95 @@ class VecEnv:
         self.observation_shape: tuple[int, ...] = tuple(self._env.observation_shape)
         #: Shape of the action array ``step`` takes.
         self.action_shape: tuple[int, ...] = tuple(self._env.action_shape)
+        self.single_observation_space = spaces.Dict(self.observation_spaces, sort_keys=False)
+        self.single_action_space = spaces.Dict(self.action_spaces, sort_keys=False)
+        self.observation_space = BatchSpace(
+            batch_space(self._observation_row(), self.num_envs), self.observation_spaces
+        )
+        self.action_space = BatchSpace(
+            batch_space(self._action_row(), self.num_envs), self.action_spaces
+        )
         self._seed = checked_seed(seed, self.num_envs)
         self._started = False
 
-    def observation_space(self, agent: str) -> spaces.Space:
-        """One agent's observation space (of a single environment)."""
-        return self.observation_spaces[agent]
+    def _observation_row(self) -> spaces.Box:
+        """One environment's row of the observation array (padding bounded to 0)."""
+        if self.layout == "flat":
+            d = sum(self.obs_dims)
+            return spaces.Box(-np.float32(np.inf), np.float32(np.inf), (d,), np.float32)
+        low = np.zeros(self.observation_shape[1:], np.float32)
+        for i, d in enumerate(self.obs_dims):
+            low[i, :d] = -np.inf
+        return spaces.Box(low, -low, dtype=np.float32)
 
-    def action_space(self, agent: str) -> spaces.Space:
-        """One agent's action space (of a single environment)."""
-        return self.action_spaces[agent]
+    def _action_row(self) -> spaces.Space:
+        """One environment's row of the action array: a ``MultiDiscrete`` of the agents'
+        ``Discrete`` sizes, or a ``Box`` in [0, 1] (padding included)."""
+        if not self.continuous_actions:
+            return spaces.MultiDiscrete([s.n for s in self.action_spaces.values()], np.int64)
+        return spaces.Box(0, 1, self.action_shape[1:], np.float32)
+
+    def _reset_mask(self, options: Any) -> np.ndarray | None:
+        """The checked ``reset_mask`` of ``reset``'s options (``None`` without one)."""
+        if options is None:
+            return None
+        if not isinstance(options, dict):
+            raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
+        unknown = [k for k in options if k not in RESET_OPTIONS]
+        if unknown:
+            raise ValueError(
+                f"unknown reset option {', '.join(map(repr, unknown))}; valid options: "
+                f"{', '.join(map(repr, RESET_OPTIONS))}"
+            )
+        if "reset_mask" not in options:
+            return None
+        mask = options["reset_mask"]
+        if not isinstance(mask, np.ndarray):
+            raise TypeError(
+                f"options['reset_mask'] must be a numpy array, got {type(mask).__name__}"
+            )
+        if mask.shape != (self.num_envs,):
+            raise ValueError(
+                f"options['reset_mask'] must have shape ({self.num_envs},), got {mask.shape}"
+            )
+        if mask.dtype != np.bool_:
+            raise TypeError(f"options['reset_mask'] must have dtype bool, got {mask.dtype}")
+        if not mask.any():
+            raise ValueError("options['reset_mask'] must mark at least one environment (True)")
+        if not self._started and not mask.all():
+            raise ValueError(
+                "the first reset() resets every environment: call it without a reset_mask"
+            )
+        return np.ascontiguousarray(mask)
+
+    def _seeds(self, seed: Any) -> list[int | None]:
+        """A sequence of one seed (or ``None``) per environment, checked."""
+        if len(seed) != self.num_envs:
+            raise ValueError(
+                f"a list of seeds must have one per environment (num_envs = {self.num_envs}), "
+                f"got {len(seed)}"
+            )
+        out = []
+        for k, s in enumerate(seed):
+            try:
+                out.append(checked_seed(s))
+            except (TypeError, ValueError) as e:
+                raise type(e)(f"seed[{k}]: {e}") from None
+        return out
 
     def reset(
-        self, seed: int | None = None, options: dict | None = None
+        self, seed: int | Sequence[int | None] | None = None, options: dict | None = None
     ) -> tuple[np.ndarray, dict]:
-        """Resets every environment (see the class docstring for seeding); returns
-        ``(observations, infos)``."""
+        """Resets every environment, or those ``options["reset_mask"]`` marks; ``seed`` is
+        ``None``, an int (environment ``k`` gets ``seed + k``) or one seed (or ``None``) per
+        environment (see the class docstring). Returns ``(observations, infos)``."""
+        mask = self._reset_mask(options)
         if seed is None and not self._started:
             seed = self._seed
-        obs = self._env.reset(checked_seed(seed, self.num_envs))
+        if isinstance(seed, (Sequence, np.ndarray)) and not isinstance(seed, (str, bytes)):
+            obs = self._env.reset(seeds=self._seeds(seed), mask=mask)
+        else:
+            obs = self._env.reset(checked_seed(seed, self.num_envs), mask=mask)
         self._started = True
         return obs, {}
 
@@ -164,7 +290,13 @@ class VecEnv:
         obs, rew, term, trunc, final, ended = self._env.step(actions)
         if final is None:
             return obs, rew, term, trunc, {}
-        return obs, rew, term, trunc, {"final_obs": final, "_final_obs": ended}
+        infos = {
+            "final_obs": final,
+            "_final_obs": ended,
+            "final_info": {},
+            "_final_info": ended.copy(),
+        }
+        return obs, rew, term, trunc, infos
 
     def sample_actions(self, rng: np.random.Generator | None = None) -> np.ndarray:
         """Uniformly random actions for every environment, in the layout ``step`` takes."""
@@ -174,8 +306,8 @@ class VecEnv:
             return (rng.random((self.num_envs, self.num_agents)) * n).astype(np.int64)
         return rng.random(self.action_shape, dtype=np.float32)
 
-    def close(self) -> None:
-        """Nothing to release; present for the vector-env interface."""
+    def close_extras(self, **kwargs: Any) -> None:
+        """Nothing to release (``close()`` only marks the batch closed)."""
 
     def __len__(self) -> int:
         return self.num_envs
