@@ -130,12 +130,34 @@ pub fn env_for_case(case: &Value) -> Result<Env, String> {
     Env::new(config).map_err(|e| e.to_string())
 }
 
+/// The hidden state a fixture records (`reset.scenario`, and `steps[i].scenario` where it changes
+/// while stepping): not the respawn generator of collect_treasure or simple_line's direction.
 fn goals_of(scenario: &Value) -> Goals {
     let idx = |k: &str| scenario.get(k).and_then(Value::as_u64).map(|x| x as usize);
+    let list = |k: &str| {
+        scenario
+            .get(k)
+            .and_then(Value::as_array)
+            .cloned()
+            .unwrap_or_default()
+    };
     let mut goals = Goals {
         goal_landmark: idx("goal_landmark"),
         key_landmark: idx("key_landmark"),
-        goal_b: Vec::new(),
+        treasure_types: list("treasure_types")
+            .iter()
+            .filter_map(Value::as_u64)
+            .map(|x| x as usize)
+            .collect(),
+        treasure_alive: list("treasure_alive")
+            .iter()
+            .filter_map(Value::as_bool)
+            .collect(),
+        holding: list("holding")
+            .iter()
+            .map(|h| h.as_u64().map(|x| x as usize))
+            .collect(),
+        ..Default::default()
     };
     match scenario.get("goal_b") {
         Some(Value::Array(b)) => {
@@ -149,6 +171,20 @@ fn goals_of(scenario: &Value) -> Goals {
         None => {}
     }
     goals
+}
+
+/// The recorded hidden state (if any) against the environment's.
+fn check_goals(env: &Env, scenario: &Value, what: &str) -> Check {
+    let want = goals_of(scenario);
+    let got = Goals {
+        respawn_rng: None,
+        line_direction: None,
+        ..env.get_state().goals
+    };
+    if want != Goals::default() && got != want {
+        return Err(format!("{what}: goals {got:?}, expected {want:?}"));
+    }
+    Ok(())
 }
 
 fn check_obs(env: &Env, want: &Value, f64_obs: bool, what: &str) -> Check {
@@ -178,18 +214,17 @@ fn check_obs(env: &Env, want: &Value, f64_obs: bool, what: &str) -> Check {
     Ok(())
 }
 
-fn check_state(env: &Env, state: &Value, agents_only: bool, what: &str) -> Check {
+/// Positions, velocities and comm states: of every entity, or of the agents only where the
+/// fixture lists only them (landmarks that never move).
+fn check_state(env: &Env, state: &Value, what: &str) -> Check {
     let world = env.world();
-    let n = if agents_only {
+    let pos = pairs_of(field(state, "p_pos")?)?;
+    let n = if pos.len() == world.n_agents {
         world.n_agents
     } else {
         world.entities.len()
     };
-    same_pairs(
-        &format!("{what} p_pos"),
-        &world.pos[..n],
-        &pairs_of(field(state, "p_pos")?)?,
-    )?;
+    same_pairs(&format!("{what} p_pos"), &world.pos[..n], &pos)?;
     same_pairs(
         &format!("{what} p_vel"),
         &world.vel[..n],
@@ -294,12 +329,9 @@ pub fn replay_case(case: &Value) -> (usize, Check) {
             } else {
                 let seed = field(episode, "reset_seed")?.as_u64();
                 env.reset(seed);
-                let (got, want) = (env.get_state().goals, goals_of(scen));
-                if want != Goals::default() && got != want {
-                    return Err(format!("{what}: goals {got:?}, expected {want:?}"));
-                }
+                check_goals(&env, scen, &what)?;
             }
-            check_state(&env, field(reset, "state")?, false, &what)?;
+            check_state(&env, field(reset, "state")?, &what)?;
             check_colors(&env, scen, &what)?;
             check_obs(&env, field(reset, "obs")?, f64_obs, &what)?;
             for step in field(episode, "steps")?
@@ -311,7 +343,11 @@ pub fn replay_case(case: &Value) -> (usize, Check) {
                 let actions = actions_of(&env, field(step, "actions")?)?;
                 let out = env.step(&actions).map_err(|e| format!("{what}: {e}"))?;
                 steps += 1;
-                check_state(&env, field(step, "state")?, true, &what)?;
+                check_state(&env, field(step, "state")?, &what)?;
+                if let Some(scen) = step.get("scenario") {
+                    check_colors(&env, scen, &what)?;
+                    check_goals(&env, scen, &what)?;
+                }
                 if let Some(obs) = step.get("obs").filter(|o| !o.is_null()) {
                     check_obs(&env, obs, f64_obs, &what)?;
                 }

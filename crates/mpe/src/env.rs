@@ -8,6 +8,51 @@ use crate::scenarios::{self, Goals, Indicators, Params, Scenario, ScenarioKind};
 use crate::world::World;
 use crate::{Error, Flavour, Space};
 
+/// mpe2 arguments accepted at their default only: name, default, and what is not reproduced.
+const DEFAULT_ONLY: [(&str, &str, &str); 5] = [
+    (
+        "num_agent_neighbors",
+        "None",
+        "mpe2 1.2's nearest-neighbour partial observability",
+    ),
+    (
+        "num_landmark_neighbors",
+        "None",
+        "mpe2 1.2's nearest-neighbour partial observability",
+    ),
+    (
+        "radius",
+        "None",
+        "mpe2 1.2's sensing-radius partial observability",
+    ),
+    (
+        "knn_mode",
+        "compact",
+        "mpe2 1.2's masked observation layout",
+    ),
+    ("benchmark_data", "False", "mpe2's per-agent benchmark data"),
+];
+
+/// The [`DEFAULT_ONLY`] arguments a scenario takes (only the three mpe2-only scenarios list them).
+fn default_only_keys(
+    scenario: ScenarioKind,
+) -> &'static [(&'static str, &'static str, &'static str)] {
+    match scenario {
+        ScenarioKind::CollectTreasure => &DEFAULT_ONLY,
+        ScenarioKind::SimpleFormation | ScenarioKind::SimpleLine => &DEFAULT_ONLY[4..],
+        _ => &[],
+    }
+}
+
+/// `true`/`True`/`1` or `false`/`False`/`0`.
+fn parse_bool(value: &str) -> Option<bool> {
+    match value.trim() {
+        "true" | "True" | "1" => Some(true),
+        "false" | "False" | "0" => Some(false),
+        _ => None,
+    }
+}
+
 /// Everything that defines an environment: scenario, flavour, entity counts and episode rules.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EnvConfig {
@@ -46,7 +91,11 @@ impl EnvConfig {
                 num_obstacles: count("num_obstacles"),
                 num_food: count("num_food"),
                 num_forests: count("num_forests"),
+                num_collectors: count("num_collectors"),
+                num_deposits: count("num_deposits"),
+                num_treasures: count("num_treasures"),
                 local_ratio: 0.5,
+                terminate_on_success: false,
             },
             max_cycles: match flavour {
                 Flavour::Mpe2 => Some(25),
@@ -63,6 +112,10 @@ impl EnvConfig {
         if self.flavour == Flavour::Mpe2 && self.scenario.has_local_ratio() {
             keys.push("local_ratio");
         }
+        if self.scenario.has_terminate_on_success() {
+            keys.push("terminate_on_success");
+        }
+        keys.extend(default_only_keys(self.scenario).iter().map(|(k, _, _)| *k));
         keys.push("max_cycles");
         if self.flavour == Flavour::Mpe2 {
             keys.push("continuous_actions");
@@ -97,6 +150,9 @@ impl EnvConfig {
             "num_obstacles" => self.params.num_obstacles = count()?,
             "num_food" => self.params.num_food = count()?,
             "num_forests" => self.params.num_forests = count()?,
+            "num_collectors" => self.params.num_collectors = count()?,
+            "num_deposits" => self.params.num_deposits = count()?,
+            "num_treasures" => self.params.num_treasures = count()?,
             "local_ratio" => {
                 self.params.local_ratio = value
                     .trim()
@@ -112,20 +168,41 @@ impl EnvConfig {
                         Some(count()?)
                     }
             }
-            "continuous_actions" => {
-                self.continuous_actions = match value.trim() {
-                    "true" | "True" | "1" => true,
-                    "false" | "False" | "0" => false,
-                    other => return Err(bad(format!("`{other}` is not true or false"))),
+            "continuous_actions" | "terminate_on_success" => {
+                let flag = parse_bool(value)
+                    .ok_or_else(|| bad(format!("`{}` is not true or false", value.trim())))?;
+                if key == "continuous_actions" {
+                    self.continuous_actions = flag;
+                } else {
+                    self.params.terminate_on_success = flag;
                 }
             }
-            _ => unreachable!("key checked against valid_keys"),
+            _ => {
+                let &(_, default, missing) = DEFAULT_ONLY
+                    .iter()
+                    .find(|(k, _, _)| *k == key)
+                    .expect("key checked against valid_keys");
+                let v = value.trim();
+                let is_default = match default {
+                    "False" => parse_bool(v) == Some(false),
+                    "None" => matches!(v, "None" | "none" | "null"),
+                    _ => v == default,
+                };
+                if !is_default {
+                    return Err(bad(format!(
+                        "`{v}` is not supported: only mpe2's default {default} is ({missing} is not reproduced)"
+                    )));
+                }
+            }
         }
         Ok(())
     }
 
     /// Checks every value against its valid range.
     pub fn validate(&self) -> Result<(), Error> {
+        if self.flavour == Flavour::OpenAi && !self.scenario.has_openai() {
+            return Err(Error::NoOpenAiScenario(self.scenario.name().to_string()));
+        }
         let p = &self.params;
         let bad = |key: &str, message: String| {
             Err(Error::BadArgument {
@@ -141,7 +218,11 @@ impl EnvConfig {
                 "num_adversaries" => p.num_adversaries,
                 "num_obstacles" => p.num_obstacles,
                 "num_food" => p.num_food,
-                _ => p.num_forests,
+                "num_forests" => p.num_forests,
+                "num_collectors" => p.num_collectors,
+                "num_deposits" => p.num_deposits,
+                "num_treasures" => p.num_treasures,
+                other => unreachable!("count argument {other} without a field"),
             };
             let min = usize::from(!matches!(*key, "num_obstacles" | "num_forests"));
             if v < min || v > MAX {
@@ -152,6 +233,15 @@ impl EnvConfig {
             return bad(
                 "num_forests",
                 format!("{} is out of range; valid: 0..=64", p.num_forests),
+            );
+        }
+        if self.scenario == ScenarioKind::CollectTreasure && p.num_deposits > 6 {
+            return bad(
+                "num_deposits",
+                format!(
+                    "{} is out of range; valid: 1..=6 (one colour per treasure type in mpe2's palette)",
+                    p.num_deposits
+                ),
             );
         }
         if !(0.0..=1.0).contains(&p.local_ratio) {
@@ -193,7 +283,8 @@ pub struct StepResult {
     pub observations: Vec<Vec<f32>>,
     /// Rewards (float64).
     pub rewards: Vec<f64>,
-    /// Terminations (never true in the nine scenarios' defaults).
+    /// Terminations: true for everybody when the scenario's success condition holds
+    /// (simple_formation and simple_line with `terminate_on_success`; never otherwise).
     pub terminations: Vec<bool>,
     /// Truncations: true for everybody once `max_cycles` steps have run.
     pub truncations: Vec<bool>,
@@ -493,14 +584,17 @@ impl Env {
     }
 
     fn check_running(&self) -> Result<(), Error> {
-        if self.ended {
-            Err(Error::NeedsReset {
-                steps: self.steps,
-                max_cycles: self.config.max_cycles.unwrap_or(self.steps),
-            })
-        } else {
-            Ok(())
+        if !self.ended {
+            return Ok(());
         }
+        let truncated = self.config.max_cycles.is_none_or(|m| self.steps >= m);
+        if self.config.params.terminate_on_success && !truncated {
+            return Err(Error::Terminated { steps: self.steps });
+        }
+        Err(Error::NeedsReset {
+            steps: self.steps,
+            max_cycles: self.config.max_cycles.unwrap_or(self.steps),
+        })
     }
 
     fn space_mismatch(&self, i: usize, got: &'static str) -> Error {
@@ -617,16 +711,20 @@ impl Env {
         }
     }
 
-    /// Runs the physics step on decoded actions, then rewards, counters and observations.
+    /// Runs the physics step on decoded actions, then the scenario's own step logic, rewards,
+    /// counters, the episode's end and observations. As in mpe2 1.2, a success on the last cycle
+    /// is a termination, not a truncation.
     fn advance(&mut self) -> StepStatus {
         self.world.step(self.config.flavour);
+        self.scenario.post_step(&mut self.world);
         self.scenario.rewards(&self.world, &mut self.rewards);
         self.steps += 1;
-        let truncated = self.config.max_cycles.is_some_and(|m| self.steps >= m);
-        self.ended = truncated;
+        let terminated = self.scenario.is_terminal(&self.world);
+        let truncated = !terminated && self.config.max_cycles.is_some_and(|m| self.steps >= m);
+        self.ended = terminated || truncated;
         self.observe_all();
         StepStatus {
-            terminated: false,
+            terminated,
             truncated,
         }
     }
@@ -806,14 +904,17 @@ impl Env {
         Ok(())
     }
 
-    /// What the renderer draws: every entity as a circle, in world order.
+    /// What the renderer draws: every visible entity as a circle, in world order (collect_treasure
+    /// leaves out the treasures picked up, as its `draw()` does).
     #[cfg(feature = "render")]
     pub fn render_circles(&self) -> Vec<crate::render::Circle> {
         self.world
             .entities
             .iter()
             .zip(&self.world.pos)
-            .map(|(e, p)| crate::render::Circle {
+            .enumerate()
+            .filter(|(i, _)| self.scenario.is_visible(*i))
+            .map(|(_, (e, p))| crate::render::Circle {
                 pos: *p,
                 radius: e.size,
                 color: [

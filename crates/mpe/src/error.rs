@@ -3,9 +3,12 @@
 /// What went wrong when building or stepping an environment.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Error {
-    /// The scenario name is not one of the nine.
+    /// The scenario name is not one of the twelve.
     #[error("unknown scenario `{0}`; valid scenarios: {valid}", valid = crate::ScenarioKind::NAMES.join(", "))]
     UnknownScenario(String),
+    /// A scenario that exists in mpe2 only, asked for in the openai flavour.
+    #[error("{0} has no openai flavour: the original openai/multiagent-particle-envs code has no such scenario (mpe2 added it); use the mpe2 flavour")]
+    NoOpenAiScenario(String),
     /// The flavour name is not `mpe2` or `openai`.
     #[error("unknown flavour `{0}`; valid flavours: mpe2, openai")]
     UnknownFlavour(String),
@@ -105,6 +108,12 @@ pub enum Error {
         steps: usize,
         /// Episode limit.
         max_cycles: usize,
+    },
+    /// `step` after the scenario's success condition ended the episode (`terminate_on_success`).
+    #[error("the episode has ended: every agent reached its target at step {steps} (terminate_on_success); call reset() before step()")]
+    Terminated {
+        /// Steps taken in the episode.
+        steps: usize,
     },
     /// A world state that does not fit this environment.
     #[error("world state does not fit this environment: {0}")]

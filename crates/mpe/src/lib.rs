@@ -1,13 +1,15 @@
 //! A faithful, fast Rust port of the Multi-agent Particle Environment (MPE).
 //!
-//! Nine scenarios, two flavours:
-//! - [`Flavour::Mpe2`] (default): the maintained Farama `mpe2` 1.1.1 package, through PettingZoo's
-//!   parallel API — explicit Euler integration, `u_x = a[2] − a[1]`, role names, `max_cycles`
-//!   truncation, PCG64 seeding identical to `reset(seed=…)`, float32 observations.
+//! Twelve scenarios (the original code's nine and mpe2's `collect_treasure`, `simple_formation`,
+//! `simple_line`), two flavours:
+//! - [`Flavour::Mpe2`] (default): the maintained Farama `mpe2` 1.1.1 package (1.2.0 for its three
+//!   scenarios of its own), through PettingZoo's parallel API — explicit Euler integration,
+//!   `u_x = a[2] − a[1]`, role names, `max_cycles` truncation, PCG64 seeding identical to
+//!   `reset(seed=…)`, float32 observations.
 //! - [`Flavour::OpenAi`]: the original `openai/multiagent-particle-envs` code that the MADDPG and
 //!   MADDPG-PC papers ran — velocity-first integration, `u_x = a[1] − a[2]`, shared (summed) rewards
 //!   in the collaborative scenarios, squared distances where the original squares, `agent i` names,
-//!   no step limit unless `max_cycles` is given.
+//!   no step limit unless `max_cycles` is given. It has the nine original scenarios only.
 //!
 //! ```
 //! use mpe::{Action, Env, Flavour};

@@ -7,7 +7,7 @@ fn all_envs() -> Vec<Env> {
     for flavour in [Flavour::Mpe2, Flavour::OpenAi] {
         for kind in ScenarioKind::ALL {
             for continuous in [false, true] {
-                if flavour == Flavour::OpenAi && !continuous {
+                if flavour == Flavour::OpenAi && (!continuous || !kind.has_openai()) {
                     continue;
                 }
                 let mut cfg = EnvConfig::new(kind, flavour);

@@ -38,6 +38,21 @@ pub struct EnvState {
     pub key_landmark: Option<usize>,
     /// Per-agent goals (simple_reference).
     pub goal_b: Vec<usize>,
+    /// Each treasure's type (collect_treasure; absent for the other scenarios).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub treasure_types: Vec<usize>,
+    /// Whether each treasure is on the field (collect_treasure).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub treasure_alive: Vec<bool>,
+    /// The treasure type each collector holds (collect_treasure).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub holding: Vec<Option<usize>>,
+    /// The generator treasures respawn from (collect_treasure).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub respawn_rng: Option<RngState>,
+    /// The direction of the line of targets (simple_line).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub line_direction: Option<[f64; 2]>,
     /// Steps of the episode in progress.
     pub steps: usize,
     /// Whether that episode ended.
@@ -50,11 +65,45 @@ pub struct EnvState {
     pub rng_buffered: Option<u32>,
 }
 
+/// A generator's state in a serialisable form (PCG64 state and increment in hexadecimal, the
+/// buffered 32-bit half of the last output).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RngState {
+    /// PCG64 state, hexadecimal.
+    pub state: String,
+    /// PCG64 increment, hexadecimal.
+    pub inc: String,
+    /// The buffered 32-bit half of the last output, if any.
+    pub buffered: Option<u32>,
+}
+
+impl RngState {
+    fn of(rng: &mpe::rng::Rng) -> Self {
+        let (state, inc, buffered) = rng.to_raw();
+        RngState {
+            state: format!("{state:032x}"),
+            inc: format!("{inc:032x}"),
+            buffered,
+        }
+    }
+
+    fn rng(&self) -> anyhow::Result<mpe::rng::Rng> {
+        let hex = |s: &str| {
+            u128::from_str_radix(s, 16).with_context(|| format!("bad generator state {s:?}"))
+        };
+        Ok(mpe::rng::Rng::from_raw(
+            hex(&self.state)?,
+            hex(&self.inc)?,
+            self.buffered,
+        ))
+    }
+}
+
 impl EnvState {
     /// Captures an environment's state.
     pub fn of(env: &mpe::Env) -> Self {
         let s = env.get_state();
-        let (state, inc, buffered) = s.rng.to_raw();
+        let rng = RngState::of(&s.rng);
         EnvState {
             pos: s.pos,
             vel: s.vel,
@@ -62,18 +111,25 @@ impl EnvState {
             goal_landmark: s.goals.goal_landmark,
             key_landmark: s.goals.key_landmark,
             goal_b: s.goals.goal_b,
+            treasure_types: s.goals.treasure_types,
+            treasure_alive: s.goals.treasure_alive,
+            holding: s.goals.holding,
+            respawn_rng: s.goals.respawn_rng.as_ref().map(RngState::of),
+            line_direction: s.goals.line_direction,
             steps: s.steps,
             ended: s.ended,
-            rng_state: format!("{state:032x}"),
-            rng_inc: format!("{inc:032x}"),
-            rng_buffered: buffered,
+            rng_state: rng.state,
+            rng_inc: rng.inc,
+            rng_buffered: rng.buffered,
         }
     }
 
     /// Restores it into an environment of the same scenario and sizes.
     pub fn restore(&self, env: &mut mpe::Env) -> anyhow::Result<()> {
-        let hex = |s: &str| {
-            u128::from_str_radix(s, 16).with_context(|| format!("bad generator state {s:?}"))
+        let rng = RngState {
+            state: self.rng_state.clone(),
+            inc: self.rng_inc.clone(),
+            buffered: self.rng_buffered,
         };
         let state = mpe::WorldState {
             pos: self.pos.clone(),
@@ -83,14 +139,15 @@ impl EnvState {
                 goal_landmark: self.goal_landmark,
                 key_landmark: self.key_landmark,
                 goal_b: self.goal_b.clone(),
+                treasure_types: self.treasure_types.clone(),
+                treasure_alive: self.treasure_alive.clone(),
+                holding: self.holding.clone(),
+                respawn_rng: self.respawn_rng.as_ref().map(RngState::rng).transpose()?,
+                line_direction: self.line_direction,
             },
             steps: self.steps,
             ended: self.ended,
-            rng: mpe::rng::Rng::from_raw(
-                hex(&self.rng_state)?,
-                hex(&self.rng_inc)?,
-                self.rng_buffered,
-            ),
+            rng: rng.rng()?,
         };
         env.set_state(&state)?;
         Ok(())
@@ -621,5 +678,44 @@ mod tests {
             file.extend_from_slice(t.data());
         }
         assert_eq!(file, safetensors::serialize(views(), Some(info)).unwrap());
+    }
+
+    /// Hidden state changed while stepping (collect_treasure) or drawn at reset (simple_line)
+    /// survives the metadata's JSON, and scenarios without it write no such keys.
+    #[test]
+    fn env_state_keeps_every_scenarios_hidden_state() {
+        for (name, keys) in [
+            ("collect_treasure", &["treasure_types", "respawn_rng"][..]),
+            ("simple_line", &["line_direction"][..]),
+            ("simple_spread", &[][..]),
+        ] {
+            let args = [("continuous_actions", "true")];
+            let mut env = mpe::Env::from_args(name, mpe::Flavour::Mpe2, &args).unwrap();
+            let mut copy = env.clone();
+            env.reset(Some(2));
+            let act = |k: usize, env: &mpe::Env| -> Vec<mpe::Action> {
+                (0..env.num_agents())
+                    .map(|i| {
+                        let v = (0..5).map(|j| ((k + i + j) % 4) as f32 / 3.0).collect();
+                        mpe::Action::Continuous(v)
+                    })
+                    .collect()
+            };
+            for k in 0..10 {
+                env.step(&act(k, &env)).unwrap();
+            }
+            let json = serde_json::to_string(&EnvState::of(&env)).unwrap();
+            for key in ["treasure_types", "respawn_rng", "line_direction"] {
+                assert_eq!(json.contains(key), keys.contains(&key), "{name}: {json}");
+            }
+            let state: EnvState = serde_json::from_str(&json).unwrap();
+            state.restore(&mut copy).unwrap();
+            for k in 10..25 {
+                assert_eq!(
+                    env.step(&act(k, &env)).unwrap(),
+                    copy.step(&act(k, &copy)).unwrap()
+                );
+            }
+        }
     }
 }

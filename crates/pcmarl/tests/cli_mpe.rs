@@ -49,7 +49,9 @@ fn bad_input_gives_a_message_not_a_backtrace() {
     let (code, _, err) = pcmarl(&["mpe", "info", "--scenario", "simple_sprad"]);
     assert_eq!(code, 2);
     assert!(
-        err.starts_with("error: unknown scenario `simple_sprad`; valid scenarios: simple,"),
+        err.starts_with(
+            "error: unknown scenario `simple_sprad`; valid scenarios: collect_treasure, simple,"
+        ),
         "{err}"
     );
     let (code, _, err) = pcmarl(&["mpe", "verify", "/no/such/dir"]);

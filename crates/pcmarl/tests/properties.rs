@@ -135,8 +135,9 @@ proptest! {
         index in 0usize..30,
         steps in 1usize..30,
     ) {
-        let flavour = if openai { mpe::Flavour::OpenAi } else { mpe::Flavour::Mpe2 };
         let kind: mpe::ScenarioKind = scenario.parse().unwrap();
+        let openai = openai && kind.has_openai();
+        let flavour = if openai { mpe::Flavour::OpenAi } else { mpe::Flavour::Mpe2 };
         let mut config = mpe::EnvConfig::new(kind, flavour);
         config.continuous_actions = continuous || openai;
         let mut env = mpe::Env::new(config).unwrap();

@@ -565,6 +565,7 @@ impl PyEnv {
                     goal_landmark,
                     key_landmark,
                     goal_b,
+                    ..s.goals
                 },
                 steps: 0,
                 ended: false,

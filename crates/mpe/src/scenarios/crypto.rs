@@ -159,7 +159,7 @@ impl Scenario for Crypto {
         Goals {
             goal_landmark: Some(self.goal),
             key_landmark: Some(self.key),
-            goal_b: Vec::new(),
+            ..Default::default()
         }
     }
 

@@ -1,8 +1,12 @@
-//! The nine scenarios: entities, reset draws, observations, rewards and task indicators
+//! The twelve scenarios: entities, reset draws, observations, rewards and task indicators
 //! (docs/environment.md; each scenario module documents its own).
 
 mod adversary;
+mod collect_treasure;
 mod crypto;
+mod formation;
+mod line;
+mod matching;
 mod push;
 mod reference;
 mod simple;
@@ -15,15 +19,22 @@ use crate::rng::Rng;
 use crate::world::{Entity, World};
 use crate::Flavour;
 
-/// The nine standard scenarios.
+/// The scenarios: the nine of the original code and mpe2's three additions (collect_treasure,
+/// simple_formation, simple_line), which have no openai flavour.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ScenarioKind {
+    /// Collectors carry treasures to the deposit of their type (mpe2 only).
+    CollectTreasure,
     /// One agent, one landmark.
     Simple,
     /// Physical deception.
     SimpleAdversary,
     /// Covert communication.
     SimpleCrypto,
+    /// Agents stand evenly on a circle around a landmark (mpe2 only).
+    SimpleFormation,
+    /// Agents stand evenly on the segment between two landmarks (mpe2 only).
+    SimpleLine,
     /// Keep-away.
     SimplePush,
     /// Two agents who must tell each other their targets.
@@ -40,10 +51,13 @@ pub enum ScenarioKind {
 
 impl ScenarioKind {
     /// Every scenario, in alphabetical order.
-    pub const ALL: [ScenarioKind; 9] = [
+    pub const ALL: [ScenarioKind; 12] = [
+        ScenarioKind::CollectTreasure,
         ScenarioKind::Simple,
         ScenarioKind::SimpleAdversary,
         ScenarioKind::SimpleCrypto,
+        ScenarioKind::SimpleFormation,
+        ScenarioKind::SimpleLine,
         ScenarioKind::SimplePush,
         ScenarioKind::SimpleReference,
         ScenarioKind::SimpleSpeakerListener,
@@ -52,10 +66,13 @@ impl ScenarioKind {
         ScenarioKind::SimpleWorldComm,
     ];
     /// Their names.
-    pub const NAMES: [&'static str; 9] = [
+    pub const NAMES: [&'static str; 12] = [
+        "collect_treasure",
         "simple",
         "simple_adversary",
         "simple_crypto",
+        "simple_formation",
+        "simple_line",
         "simple_push",
         "simple_reference",
         "simple_speaker_listener",
@@ -69,9 +86,44 @@ impl ScenarioKind {
         Self::NAMES[Self::ALL.iter().position(|&k| k == self).unwrap_or(0)]
     }
 
+    /// The mpe2 module versions whose names it also answers to (`simple_spread_v3`, …): v3 and v4
+    /// for the original nine (mpe2 1.1 and 1.2 module names), 1.2's module for the others.
+    fn module_versions(self) -> &'static [&'static str] {
+        match self {
+            ScenarioKind::CollectTreasure => &["v1"],
+            ScenarioKind::SimpleFormation | ScenarioKind::SimpleLine => &["v2"],
+            _ => &["v3", "v4"],
+        }
+    }
+
+    /// Whether the original openai code has it (collect_treasure, simple_formation and
+    /// simple_line exist in mpe2 only).
+    pub fn has_openai(self) -> bool {
+        !matches!(
+            self,
+            ScenarioKind::CollectTreasure
+                | ScenarioKind::SimpleFormation
+                | ScenarioKind::SimpleLine
+        )
+    }
+
+    /// Whether it takes `terminate_on_success` (mpe2's simple_formation and simple_line).
+    pub fn has_terminate_on_success(self) -> bool {
+        matches!(
+            self,
+            ScenarioKind::SimpleFormation | ScenarioKind::SimpleLine
+        )
+    }
+
     /// The constructor arguments (besides `max_cycles`, `continuous_actions`) it takes, with defaults.
     pub fn count_args(self) -> &'static [(&'static str, usize)] {
         match self {
+            ScenarioKind::CollectTreasure => &[
+                ("num_collectors", 6),
+                ("num_deposits", 2),
+                ("num_treasures", 6),
+            ],
+            ScenarioKind::SimpleFormation | ScenarioKind::SimpleLine => &[("N", 4)],
             ScenarioKind::SimpleAdversary => &[("N", 2)],
             ScenarioKind::SimpleSpread => &[("N", 3)],
             ScenarioKind::SimpleTag => &[
@@ -102,14 +154,15 @@ impl ScenarioKind {
 impl std::str::FromStr for ScenarioKind {
     type Err = crate::Error;
     fn from_str(s: &str) -> Result<Self, crate::Error> {
-        let s = s
-            .strip_suffix("_v3")
-            .or_else(|| s.strip_suffix("_v4"))
-            .unwrap_or(s);
-        Self::NAMES
-            .iter()
-            .position(|&n| n == s)
-            .map(|i| Self::ALL[i])
+        Self::ALL
+            .into_iter()
+            .find(|k| {
+                let name = k.name();
+                s == name
+                    || s.strip_prefix(name)
+                        .and_then(|rest| rest.strip_prefix('_'))
+                        .is_some_and(|v| k.module_versions().contains(&v))
+            })
             .ok_or_else(|| crate::Error::UnknownScenario(s.to_string()))
     }
 }
@@ -123,7 +176,8 @@ impl std::fmt::Display for ScenarioKind {
 /// Entity counts and reward blending of one scenario instance (validated by the caller).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Params {
-    /// `N` (spread: agents and landmarks; adversary: good agents and landmarks).
+    /// `N` (spread: agents and landmarks; adversary: good agents and landmarks; formation, line:
+    /// agents).
     pub n: usize,
     /// Good agents (tag, world_comm).
     pub num_good: usize,
@@ -135,12 +189,21 @@ pub struct Params {
     pub num_food: usize,
     /// Forests (world_comm).
     pub num_forests: usize,
+    /// Collectors (collect_treasure).
+    pub num_collectors: usize,
+    /// Deposits, also the number of treasure types (collect_treasure).
+    pub num_deposits: usize,
+    /// Treasures (collect_treasure).
+    pub num_treasures: usize,
     /// `local_ratio` (mpe2 spread and reference).
     pub local_ratio: f64,
+    /// End the episode once every agent is on its target (formation, line).
+    pub terminate_on_success: bool,
 }
 
-/// Hidden per-episode state that some scenarios draw at reset (indices into agents / landmarks).
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+/// Hidden per-episode state that some scenarios draw at reset or change while stepping (indices
+/// into agents / landmarks); empty for the scenarios that do not have it.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Goals {
     /// The goal landmark (adversary, push, crypto, speaker_listener).
     pub goal_landmark: Option<usize>,
@@ -148,6 +211,19 @@ pub struct Goals {
     pub key_landmark: Option<usize>,
     /// Per-agent goal landmark (reference).
     pub goal_b: Vec<usize>,
+    /// Each treasure's type (collect_treasure).
+    pub treasure_types: Vec<usize>,
+    /// Whether each treasure is on the field; a dead one was picked up on the last step and
+    /// respawns on the next (collect_treasure).
+    pub treasure_alive: Vec<bool>,
+    /// The treasure type each collector holds (collect_treasure).
+    pub holding: Vec<Option<usize>>,
+    /// The generator respawns draw from: a copy of the episode's generator taken at reset
+    /// (collect_treasure).
+    pub respawn_rng: Option<crate::rng::Rng>,
+    /// `(cos θ, sin θ)`, the direction from landmark 0 to landmark 1 drawn at reset, along which
+    /// the targets lie (simple_line).
+    pub line_direction: Option<[f64; 2]>,
 }
 
 impl Goals {
@@ -216,8 +292,21 @@ pub(crate) trait Scenario: CloneScenario + Send + Sync + std::fmt::Debug {
     fn obs_dim(&self, world: &World, i: usize) -> usize;
     /// Writes agent `i`'s float64 observation into `out` (length `obs_dim`).
     fn observe(&self, world: &World, i: usize, out: &mut [f64]);
+    /// Runs after the physics step and before the rewards: collect_treasure's pickups,
+    /// deliveries and respawns (mpe2's `post_step`); simple_formation's and simple_line's
+    /// matching of agents to targets (what their `global_reward` computes and keeps for
+    /// `is_terminal`).
+    fn post_step(&mut self, _world: &mut World) {}
     /// Writes every agent's reward.
     fn rewards(&self, world: &World, out: &mut [f64]);
+    /// Whether the episode ends after this step (mpe2's `is_terminal`), asked after the rewards.
+    fn is_terminal(&self, _world: &World) -> bool {
+        false
+    }
+    /// Whether entity `i` is drawn (collect_treasure hides the treasures picked up).
+    fn is_visible(&self, _i: usize) -> bool {
+        true
+    }
     /// Task indicators of the current state.
     fn indicators(&self, world: &World) -> Indicators;
     /// The hidden state drawn at reset (none by default).
@@ -251,6 +340,15 @@ impl Clone for Box<dyn Scenario> {
 /// Builds a scenario instance.
 pub(crate) fn build(kind: ScenarioKind, flavour: Flavour, p: &Params) -> Box<dyn Scenario> {
     match kind {
+        ScenarioKind::CollectTreasure => Box::new(collect_treasure::CollectTreasure::new(
+            p.num_collectors,
+            p.num_deposits,
+            p.num_treasures,
+        )),
+        ScenarioKind::SimpleFormation => {
+            Box::new(formation::Formation::new(p.n, p.terminate_on_success))
+        }
+        ScenarioKind::SimpleLine => Box::new(line::Line::new(p.n, p.terminate_on_success)),
         ScenarioKind::Simple => Box::new(simple::Simple { flavour }),
         ScenarioKind::SimpleAdversary => Box::new(adversary::Adversary::new(flavour, p.n)),
         ScenarioKind::SimpleCrypto => Box::new(crypto::Crypto::new(flavour)),
@@ -287,9 +385,19 @@ pub(crate) fn agent_name(
 
 /// `n` landmarks named `{base} i`, with the given size and collide flag.
 pub(crate) fn landmarks(base: &str, n: usize, size: f64, collide: bool) -> Vec<Entity> {
+    landmarks_named(n, size, collide, |i| format!("{base} {i}"))
+}
+
+/// `n` landmarks named `name(i)`, with the given size and collide flag.
+pub(crate) fn landmarks_named(
+    n: usize,
+    size: f64,
+    collide: bool,
+    name: impl Fn(usize) -> String,
+) -> Vec<Entity> {
     (0..n)
         .map(|i| {
-            let mut e = Entity::landmark(format!("{base} {i}"));
+            let mut e = Entity::landmark(name(i));
             e.size = size;
             e.collide = collide;
             e
