@@ -9,17 +9,23 @@ observations / rewards / terminations / truncations that came out.
 
 It produces the ``mpe2`` set vendored in ``crates/mpe/tests/fixtures-mpe2``;
 ``docs/fixtures.md`` explains how to regenerate it for a new mpe2 version and
-``docs/environment.md`` describes the behaviour the files record.
+``docs/environment.md`` describes the behaviour the files record.  The nine
+original scenarios were recorded from mpe2 1.1.1; collect_treasure,
+simple_formation and simple_line (module names of mpe2 1.2) from mpe2 1.2.0
+with ``--only``.
 
 Usage (from the repository root)
 --------------------------------
     python3 -m venv /tmp/mpe2-venv
     /tmp/mpe2-venv/bin/pip install "mpe2==1.1.1"
     /tmp/mpe2-venv/bin/python tools/gen_mpe_fixtures.py \
-        --out /tmp/fixtures-mpe2-new --seeds 0,1,2 --steps 50
+        --out /tmp/fixtures-mpe2-new --seeds 0,1,2 --steps 50 \
+        --skip collect_treasure --skip simple_formation --skip simple_line
 
     (--seeds 0,1,2 --steps 50, without --lean and with --obs-every 1, is the
-    plan of the vendored set.)
+    plan of the vendored set; its three mpe2-only scenarios come from a second
+    run with mpe2 1.2.0 and --only collect_treasure --only simple_formation
+    --only simple_line into the same folder: docs/fixtures.md.)
 
     --out DIR        output folder (created); one <case_id>.json per case,
                      plus index.json (manifest), rng_numpy_pcg64.json and
@@ -34,7 +40,9 @@ Usage (from the repository root)
                      Multi-episode cases keep the default max_cycles=25 and run
                      ceil(N/25) episodes of 25 steps (first reset seeded, later
                      resets unseeded, i.e. the RNG stream continues).
-    --only NAME      only cases whose id contains NAME (repeatable)
+    --only NAME      only cases whose id contains NAME (repeatable); the other
+                     entries of an existing index.json in --out are kept
+    --skip NAME      leave out the cases whose id contains NAME (repeatable)
     --lean           one continuous-action seed per scenario instead of two,
                      and no biased num_adversaries=4 simple_tag case
     --obs-every K    record step observations only when t % K == 0 and at the
@@ -45,7 +53,7 @@ Usage (from the repository root)
 Determinism
 -----------
 * Scenario noise (u_noise / c_noise) is left as the scenarios set it (None in
-  all nine), so dynamics are a pure function of state and actions.
+  all twelve), so dynamics are a pure function of state and actions.
 * Actions come from the script's own numpy Generator, seeded from
   (reset seed, crc32(case id)); they are recorded, so a consumer never needs
   to reproduce that generator.
@@ -105,7 +113,26 @@ SCENARIOS = {
             "num_forests": 2,
         },
     ),
+    # mpe2-only scenarios, module names of mpe2 1.2
+    "collect_treasure": (
+        "collect_treasure_v1",
+        {
+            "num_collectors": 6,
+            "num_deposits": 2,
+            "num_treasures": 6,
+            "num_agent_neighbors": None,
+            "num_landmark_neighbors": None,
+            "radius": None,
+            "knn_mode": "compact",
+        },
+    ),
+    "simple_formation": ("simple_formation_v2", {"N": 4, "terminate_on_success": False}),
+    "simple_line": ("simple_line_v2", {"N": 4, "terminate_on_success": False}),
 }
+
+# Scenarios whose landmarks move (collect_treasure's treasures are picked up and
+# respawn): their step records hold every entity's state and the hidden state.
+MOVING_LANDMARKS = ("collect_treasure",)
 
 ORDER = [
     "simple_spread",
@@ -119,6 +146,14 @@ ORDER = [
     "simple_world_comm",
 ]
 
+# mpe2's additions, recorded from mpe2 1.2.0: one continuous and one discrete
+# uniform case each (their second seed drives the biased policies)
+MPE2_ONLY = ["collect_treasure", "simple_formation", "simple_line"]
+
+# collect_treasure's observations are long (86 and 84 values): its cases run
+# 25 steps per episode whatever --steps says, to keep the files small.
+SHORT_STEPS = {"collect_treasure": 25}
+
 
 def build_plan(seeds, steps, lean=False):
     s0 = seeds[0]
@@ -126,7 +161,8 @@ def build_plan(seeds, steps, lean=False):
     s2 = seeds[2] if len(seeds) > 2 else seeds[-1] + 2
     plan = []
 
-    def add(scn, mode, seed, extra=None, policy="uniform", tag="", episodes=1, ep_steps=None):
+    def add(scn, mode, seed, extra=None, policy="uniform", tag="", episodes=1, ep_steps=None,
+            success_at_limit=False):
         kw = dict(SCENARIOS[scn][1])
         kw.update(extra or {})
         parts = [scn]
@@ -138,7 +174,8 @@ def build_plan(seeds, steps, lean=False):
         parts.append(f"s{seed}")
         plan.append(dict(case_id="__".join(parts), scenario=scn, kwargs=kw, mode=mode,
                          seed=seed, policy=policy, episodes=episodes,
-                         steps=ep_steps or steps))
+                         steps=ep_steps or SHORT_STEPS.get(scn, steps),
+                         success_at_limit=success_at_limit))
 
     for scn in ORDER:
         add(scn, "cont", s0)
@@ -165,6 +202,26 @@ def build_plan(seeds, steps, lean=False):
     n_ep = max(1, math.ceil(steps / 25))
     for scn in ("simple_spread", "simple_tag", "simple_adversary"):
         add(scn, "cont", s2, tag=f"ep{n_ep}x25", episodes=n_ep, ep_steps=25)
+    # mpe2-only scenarios: uniform actions; other counts; collectors that pick up and deliver
+    # (respawns, and in two episodes the respawn generator copied at each
+    # reset); agents driven onto their targets until terminate_on_success ends
+    # the episode, once exactly on the last cycle (termination, not truncation)
+    for scn in MPE2_ONLY:
+        add(scn, "cont", s0)
+        add(scn, "disc", s2)
+    add("collect_treasure", "cont", s0,
+        {"num_collectors": 3, "num_deposits": 3, "num_treasures": 4})
+    for mode in ("cont", "disc"):
+        add("collect_treasure", mode, s1, policy="collect")
+    add("collect_treasure", "cont", s2, policy="collect", tag="ep2x25", episodes=2, ep_steps=25)
+    for scn, counts in (("simple_formation", (3, 9)), ("simple_line", (1, 2, 9))):
+        for n in counts:
+            add(scn, "cont", s0, {"N": n})
+        for mode in ("cont", "disc"):
+            add(scn, mode, s1, {"terminate_on_success": True}, policy="to_targets")
+        add(scn, "cont", s2, {"terminate_on_success": True}, policy="to_targets",
+            tag="at_limit", success_at_limit=True)
+        add(scn, "cont", s2, tag="ep2x25", episodes=2, ep_steps=25)
     return plan
 
 
@@ -234,7 +291,7 @@ def static_entities(scn, world):
             d["u_noise"] = e.u_noise
             d["c_noise"] = e.c_noise
             d["u_range"] = fl(e.u_range)
-            for flag in ("adversary", "leader", "speaker"):
+            for flag in ("adversary", "leader", "speaker", "collector"):
                 if hasattr(e, flag):
                     d[flag] = bool(getattr(e, flag))
         else:
@@ -273,6 +330,10 @@ def hidden_state(scn, world):
     if scn == "simple_speaker_listener":
         h["goal_a"] = index_of(A, A[0].goal_a)
         h["goal_b"] = index_of(L, A[0].goal_b)
+    if scn == "collect_treasure":
+        h["holding"] = [a.holding for a in A if a.collector]
+        h["treasure_alive"] = [bool(lm.alive) for lm in L]
+        h["treasure_types"] = [int(lm.type) for lm in L]
     return h
 
 
@@ -304,11 +365,56 @@ def prey_list(world):
     return [a for a in world.agents if not getattr(a, "adversary", False)]
 
 
-def desired_direction(policy, agent, world):
+def nearest(p, entities):
+    return min(entities, key=lambda e: np.sum((e.state.p_pos - p) ** 2), default=None)
+
+
+def collect_goal(agent, world):
+    """collect_treasure: where an agent heads under the ``collect`` policy."""
+    p = agent.state.p_pos
+    collectors = [a for a in world.agents if a.collector]
+    if agent.collector:
+        if agent.holding is None:
+            lm = nearest(p, [lm for lm in world.landmarks if lm.alive])
+            return None if lm is None else lm.state.p_pos
+        return next(a for a in world.agents if not a.collector and a.d_i == agent.holding).state.p_pos
+    carrier = nearest(p, [c for c in collectors if c.holding == agent.d_i])
+    if carrier is not None:
+        return carrier.state.p_pos
+    return np.mean([c.state.p_pos for c in collectors], axis=0)
+
+
+def assigned_targets(env, world):
+    """simple_formation / simple_line: each agent's target under the matching
+    the scenario computes (recomputed here, for the ``to_targets`` policy)."""
+    from scipy.optimize import linear_sum_assignment
+
+    scen = env.unwrapped.scenario
+    if hasattr(scen, "_expected_positions"):
+        expected = scen._expected_positions
+    else:
+        n = len(world.agents)
+        lm = world.landmarks[0].state.p_pos
+        angles = [math.atan2(*(a.state.p_pos - lm)[::-1]) % (2 * math.pi) for a in world.agents]
+        theta = min(angles)
+        expected = [lm + scen.TARGET_RADIUS * np.array([math.cos(theta + i * 2 * math.pi / n),
+                                                        math.sin(theta + i * 2 * math.pi / n)])
+                    for i in range(n)]
+    dists = np.array([[np.linalg.norm(a.state.p_pos - t) for t in expected] for a in world.agents])
+    _, cols = linear_sum_assignment(dists)
+    return {a.name: expected[c] for a, c in zip(world.agents, cols)}
+
+
+def desired_direction(policy, agent, world, env=None):
     """Unit vector an agent should push toward under a biased policy."""
     p = agent.state.p_pos
     movers = [a for a in world.agents if a.movable and a is not agent]
-    if policy == "converge":
+    if policy == "collect":
+        goal = collect_goal(agent, world)
+        if goal is None:
+            return None
+        d = goal - p
+    elif policy == "converge":
         if not movers:
             return None
         d = np.mean([a.state.p_pos for a in movers], axis=0) - p
@@ -329,8 +435,27 @@ def desired_direction(policy, agent, world):
     return None if n == 0 else d / n
 
 
-def make_action(policy, mode, agent, world, space, rng):
+def to_target_force(agent, target):
+    """A force that brings the agent to rest on its target (a damped
+    proportional controller), as the movement entries [0, -x, +x, -y, +y]."""
+    f = 10.0 * (target - agent.state.p_pos) - 5.0 * agent.state.p_vel
+    s = 5.0 if agent.accel is None else agent.accel
+    f = np.clip(f / s, -1.0, 1.0)
+    return np.array([0.0, max(-f[0], 0), max(f[0], 0), max(-f[1], 0), max(f[1], 0)])
+
+
+def make_action(policy, mode, agent, world, space, rng, env=None):
     mdim = 5 if agent.movable else 0
+    if policy == "to_targets":
+        target = assigned_targets(env, world)[agent.name]
+        if mode == "cont":
+            a = grid(to_target_force(agent, target))
+            return a, vec(a)
+        err = target - agent.state.p_pos
+        ahead = err - 0.3 * agent.state.p_vel  # where it stops if it coasts
+        k = int(np.argmax(np.abs(ahead)))
+        move = 0 if abs(ahead[k]) < 0.04 else (2 if ahead[k] > 0 else 1) + 2 * k
+        return move, move
     if mode == "cont":
         dim = space.shape[0]
         a = rng.integers(0, 1025, dim) / 1024.0  # uniform on the grid k/1024
@@ -422,6 +547,13 @@ def run_case(case, obs_every=1):
 
     cov = {k: 0 for k in ("contact_agent_agent", "contact_agent_landmark", "prey_caught",
                           "boundary_penalty", "any_coord_beyond_0.9", "food_touch", "in_forest")}
+    extra_cov = {
+        "collect_treasure": ("treasure_pickup", "treasure_delivery", "treasure_respawn"),
+        "simple_formation": ("agent_on_target", "terminated"),
+        "simple_line": ("agent_on_target", "terminated"),
+    }
+    cov.update({k: 0 for k in extra_cov.get(scn, ())})
+    moving = scn in MOVING_LANDMARKS
     ent_static = out["entities"]
     for ep in range(case["episodes"]):
         seed = case["seed"] if ep == 0 else None
@@ -435,26 +567,33 @@ def run_case(case, obs_every=1):
         lm_state = [(e.state.p_pos.copy(), e.state.p_vel.copy()) for e in world.landmarks]
         for t in range(case["steps"]):
             actions, rec = {}, []
+            alive_before = [bool(getattr(lm, "alive", True)) for lm in world.landmarks]
             for a in world.agents:
-                act, r = make_action(case["policy"], case["mode"], a, world, env.action_space(a.name), rng)
+                act, r = make_action(case["policy"], case["mode"], a, world,
+                                     env.action_space(a.name), rng, env)
                 actions[a.name] = act
                 rec.append(r)
             obs, rew, term, trunc, infos = env.step(actions)
             names = [a.name for a in world.agents]
             o = api_obs(env, world, obs)  # always checked
-            keep = (t + 1) % obs_every == 0 or t + 1 == case["steps"]
-            episode["steps"].append({
+            ended = any(term.values()) or any(trunc.values())
+            keep = (t + 1) % obs_every == 0 or t + 1 == case["steps"] or ended
+            record = {
                 "t": t + 1,
                 "actions": rec,
                 "obs": o if keep else None,
                 "rewards": [float(rew[k]) for k in names],
                 "terminations": [bool(term[k]) for k in names],
                 "truncations": [bool(trunc[k]) for k in names],
-                "state": world_state(world, agents_only=True),
-            })
-            # landmarks never move in these scenarios: per-step state lists agents only
-            for e, (p0, v0) in zip(world.landmarks, lm_state):
-                assert np.array_equal(e.state.p_pos, p0) and np.array_equal(e.state.p_vel, v0)
+                "state": world_state(world, agents_only=not moving),
+            }
+            if moving:
+                record["scenario"] = hidden_state(scn, world)
+            else:
+                # landmarks never move in these scenarios: per-step state lists agents only
+                for e, (p0, v0) in zip(world.landmarks, lm_state):
+                    assert np.array_equal(e.state.p_pos, p0) and np.array_equal(e.state.p_vel, v0)
+            episode["steps"].append(record)
             # coverage bookkeeping
             ents = world.entities
             hit = set()
@@ -478,8 +617,24 @@ def run_case(case, obs_every=1):
                     hit.add("any_coord_beyond_0.9")
                     if scn in ("simple_tag", "simple_world_comm") and not a.adversary:
                         hit.add("boundary_penalty")
+            scen = env.unwrapped.scenario
+            if scn == "collect_treasure":
+                if scen._cached_global_collecting:
+                    hit.add("treasure_pickup")
+                if scen._cached_global_deposit:
+                    hit.add("treasure_delivery")
+                if any(not a and lm.alive for a, lm in zip(alive_before, world.landmarks)):
+                    hit.add("treasure_respawn")
+            if scn in ("simple_formation", "simple_line"):
+                if np.any(scen._delta_dists < scen.DIST_THRESHOLD):
+                    hit.add("agent_on_target")
+                if any(term.values()):
+                    hit.add("terminated")
             for k in hit:
                 cov[k] += 1
+            if ended:
+                assert t + 1 == case["steps"] or any(term.values()), "ended early"
+                break
         out["episodes"].append(episode)
     out["coverage"] = cov
     env.close()
@@ -544,8 +699,8 @@ Case file (`format: "mpe-fixture/1"`), top level:
 - `agents`: names in world/API order; every per-agent list below uses it.
 - `entities`: static properties in world order (agents, then landmarks):
   name, kind, size, mass, movable, collide, accel, max_speed; agents also
-  silent, u_noise, c_noise, u_range and adversary/leader/speaker flags;
-  simple_world_comm landmarks carry `role` obstacle | food | forest.
+  silent, u_noise, c_noise, u_range and adversary/leader/speaker/collector
+  flags; simple_world_comm landmarks carry `role` obstacle | food | forest.
 - `action_spaces` per agent (`box` with shape, or `discrete` with n), `obs_dims`.
 - `episodes`: list of {`reset_seed`, `reset`, `steps`}. `reset_seed` null
   means reset() without a seed (the RNG stream continues).
@@ -553,16 +708,23 @@ Case file (`format: "mpe-fixture/1"`), top level:
     `c` (comm vector per agent).
   - `reset.scenario`: hidden state drawn at reset: `colors` (per entity) and,
     where the scenario has them, `goal_landmark`, `key_landmark`, `goal_a`,
-    `goal_b` (indices into agents / landmarks).
+    `goal_b` (indices into agents / landmarks); collect_treasure: `holding`
+    (per collector: a treasure type or null), `treasure_alive`,
+    `treasure_types` (per treasure).
   - `reset.obs` and `steps[i].obs`: per agent, float32 observation (the API
     output); null on steps not kept (see `obs_every`).
   - `steps[i]`: `t` (1-based step in the episode), `actions` (per agent: float
     list for continuous, int for discrete), `obs`, `rewards`, `terminations`,
     `truncations` (per agent), `state` (`p_pos`, `p_vel` per agent only,
-    since landmarks never move; `c` per agent).
+    since landmarks never move; `c` per agent). collect_treasure, whose
+    treasures are picked up and respawn, records `p_pos`, `p_vel` of every
+    entity and the step's `scenario` (as `reset.scenario`). An episode ended
+    by `terminate_on_success` has fewer steps than `max_cycles`.
 - `coverage`: number of steps with agent-agent contact, agent-landmark
   contact, prey caught, boundary penalty, any coordinate beyond 0.9, food
-  touched, agent in a forest.
+  touched, agent in a forest; collect_treasure adds treasure pickups,
+  deliveries and respawns, simple_formation and simple_line an agent within
+  0.05 of its target and termination.
 
 Number encoding: float64 values (state, rewards, actions) use shortest
 round-trip decimal form and parse back bit-identical. Observations use the
@@ -577,6 +739,7 @@ def main(argv=None):
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--only", action="append", default=[])
+    ap.add_argument("--skip", action="append", default=[])
     ap.add_argument("--obs-every", type=int, default=1,
                     help="record step observations only every K steps (and at the last step)")
     ap.add_argument("--lean", action="store_true",
@@ -588,9 +751,18 @@ def main(argv=None):
     plan = build_plan(seeds, args.steps, lean=args.lean)
     if args.only:
         plan = [c for c in plan if any(o in c["case_id"] for o in args.only)]
+    plan = [c for c in plan if not any(o in c["case_id"] for o in args.skip)]
     index = []
     total = 0
     for case in plan:
+        if case["success_at_limit"]:
+            # Find the step at which terminate_on_success ends the episode, then
+            # record the case again with max_cycles set to it: mpe2 1.2 reports a
+            # success on the last cycle as termination, not truncation.
+            probe = run_case(case, obs_every=args.obs_every)
+            steps = probe["episodes"][0]["steps"]
+            assert steps[-1]["terminations"][0], f"{case['case_id']}: no success in {case['steps']} steps"
+            case = dict(case, steps=len(steps))
         data = run_case(case, obs_every=args.obs_every)
         text = dumps(data)
         path = os.path.join(args.out, case["case_id"] + ".json")
@@ -606,9 +778,20 @@ def main(argv=None):
     rng = json.dumps(rng_fixture(seeds), indent=1)
     with open(os.path.join(args.out, "rng_numpy_pcg64.json"), "w") as f:
         f.write(rng + "\n")
-    with open(os.path.join(args.out, "index.json"), "w") as f:
-        json.dump({"format": FORMAT, "seeds": seeds, "steps": args.steps, "lean": args.lean,
-                   "obs_every": args.obs_every, "cases": index}, f, indent=1)
+    header = {"format": FORMAT, "seeds": seeds, "steps": args.steps, "lean": args.lean,
+              "obs_every": args.obs_every}
+    index_path = os.path.join(args.out, "index.json")
+    if args.only and os.path.exists(index_path):
+        # Keep the cases of the existing index (and its plan), replacing the
+        # ones recorded again; new cases come last.
+        with open(index_path) as f:
+            old = json.load(f)
+        fresh = {c["case_id"]: c for c in index}
+        merged = [fresh.pop(c["case_id"], c) for c in old["cases"]]
+        index = merged + list(fresh.values())
+        header = {k: v for k, v in old.items() if k != "cases"}
+    with open(index_path, "w") as f:
+        json.dump(dict(header, cases=index), f, indent=1)
         f.write("\n")
     with open(os.path.join(args.out, "README.md"), "w") as f:
         f.write(README)

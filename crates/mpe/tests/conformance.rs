@@ -29,7 +29,7 @@ fn replay_all(dir: &str, min_cases: usize) {
 
 #[test]
 fn mpe2_fixtures_replay_exactly() {
-    replay_all("fixtures-mpe2", 45);
+    replay_all("fixtures-mpe2", 68);
 }
 
 #[test]
