@@ -279,7 +279,8 @@ pub enum BenchCommand {
 #[derive(clap::Args, Clone, Debug)]
 pub struct EnvArgs {
     /// Scenario: simple, simple_adversary, simple_crypto, simple_push, simple_reference,
-    /// simple_speaker_listener, simple_spread, simple_tag, simple_world_comm.
+    /// simple_speaker_listener, simple_spread, simple_tag, simple_world_comm, and (mpe2 flavour
+    /// only) collect_treasure, simple_formation, simple_line.
     #[arg(long, default_value = "simple_spread")]
     pub scenario: String,
     /// Implementation to reproduce: mpe2 (maintained package) or openai (the papers' original code).
@@ -342,8 +343,11 @@ pub fn random_episode_frames(
                 ),
             })
             .collect();
-        env.step(&actions)?;
+        let out = env.step(&actions)?;
         frames.push(env.render(&opts));
+        if out.terminations.iter().any(|&t| t) {
+            break; // terminate_on_success: every agent reached its target
+        }
     }
     Ok(frames)
 }
@@ -373,7 +377,8 @@ pub struct TrainArgs {
     /// A scenario argument KEY=VALUE (repeatable), e.g. --arg num_obstacles=3.
     #[arg(long = "arg", value_name = "KEY=VALUE")]
     pub args: Vec<String>,
-    /// Main team size (simple_spread N, simple_tag predators, simple_adversary good agents).
+    /// Main team size (simple_spread, simple_formation, simple_line N, simple_tag predators,
+    /// simple_adversary good agents, collect_treasure collectors).
     #[arg(long, value_parser = at_least_one())]
     pub agents: Option<usize>,
     /// Algorithm of every agent: maddpg, ddpg, matd3, maddpg-pc (or maddpg-3pc, maddpg-3pc-wo-ps).

@@ -163,8 +163,9 @@ pub struct TrainConfig {
     /// `openai` (the papers' original code) or `mpe2`.
     #[serde(with = "as_text")]
     pub flavour: Flavour,
-    /// Size of the scenario's main team: simple_spread `N`, simple_tag and simple_world_comm
-    /// `num_adversaries`, simple_adversary `N` (good agents). Overrides `scenario_args`.
+    /// Size of the scenario's main team: simple_spread, simple_formation and simple_line `N`,
+    /// simple_tag and simple_world_comm `num_adversaries`, simple_adversary `N` (good agents),
+    /// collect_treasure `num_collectors`. Overrides `scenario_args`.
     pub agents: Option<usize>,
     /// Scenario constructor arguments (`N`, `num_good`, `num_adversaries`, `num_obstacles`, …).
     pub scenario_args: BTreeMap<String, toml::Value>,
@@ -277,8 +278,12 @@ impl Default for TrainConfig {
 /// The scenario argument that the `agents` key sets.
 fn agents_key(kind: ScenarioKind) -> Option<&'static str> {
     match kind {
-        ScenarioKind::SimpleSpread | ScenarioKind::SimpleAdversary => Some("N"),
+        ScenarioKind::SimpleSpread
+        | ScenarioKind::SimpleAdversary
+        | ScenarioKind::SimpleFormation
+        | ScenarioKind::SimpleLine => Some("N"),
         ScenarioKind::SimpleTag | ScenarioKind::SimpleWorldComm => Some("num_adversaries"),
+        ScenarioKind::CollectTreasure => Some("num_collectors"),
         _ => None,
     }
 }
@@ -340,6 +345,11 @@ impl TrainConfig {
 
     /// The environment config (episodes are cut by the runner, so no `max_cycles`).
     pub fn env_config(&self) -> Result<EnvConfig, ConfigError> {
+        if self.flavour == Flavour::OpenAi && !self.scenario.has_openai() {
+            // Worded to end in the flavour, which the command line may follow with "(the default)".
+            let message = format!("{} exists in mpe2 only (the original openai/multiagent-particle-envs code has no such scenario): use the mpe2 flavour, not openai", self.scenario);
+            return Err(ConfigError::new("flavour", message));
+        }
         let mut cfg = EnvConfig::new(self.scenario, self.flavour);
         for (k, v) in &self.scenario_args {
             let key = format!("scenario_args.{k}");
@@ -353,13 +363,16 @@ impl TrainConfig {
             cfg.set(k, &text)
                 .map_err(|e| ConfigError::new(&key, e.to_string()))?;
         }
+        if cfg.params.terminate_on_success {
+            return Err(ConfigError::new("scenario_args.terminate_on_success", "must be false: the trainer runs every episode for `episode_len` steps and cannot end one early"));
+        }
         cfg.max_cycles = None;
         cfg.continuous_actions = true;
         cfg.validate()
             .map_err(|e| ConfigError::new("scenario_args", e.to_string()))?;
         if let Some(n) = self.agents {
             let Some(arg) = agents_key(self.scenario) else {
-                return Err(ConfigError::new("agents", format!("applies to simple_spread, simple_tag, simple_adversary and simple_world_comm, not {}; use `scenario_args`", self.scenario)));
+                return Err(ConfigError::new("agents", format!("applies to simple_spread, simple_tag, simple_adversary, simple_world_comm, simple_formation, simple_line and collect_treasure, not {}; use `scenario_args`", self.scenario)));
             };
             if let Some(v) = self.scenario_args.get(arg) {
                 return Err(ConfigError::new(
