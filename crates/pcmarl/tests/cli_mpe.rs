@@ -17,7 +17,7 @@ fn fixtures(name: &str) -> String {
 fn verify_passes_every_vendored_fixture_and_ends_with_the_count() {
     let (code, out, _) = pcmarl(&["mpe", "verify", &fixtures("fixtures-mpe2")]);
     assert_eq!(code, 0, "{out}");
-    assert_eq!(out.lines().last().unwrap(), "45 passed, 0 failed");
+    assert_eq!(out.lines().last().unwrap(), "68 passed, 0 failed");
     let (code, out, _) = pcmarl(&["mpe", "verify", &fixtures("fixtures-openai")]);
     assert_eq!(code, 0, "{out}");
     assert_eq!(out.lines().last().unwrap(), "21 passed, 0 failed");
@@ -72,7 +72,9 @@ fn bad_input_gives_a_message_not_a_backtrace() {
     let (code, _, err) = pcmarl(&["mpe", "info", "--scenario", "simple_sprad"]);
     assert_eq!(code, 2);
     assert!(
-        err.starts_with("error: unknown scenario `simple_sprad`; valid scenarios: simple,"),
+        err.starts_with(
+            "error: unknown scenario `simple_sprad`; valid scenarios: collect_treasure, simple,"
+        ),
         "{err}"
     );
     let (code, _, err) = pcmarl(&["mpe", "verify", "/no/such/dir"]);
