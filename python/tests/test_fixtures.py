@@ -17,7 +17,17 @@ def listed(directory: str) -> list[str]:
         return [os.path.join(d, c["file"]) for c in json.load(f)["cases"]]
 
 
-FILES = listed("fixtures-mpe2") + listed("fixtures-openai")
+#: Scenarios of the Rust MPE that have no Python module yet (mpe2's `collect_treasure_v1`,
+#: `simple_formation_v2`, `simple_line_v2`): their fixtures are replayed by the Rust tests only.
+NO_MODULE_YET = {"collect_treasure", "simple_formation", "simple_line"}
+
+
+def has_module(path: str) -> bool:
+    with open(path) as f:
+        return json.load(f)["scenario"] not in NO_MODULE_YET
+
+
+FILES = [f for f in listed("fixtures-mpe2") + listed("fixtures-openai") if has_module(f)]
 
 
 def test_fixtures_are_there():

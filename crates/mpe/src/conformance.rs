@@ -431,6 +431,17 @@ struct Listed {
     steps_per_episode: u64,
 }
 
+/// The steps an episode of a case file records, and whether its last step terminated every agent.
+fn episode_length(episode: &Value) -> (usize, bool) {
+    let steps = episode.get("steps").and_then(Value::as_array);
+    let terminated = steps
+        .and_then(|s| s.last())
+        .and_then(|s| s.get("terminations"))
+        .and_then(Value::as_array)
+        .is_some_and(|t| !t.is_empty() && t.iter().all(|x| x.as_bool() == Some(true)));
+    (steps.map_or(0, Vec::len), terminated)
+}
+
 impl Listed {
     fn parse(entry: &Value) -> Result<Listed, String> {
         let text = |key: &str| {
@@ -469,17 +480,18 @@ impl Listed {
                 self.case_id
             ));
         }
-        let steps: Vec<usize> = case
+        // (steps, whether the last one terminated every agent) of each episode.
+        let steps: Vec<(usize, bool)> = case
             .get("episodes")
             .and_then(Value::as_array)
-            .map(|eps| {
-                eps.iter()
-                    .map(|e| e.get("steps").and_then(Value::as_array).map_or(0, Vec::len))
-                    .collect()
-            })
+            .map(|eps| eps.iter().map(episode_length).collect())
             .unwrap_or_default();
         let (episodes, per) = (self.episodes, self.steps_per_episode);
-        if steps.len() as u64 != episodes || steps.iter().any(|&s| s as u64 != per) {
+        // An episode that terminated (`terminate_on_success`) may end before the listed steps.
+        let whole =
+            |&(s, terminated): &(usize, bool)| s as u64 == per || terminated && (s as u64) < per;
+        if steps.len() as u64 != episodes || !steps.iter().all(whole) {
+            let steps: Vec<usize> = steps.iter().map(|&(s, _)| s).collect();
             return Err(format!(
                 "the file has {} episode(s) of {steps:?} steps; {INDEX} lists {episodes} of {per} steps",
                 steps.len()

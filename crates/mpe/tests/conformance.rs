@@ -2,6 +2,9 @@
 
 use std::path::Path;
 
+/// Cases of the vendored mpe2 set (every one passes but the one a test breaks).
+const MPE2_CASES: usize = 68;
+
 fn replay_all(dir: &str, min_cases: usize) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests")
@@ -29,7 +32,7 @@ fn replay_all(dir: &str, min_cases: usize) {
 
 #[test]
 fn mpe2_fixtures_replay_exactly() {
-    replay_all("fixtures-mpe2", 68);
+    replay_all("fixtures-mpe2", MPE2_CASES);
 }
 
 #[test]
@@ -117,7 +120,7 @@ fn a_case_of_an_unknown_format_fails() {
     let path = copy.0.join("simple__cont__s0.json");
     let text = std::fs::read_to_string(&path).unwrap();
     std::fs::write(&path, text.replace("mpe-fixture/1", "mpe-fixture/9")).unwrap();
-    let m = only_failure(&copy, "simple__cont__s0", 44);
+    let m = only_failure(&copy, "simple__cont__s0", MPE2_CASES - 1);
     assert!(
         m.contains("unknown format `mpe-fixture/9`; this version reads `mpe-fixture/1`"),
         "{m}"
@@ -173,7 +176,7 @@ fn a_case_with_fewer_steps_than_listed_fails() {
             .unwrap()
             .truncate(3)
     });
-    let m = only_failure(&copy, "simple_tag__disc__s2", 44);
+    let m = only_failure(&copy, "simple_tag__disc__s2", MPE2_CASES - 1);
     assert!(
         m.contains("the file has 1 episode(s) of [3] steps; index.json lists 1 of 50 steps"),
         "{m}"
@@ -186,14 +189,14 @@ fn a_case_with_fewer_steps_than_listed_fails() {
 fn missing_unreadable_and_unlisted_cases_fail() {
     let copy = FixtureCopy::of("fixtures-mpe2", "missing-case");
     std::fs::remove_file(copy.0.join("simple_push__cont__s0.json")).unwrap();
-    let m = only_failure(&copy, "simple_push__cont__s0", 44);
+    let m = only_failure(&copy, "simple_push__cont__s0", MPE2_CASES - 1);
     assert!(
         m.starts_with("listed in index.json, but cannot read ")
             && m.contains("simple_push__cont__s0.json"),
         "{m}"
     );
     std::fs::write(copy.0.join("simple_push__cont__s0.json"), "{\"format\": ").unwrap();
-    let m = only_failure(&copy, "simple_push__cont__s0", 44);
+    let m = only_failure(&copy, "simple_push__cont__s0", MPE2_CASES - 1);
     assert!(m.contains("is not valid JSON"), "{m}");
 
     let copy = FixtureCopy::of("fixtures-mpe2", "unlisted-case");
@@ -202,7 +205,7 @@ fn missing_unreadable_and_unlisted_cases_fail() {
         copy.0.join("extra.json"),
     )
     .unwrap();
-    let m = only_failure(&copy, "simple__cont__s0", 45);
+    let m = only_failure(&copy, "simple__cont__s0", MPE2_CASES);
     assert!(
         m.contains("a case file that index.json does not list"),
         "{m}"

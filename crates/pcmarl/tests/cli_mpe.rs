@@ -64,7 +64,7 @@ fn verify_fails_a_case_of_an_unknown_format() {
         ),
         "{out}"
     );
-    assert_eq!(out.lines().last().unwrap(), "44 passed, 1 failed");
+    assert_eq!(out.lines().last().unwrap(), "67 passed, 1 failed");
 }
 
 #[test]

@@ -35,3 +35,9 @@ python3 tools/join_metrics.py --experiment table5 --out "$tmp/table5/metrics_run
     --take "$R/smoothing/scenarios/metrics_runs.csv|*|3PC simplex ς0.2|MADDPG-3PC" \
     --maybe "$new|*|MADDPG-3PC"
 "$PCMARL" report "$tmp/table5" --out "$OUT/table5"
+# Every claim under both readings, side by side.
+for t in table3 table5; do
+  python3 tools/claims_side_by_side.py "$R/$t/claims.csv" "$OUT/$t/claims.csv" \
+      --names "literal (element-wise noise)" "recommended (simplex noise)" > "$tmp/claims_$t.md"
+  mv "$tmp/claims_$t.md" "$OUT/claims_$t.md"
+done
