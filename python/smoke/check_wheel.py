@@ -2,7 +2,6 @@
 toolchain (python/test.sh builds the wheel and runs this): every module imports, passes
 PettingZoo's API tests in both APIs, reproduces its seeded reset, and VecEnv steps."""
 
-import importlib
 import shutil
 import sys
 
@@ -10,27 +9,17 @@ import numpy as np
 from pettingzoo.test import api_test, parallel_api_test
 
 import pcmarl
-from pcmarl.mpe import VecEnv
+from pcmarl.mpe import VecEnv, mpe_environments, mpe_environments_1_1
 
-MODULES = [
-    "simple_v3",
-    "simple_adversary_v3",
-    "simple_crypto_v3",
-    "simple_push_v3",
-    "simple_reference_v3",
-    "simple_speaker_listener_v4",
-    "simple_spread_v3",
-    "simple_tag_v3",
-    "simple_world_comm_v3",
-]
 
 
 def main() -> int:
     assert shutil.which("cargo") is None, "the smoke test must run without a Rust toolchain"
     native = sys.modules["pcmarl._native"].__file__
     assert native.endswith(".abi3.so"), f"not an abi3 extension: {native}"
-    for name in MODULES:
-        m = importlib.import_module(f"pcmarl.mpe.{name}")
+    modules = {**mpe_environments, **mpe_environments_1_1}
+    for key, m in modules.items():
+        name = key.split("/", 1)[1]
         parallel_api_test(m.parallel_env(), num_cycles=30)
         api_test(m.env(), num_cycles=10)
         a, _ = m.parallel_env().reset(seed=7)
@@ -41,7 +30,7 @@ def main() -> int:
     rng = np.random.default_rng(0)
     for _ in range(30):
         envs.step(rng.random(envs.action_shape, dtype=np.float32))
-    print(f"wheel smoke test: {len(MODULES)} modules and VecEnv passed ({pcmarl.__name__}, {native})")
+    print(f"wheel smoke test: {len(modules)} modules and VecEnv passed ({pcmarl.__name__}, {native})")
     return 0
 
 

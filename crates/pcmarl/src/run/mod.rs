@@ -655,16 +655,7 @@ mod tests {
     fn refreshed_snapshots_write_the_bytes_of_fresh_ones() {
         let root = std::env::temp_dir().join(format!("pcmarl-snapshot-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
-        let config = TrainConfig {
-            batch: 8,
-            buffer: 600,
-            episodes: 60,
-            threads: 1,
-            ..TrainConfig::default()
-        }
-        .resolved();
-        let (_, settings) = config.validate().unwrap();
-        let mut run = Prepared::new(&config, &settings, None).unwrap();
+        let (config, mut run) = small_run(0);
         let mut spare = None;
         let mut episodes = 0;
         for (k, more) in [3, 10, 14, 30, 1].into_iter().enumerate() {
