@@ -286,7 +286,7 @@ def test_discrete_indices_out_of_range_name_the_value_given():
 
 
 def test_vec_env_names_are_exact():
-    with pytest.raises(ValueError, match=r"^unknown scenario `simple_spread_v9`; valid scenarios: (.*, )?simple, .*, or mpe2's module names simple_v3, .*simple_speaker_listener_v4"):
+    with pytest.raises(ValueError, match=r"^unknown scenario `simple_spread_v9`; valid scenarios: (.*, )?simple, .*, or mpe2's module names (.*, )?simple_v3, .*simple_speaker_listener_v4"):
         VecEnv("simple_spread_v9", 2)
     with pytest.raises(ValueError, match="unknown scenario `simple_speaker_listener_v3`"):
         VecEnv("simple_speaker_listener_v3", 2)

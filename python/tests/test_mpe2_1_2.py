@@ -64,6 +64,11 @@ def theirs(name: str, kwargs: dict, seed: int, steps: int) -> dict:
         ("simple_push_v3", {"radius": None, "knn_mode": "compact"}),
         ("simple_world_comm_v3", {}),
         ("simple_adversary_v3", {"N": 3}),
+        ("collect_treasure_v1", {}),
+        ("collect_treasure_v1", {"num_collectors": 3, "num_deposits": 3, "num_treasures": 4}),
+        ("simple_formation_v2", {}),
+        ("simple_formation_v2", {"N": 3, "terminate_on_success": True, "max_cycles": 40}),
+        ("simple_line_v2", {"N": 2, "terminate_on_success": True}),
     ],
 )
 def test_the_1_2_modules_equal_mpe2_1_2(name, kwargs):
@@ -82,10 +87,7 @@ def test_the_1_2_modules_equal_mpe2_1_2(name, kwargs):
 def test_the_1_2_names_are_there():
     ref = theirs("simple_v3", {}, seed=0, steps=0)
     ours_keys = set(ours.mpe_environments)
-    missing = sorted(set(ref["keys"]) - ours_keys)
-    # The three scenarios the Rust MPE does not have yet are the only names missing.
-    assert set(missing) <= {"mpe/collect_treasure_v1", "mpe/simple_formation_v2", "mpe/simple_line_v2"}
-    assert ours_keys <= set(ref["keys"])
+    assert ours_keys == set(ref["keys"])
 
 
 def test_options_of_1_2_are_refused_away_from_their_defaults():

@@ -5,8 +5,8 @@ Switching from mpe2::
     from pcmarl.mpe import simple_spread_v3          # was: from mpe2 import simple_spread_v3
     env = simple_spread_v3.parallel_env(N=3, continuous_actions=True)
 
-Modules, under both generations of mpe2's names: mpe2 1.2.0's simple_v3, simple_adversary_v3,
-simple_crypto_v3, simple_push_v3, simple_reference_v3, simple_speaker_listener_v4,
+Modules, under both generations of mpe2's names: mpe2 1.2.0's collect_treasure_v1, simple_v3,
+simple_adversary_v3, simple_crypto_v3, simple_formation_v2, simple_line_v2, simple_push_v3, simple_reference_v3, simple_speaker_listener_v4,
 simple_spread_v4, simple_tag_v4, simple_world_comm_v3 (:data:`mpe_environments`, as
 ``mpe2.all_modules.mpe_environments``), and mpe2 1.1.1's simple_spread_v3 and simple_tag_v3
 (:data:`mpe_environments_1_1`). Each is also registered with PettingZoo's registry as
@@ -23,8 +23,11 @@ papers. mpe2's ``benchmark_data``, ``curriculum``, ``terminate_on_success``,
 """
 
 from pcmarl.mpe import (
+    collect_treasure_v1,
     simple_adversary_v3,
     simple_crypto_v3,
+    simple_formation_v2,
+    simple_line_v2,
     simple_push_v3,
     simple_reference_v3,
     simple_speaker_listener_v4,
@@ -46,9 +49,12 @@ __all__ = [
     "VecEnv",
     "mpe_environments",
     "mpe_environments_1_1",
+    "collect_treasure_v1",
     "register_environments",
     "simple_adversary_v3",
     "simple_crypto_v3",
+    "simple_formation_v2",
+    "simple_line_v2",
     "simple_push_v3",
     "simple_reference_v3",
     "simple_speaker_listener_v4",

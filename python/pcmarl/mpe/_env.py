@@ -47,7 +47,17 @@ _UNSUPPORTED_DEFAULTS = {
     "knn_mode": "compact",
 }
 
-_COUNT_ARGS = ("N", "num_good", "num_adversaries", "num_obstacles", "num_food", "num_forests")
+_COUNT_ARGS = (
+    "N",
+    "num_good",
+    "num_adversaries",
+    "num_obstacles",
+    "num_food",
+    "num_forests",
+    "num_collectors",
+    "num_deposits",
+    "num_treasures",
+)
 
 
 class ResetNeeded(ValueError, AttributeError):
@@ -126,6 +136,8 @@ def native_args(
                 if value < 1:
                     raise ValueError(f"bad value for `max_cycles`: {value} is out of range; valid: 1 or more")
                 out.append((key, str(int(value))))
+        elif key == "terminate_on_success":
+            out.append((key, "true" if value else "false"))
         elif key == "continuous_actions":
             if value is None:
                 continue
@@ -139,6 +151,9 @@ def native_args(
                     )
                 continue
             out.append((key, "true" if value else "false"))
+        else:
+            # Every argument a module passes is handled above: one that is not would be lost.
+            raise TypeError(f"{scenario}: argument `{key}` is not understood by pcmarl.mpe")
     return out
 
 
@@ -448,7 +463,17 @@ def build(module: str, args: dict[str, Any], parallel: bool, wrap: bool = True):
     flavour = kwargs.pop("flavour")
     render_mode = kwargs.pop("render_mode")
     dynamic_rescaling = kwargs.pop("dynamic_rescaling")
-    extra = {k: kwargs.pop(k) for k in list(kwargs) if k in _UNSUPPORTED_DEFAULTS}
+    # mpe2's options: at their defaults they are left out; away from them they go to the Rust
+    # scenario where it implements them (`terminate_on_success` of simple_formation and
+    # simple_line) and are refused otherwise.
+    native = set(_native.scenario_args(scenario, "mpe2"))
+    extra = {}
+    for key in [k for k in kwargs if k in _UNSUPPORTED_DEFAULTS]:
+        value = kwargs.pop(key)
+        if key == "terminate_on_success" and key in native and isinstance(value, (bool, np.bool_)):
+            kwargs[key] = bool(value)
+        else:
+            extra[key] = value
     return make_env(
         scenario, name, flavour, render_mode, dynamic_rescaling, kwargs, extra, parallel, wrap
     )

@@ -1,8 +1,9 @@
 """Every module of :mod:`pcmarl.mpe` by its mpe2 name, as ``mpe2.all_modules``.
 
-:data:`mpe_environments` holds mpe2 1.2.0's names (``mpe/simple_spread_v4``, …) of the
-scenarios this package has; :data:`mpe_environments_1_1` the names mpe2 1.1.1 had and 1.2.0
-dropped (``mpe/simple_spread_v3``, ``mpe/simple_tag_v3``). Both generations are registered with
+:data:`mpe_environments` holds mpe2 1.2.0's twelve names (``mpe/simple_spread_v4``, …); :data:`mpe_environments_1_1` the names mpe2 1.1.1 had and 1.2.0
+dropped (``mpe/simple_spread_v3``, ``mpe/simple_tag_v3``; 1.1.1's ``simple_formation_v1`` and
+``simple_line_v1`` end an episode whose success comes on its last step as a truncation, which the
+Rust MPE does not reproduce, so they are not offered). Both generations are registered with
 PettingZoo's registry as ``pcmarl/NAME`` by :func:`register_environments` (called on import).
 """
 
@@ -14,8 +15,11 @@ from types import ModuleType
 import pettingzoo
 
 from pcmarl.mpe import (
+    collect_treasure_v1,
     simple_adversary_v3,
     simple_crypto_v3,
+    simple_formation_v2,
+    simple_line_v2,
     simple_push_v3,
     simple_reference_v3,
     simple_speaker_listener_v4,
@@ -31,9 +35,12 @@ __all__ = ["mpe_environments", "mpe_environments_1_1", "register_environments"]
 
 #: mpe2 1.2.0's module names mapped to the modules (``mpe2.all_modules.mpe_environments``).
 mpe_environments: dict[str, ModuleType] = {
+    "mpe/collect_treasure_v1": collect_treasure_v1,
     "mpe/simple_v3": simple_v3,
     "mpe/simple_adversary_v3": simple_adversary_v3,
     "mpe/simple_crypto_v3": simple_crypto_v3,
+    "mpe/simple_formation_v2": simple_formation_v2,
+    "mpe/simple_line_v2": simple_line_v2,
     "mpe/simple_push_v3": simple_push_v3,
     "mpe/simple_reference_v3": simple_reference_v3,
     "mpe/simple_speaker_listener_v4": simple_speaker_listener_v4,
