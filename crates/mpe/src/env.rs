@@ -502,6 +502,7 @@ impl Env {
         use crate::world::{heap_block, heap_of};
         std::mem::size_of::<Env>()
             + heap_block(std::mem::size_of_val(&*self.scenario))
+            + self.scenario.heap_bytes()
             + self.world.heap_bytes()
             + heap_of(&self.names)
             + self

@@ -35,7 +35,14 @@ fn memory_bytes_covers_what_an_environment_allocates() {
         vec![("num_good", "20"), ("num_forests", "8")],
     ));
     for (name, args) in &cases {
-        for flavour in [mpe::Flavour::Mpe2, mpe::Flavour::OpenAi] {
+        let kind: mpe::ScenarioKind = name.parse().unwrap();
+        // The three mpe2-only scenarios have no openai flavour.
+        let flavours: &[mpe::Flavour] = if kind.has_openai() {
+            &[mpe::Flavour::Mpe2, mpe::Flavour::OpenAi]
+        } else {
+            &[mpe::Flavour::Mpe2]
+        };
+        for &flavour in flavours {
             let before = LIVE.load(Ordering::SeqCst);
             let env = Box::new(mpe::Env::from_args(name, flavour, args).unwrap());
             let live = LIVE.load(Ordering::SeqCst) - before;

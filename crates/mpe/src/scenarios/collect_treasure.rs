@@ -202,6 +202,11 @@ impl CollectTreasure {
 }
 
 impl Scenario for CollectTreasure {
+    fn heap_bytes(&self) -> usize {
+        use crate::world::heap_of;
+        heap_of(&self.types) + heap_of(&self.alive) + heap_of(&self.holding)
+    }
+
     fn make_world(&self) -> World {
         let c = self.num_collectors;
         let mut es: Vec<Entity> = (0..self.n_agents())

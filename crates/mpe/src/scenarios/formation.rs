@@ -85,6 +85,10 @@ impl Formation {
 }
 
 impl Scenario for Formation {
+    fn heap_bytes(&self) -> usize {
+        self.matching.heap_bytes()
+    }
+
     fn make_world(&self) -> World {
         let mut es: Vec<Entity> = (0..self.n)
             .map(|i| {

@@ -80,6 +80,10 @@ fn line_targets(world: &World, n: usize, direction: [f64; 2]) -> impl Iterator<I
 }
 
 impl Scenario for Line {
+    fn heap_bytes(&self) -> usize {
+        self.matching.heap_bytes()
+    }
+
     fn make_world(&self) -> World {
         let mut es: Vec<Entity> = (0..self.n)
             .map(|i| {

@@ -37,6 +37,21 @@ pub(crate) struct Assignment {
 }
 
 impl Assignment {
+    /// Heap bytes of the buffers.
+    pub(crate) fn heap_bytes(&self) -> usize {
+        use crate::world::heap_of;
+        heap_of(&self.cost)
+            + heap_of(&self.u)
+            + heap_of(&self.v)
+            + heap_of(&self.shortest_path_costs)
+            + heap_of(&self.path)
+            + heap_of(&self.col4row)
+            + heap_of(&self.row4col)
+            + heap_of(&self.sr)
+            + heap_of(&self.sc)
+            + heap_of(&self.remaining)
+    }
+
     /// A solver with room for `n × n` problems.
     pub(crate) fn new(n: usize) -> Self {
         Assignment {
@@ -188,6 +203,15 @@ pub(crate) struct Matching {
 }
 
 impl Matching {
+    /// Heap bytes of the matching's buffers.
+    pub(crate) fn heap_bytes(&self) -> usize {
+        use crate::world::heap_of;
+        heap_of(&self.targets)
+            + heap_of(&self.dists)
+            + heap_of(&self.clipped)
+            + self.assignment.heap_bytes()
+    }
+
     /// Room for `n` agents and targets: matching them allocates nothing.
     pub(crate) fn new(n: usize) -> Self {
         Matching {

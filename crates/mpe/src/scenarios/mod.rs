@@ -285,6 +285,11 @@ pub struct Indicators {
 /// One scenario's behaviour. Implementations hold their flavour and parameters.
 pub(crate) trait Scenario: CloneScenario + Send + Sync + std::fmt::Debug {
     /// The entities (agents first), communication dimension, and agents' names.
+    /// Heap bytes the scenario itself owns (buffers kept between steps), for
+    /// [`Env::memory_bytes`](crate::Env::memory_bytes).
+    fn heap_bytes(&self) -> usize {
+        0
+    }
     fn make_world(&self) -> World;
     /// Draws a new episode's state (docs/environment.md, section 5) and sets colours and goals.
     fn reset(&mut self, world: &mut World, rng: &mut Rng);
