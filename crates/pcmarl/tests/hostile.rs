@@ -185,15 +185,21 @@ fn a_run_killed_before_its_first_checkpoint_trains_again_from_the_start() {
     std::fs::remove_dir_all(&root).unwrap();
 }
 
+/// A finished small run of `episodes` under `root`, killed (as it were) before its summary.
+fn finished_without_summary(root: &Path, episodes: usize) -> PathBuf {
+    let dir = root.join("run");
+    let (code, _, err) = train_small(&dir, episodes);
+    assert_eq!(code, 0, "{err}");
+    std::fs::remove_file(dir.join("summary.json")).unwrap();
+    dir
+}
+
 /// Defect 8: a finished checkpoint beside a shorter log was "already finished", and the
 /// summary was computed from the short log.
 #[test]
 fn a_finished_checkpoint_with_a_short_log_is_refused() {
     let root = scratch("short-log");
-    let dir = root.join("run");
-    let (code, _, err) = train_small(&dir, 80);
-    assert_eq!(code, 0, "{err}");
-    std::fs::remove_file(dir.join("summary.json")).unwrap();
+    let dir = finished_without_summary(&root, 80);
     let text = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
     let cut: Vec<&str> = text.lines().take(51).collect();
     write(&dir.join("episodes.csv"), &(cut.join("\n") + "\n"));
@@ -212,10 +218,7 @@ fn a_finished_checkpoint_with_a_short_log_is_refused() {
 #[test]
 fn a_checkpoint_that_is_no_regular_file_is_refused_at_once() {
     let root = scratch("fifo");
-    let dir = root.join("run");
-    let (code, _, err) = train_small(&dir, 50);
-    assert_eq!(code, 0, "{err}");
-    std::fs::remove_file(dir.join("summary.json")).unwrap();
+    let dir = finished_without_summary(&root, 50);
     let ckpt = dir.join("checkpoint.safetensors");
     std::fs::remove_file(&ckpt).unwrap();
     let fifo = root.join("fifo");
@@ -247,10 +250,7 @@ fn a_checkpoint_that_is_no_regular_file_is_refused_at_once() {
 #[test]
 fn a_rebuilt_summary_says_its_timing_is_unknown() {
     let root = scratch("rebuilt");
-    let dir = root.join("run");
-    let (code, _, err) = train_small(&dir, 40);
-    assert_eq!(code, 0, "{err}");
-    std::fs::remove_file(dir.join("summary.json")).unwrap();
+    let dir = finished_without_summary(&root, 40);
     let (code, _, err) = resume(&dir);
     assert_eq!(code, 0, "{err}");
     let s: serde_json::Value =
