@@ -4,22 +4,55 @@ use std::fmt;
 
 /// A multi-agent environment with flat buffers: observations and actions are all agents'
 /// vectors concatenated in agent order; rewards are one per agent.
+///
+/// The set of agents is fixed: every agent acts at every step, and an episode ends for all of
+/// them at once ([`Ending`]).
 pub trait MultiAgentEnv {
     /// Number of agents.
     fn num_agents(&self) -> usize;
     /// Observation size of agent `i`.
     fn obs_dim(&self, i: usize) -> usize;
-    /// Action size of agent `i`.
+    /// Action size of agent `i` (the width of its actor's output).
     fn action_dim(&self, i: usize) -> usize;
+    /// What agent `i`'s actions are; a point of the simplex unless the environment says
+    /// otherwise (the particle environments' soft actions).
+    fn action_kind(&self, _i: usize) -> ActionKind {
+        ActionKind::Simplex
+    }
     /// Starts an episode (reseeding when `seed` is given) and writes the first observations.
     fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), EnvError>;
-    /// Applies `actions` and writes the next observations and the rewards.
+    /// Applies `actions`, writes the next observations and the rewards, and says whether the
+    /// episode goes on.
     fn step(
         &mut self,
         actions: &[f32],
         obs: &mut [f32],
         rewards: &mut [f64],
-    ) -> Result<(), EnvError>;
+    ) -> Result<Ending, EnvError>;
+}
+
+/// How an episode stands after a step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ending {
+    /// The episode goes on.
+    Running,
+    /// A terminal state was reached: the transition's target does not bootstrap
+    /// (`y = r`).
+    Terminated,
+    /// Cut by a time limit: the next state still has a value, so the target bootstraps as
+    /// usual (`y = r + γ·Q′(o′, a′)`).
+    Truncated,
+}
+
+/// The kind of an agent's actions, which sets its actor's output head.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ActionKind {
+    /// A point of the probability simplex: the Gumbel-softmax actor (the particle
+    /// environments' soft actions, or a distribution whose index a discrete environment takes).
+    Simplex,
+    /// A vector in `[−1, 1]ⁿ`: a deterministic actor squashed by `tanh`, with Gaussian
+    /// exploration noise (the environment maps `[−1, 1]` onto its own bounds).
+    Box,
 }
 
 /// An error reported by an environment.
@@ -42,4 +75,9 @@ pub fn obs_dims<E: MultiAgentEnv + ?Sized>(env: &E) -> Vec<usize> {
 /// Action sizes of all agents.
 pub fn action_dims<E: MultiAgentEnv + ?Sized>(env: &E) -> Vec<usize> {
     (0..env.num_agents()).map(|i| env.action_dim(i)).collect()
+}
+
+/// Action kinds of all agents.
+pub fn action_kinds<E: MultiAgentEnv + ?Sized>(env: &E) -> Vec<ActionKind> {
+    (0..env.num_agents()).map(|i| env.action_kind(i)).collect()
 }

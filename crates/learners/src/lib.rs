@@ -56,7 +56,7 @@ mod settings;
 mod train;
 
 pub use critics::CriticSet;
-pub use env::{EnvError, MultiAgentEnv};
+pub use env::{action_dims, action_kinds, obs_dims, ActionKind, Ending, EnvError, MultiAgentEnv};
 pub use error::Error;
 pub use learner::{AgentLosses, Learner, LearnerState};
 pub use linalg::{MatMut, MatRef};

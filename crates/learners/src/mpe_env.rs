@@ -1,6 +1,6 @@
 //! [`MultiAgentEnv`] for the particle environments of the `mpe` crate.
 
-use crate::env::{EnvError, MultiAgentEnv};
+use crate::env::{Ending, EnvError, MultiAgentEnv};
 
 impl MultiAgentEnv for mpe::Env {
     fn num_agents(&self) -> usize {
@@ -25,9 +25,16 @@ impl MultiAgentEnv for mpe::Env {
         actions: &[f32],
         obs: &mut [f32],
         rewards: &mut [f64],
-    ) -> Result<(), EnvError> {
-        self.step_flat(actions, obs, rewards)
-            .map(|_| ())
-            .map_err(|e| EnvError(e.to_string()))
+    ) -> Result<Ending, EnvError> {
+        let status = self
+            .step_flat(actions, obs, rewards)
+            .map_err(|e| EnvError(e.to_string()))?;
+        Ok(if status.terminated {
+            Ending::Terminated
+        } else if status.truncated {
+            Ending::Truncated
+        } else {
+            Ending::Running
+        })
     }
 }

@@ -2,7 +2,7 @@
 
 use std::time::{Duration, Instant};
 
-use crate::env::{action_dims, obs_dims, MultiAgentEnv};
+use crate::env::{action_dims, obs_dims, Ending, MultiAgentEnv};
 use crate::error::Error;
 use crate::learner::Learner;
 use crate::replay::Replay;
@@ -17,11 +17,17 @@ pub struct EpisodeReport {
     pub total_return: f64,
     /// Each agent's own return.
     pub agent_returns: Vec<f64>,
+    /// Steps the episode took.
+    pub steps: usize,
+    /// How it ended: [`Ending::Terminated`] or [`Ending::Truncated`] by the environment, or
+    /// [`Ending::Running`] when cut at `episode_len` steps (a time limit, so not terminal).
+    pub ending: Ending,
 }
 
-/// Runs episodes of `settings.episode_len` steps: soft Gumbel-softmax actions from the
-/// learner, every transition stored with done = 0 (time limits are not terminal), and an
-/// update round every `update_every` global steps once the buffer holds
+/// Runs episodes of at most `settings.episode_len` steps: actions from the learner, every
+/// transition stored with done = 1 only when the environment reports a terminal state (a
+/// truncation, or the cut at `episode_len`, is a time limit: done = 0, so the target still
+/// bootstraps), and an update round every `update_every` global steps once the buffer holds
 /// `batch · episode_len` transitions.
 pub struct Trainer<E> {
     env: E,
@@ -67,8 +73,8 @@ impl<E: MultiAgentEnv> Trainer<E> {
         })
     }
 
-    /// Plays one episode of `episode_len` steps, storing every transition and running the
-    /// update rounds that fall due, and returns its returns.
+    /// Plays one episode (until the environment ends it, or `episode_len` steps), storing every
+    /// transition and running the update rounds that fall due, and returns its returns.
     pub fn run_episode(&mut self) -> Result<EpisodeReport, Error> {
         let s = self.learner.settings();
         let (len, every, warmup) = (s.episode_len, s.update_every as u64, s.warmup());
@@ -76,11 +82,15 @@ impl<E: MultiAgentEnv> Trainer<E> {
             .reset(self.env_seed.take(), &mut self.obs)
             .map_err(|e| Error::Env(e.0))?;
         self.returns.fill(0.0);
-        for _ in 0..len {
+        let (mut steps, mut ending) = (0, Ending::Running);
+        while steps < len && ending == Ending::Running {
             self.learner.act(&self.obs, &mut self.actions);
-            self.env
+            ending = self
+                .env
                 .step(&self.actions, &mut self.next_obs, &mut self.rewards)
                 .map_err(|e| Error::Env(e.0))?;
+            steps += 1;
+            self.dones.fill(ending == Ending::Terminated);
             self.replay.push(
                 &self.obs,
                 &self.actions,
@@ -106,6 +116,8 @@ impl<E: MultiAgentEnv> Trainer<E> {
             episode: self.episodes,
             total_return: self.returns.iter().sum(),
             agent_returns: self.returns.clone(),
+            steps,
+            ending,
         };
         self.episodes += 1;
         Ok(report)

@@ -1,7 +1,7 @@
 //! The training loop on a tiny deterministic environment: agents on a line, each rewarded for
 //! being close to its own target.
 
-use learners::{train, AgentSettings, EnvError, MultiAgentEnv, Rng, Settings, Trainer};
+use learners::{train, AgentSettings, Ending, EnvError, MultiAgentEnv, Rng, Settings, Trainer};
 
 /// Agent i sits at x_i ∈ [−1, 1] and sees `[x_i − t_i, t_i]`; its action is a 3-vector
 /// (stay, right, left) and it moves by `0.2·(a₁ − a₂)`; its reward is `−|x_i − t_i|`.
@@ -10,6 +10,8 @@ struct Line {
     t: Vec<f64>,
     rng: Rng,
     steps: usize,
+    /// The episode terminates once every agent is within this distance of its target.
+    reach: Option<f64>,
 }
 
 impl Line {
@@ -19,6 +21,15 @@ impl Line {
             t: vec![0.0; n],
             rng: Rng::new(0),
             steps: 0,
+            reach: None,
+        }
+    }
+
+    /// The same task, terminated once every agent is within `reach` of its target.
+    fn reaching(n: usize, reach: f64) -> Self {
+        Line {
+            reach: Some(reach),
+            ..Line::new(n)
         }
     }
 
@@ -56,7 +67,7 @@ impl MultiAgentEnv for Line {
         actions: &[f32],
         obs: &mut [f32],
         rewards: &mut [f64],
-    ) -> Result<(), EnvError> {
+    ) -> Result<Ending, EnvError> {
         if actions.iter().any(|a| !a.is_finite()) {
             return Err(EnvError("non-finite action".into()));
         }
@@ -67,7 +78,14 @@ impl MultiAgentEnv for Line {
             rewards[i] = -(self.x[i] - self.t[i]).abs();
         }
         self.write_obs(obs);
-        Ok(())
+        let reached = self
+            .reach
+            .is_some_and(|d| self.x.iter().zip(&self.t).all(|(x, t)| (x - t).abs() < d));
+        Ok(if reached {
+            Ending::Terminated
+        } else {
+            Ending::Running
+        })
     }
 }
 
@@ -147,4 +165,58 @@ fn every_algorithm_learns_the_line_task() {
             "{name}: first 50 episodes {first:.1}, last 50 {last:.1}"
         );
     }
+}
+
+#[test]
+fn a_terminal_step_ends_the_episode_and_is_stored_as_done() {
+    let s = Settings {
+        batch: 8,
+        update_every: 100,
+        ..toy_settings(AgentSettings::maddpg(), 1)
+    };
+    // A reach so wide that some episodes start inside it and end after one step.
+    let mut t = Trainer::new(Line::reaching(1, 0.6), &s, Some(3)).unwrap();
+    let mut reports = vec![];
+    t.run(40, |r| reports.push(r.clone())).unwrap();
+    let steps: usize = reports.iter().map(|r| r.steps).sum();
+    assert_eq!(t.global_step() as usize, steps);
+    assert_eq!(t.replay().len(), steps);
+    let terminated: Vec<_> = reports
+        .iter()
+        .filter(|r| r.ending == Ending::Terminated)
+        .collect();
+    assert!(
+        terminated.iter().filter(|r| r.steps < 25).count() > 5,
+        "some episodes end early: {:?}",
+        reports.iter().map(|r| r.steps).collect::<Vec<_>>()
+    );
+    // Every stored transition is done exactly when it was an episode's terminal step.
+    let mut row = 0;
+    for r in &reports {
+        for k in 0..r.steps {
+            let last = k + 1 == r.steps;
+            let want = last && r.ending == Ending::Terminated;
+            assert_eq!(t.replay().dones(row), &[want as u8 as f32], "row {row}");
+            row += 1;
+        }
+        assert!(r.ending != Ending::Running || r.steps == 25);
+    }
+}
+
+/// With termination on reaching the targets, the return is the (negative) distance summed
+/// until then: the first 50 episodes (random play) ≈ −35 for two agents, which rarely reach
+/// both targets at once; the learned policy reaches them in about 5 steps (≈ −3.3 over the
+/// last 50 episodes; measured on seed 7).
+#[test]
+fn maddpg_pc_learns_a_task_with_terminations() {
+    let s = toy_settings(AgentSettings::maddpg_pc(3), 7);
+    let (_, reports) = train(Line::reaching(2, 0.1), &s, Some(2), 400).unwrap();
+    let ret: Vec<f64> = reports.iter().map(|r| r.total_return).collect();
+    let len: Vec<f64> = reports.iter().map(|r| r.steps as f64).collect();
+    let (first, last) = (mean(&ret[..50]), mean(&ret[350..]));
+    assert!(
+        first < -25.0 && last > -8.0 && mean(&len[350..]) < 12.0,
+        "first 50 episodes {first:.1}, last 50 {last:.1}, last 50 lengths {:.1}",
+        mean(&len[350..])
+    );
 }

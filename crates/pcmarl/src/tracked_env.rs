@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use learners::{EnvError, MultiAgentEnv};
+use learners::{Ending, EnvError, MultiAgentEnv};
 
 /// Task indicators accumulated over one episode.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -66,6 +66,10 @@ impl MultiAgentEnv for TrackedEnv {
         self.env.action_dim(i)
     }
 
+    fn action_kind(&self, i: usize) -> learners::ActionKind {
+        MultiAgentEnv::action_kind(&self.env, i)
+    }
+
     fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), EnvError> {
         let t = Instant::now();
         self.episode = EpisodeIndicators::default();
@@ -79,18 +83,18 @@ impl MultiAgentEnv for TrackedEnv {
         actions: &[f32],
         obs: &mut [f32],
         rewards: &mut [f64],
-    ) -> Result<(), EnvError> {
+    ) -> Result<Ending, EnvError> {
         let t = Instant::now();
         let r = MultiAgentEnv::step(&mut self.env, actions, obs, rewards);
         let ind = self.env.indicators();
         self.time += t.elapsed();
-        r?;
+        let ending = r?;
         let e = &mut self.episode;
         e.collisions += ind.collisions as u64;
         e.captures += ind.captures as u64;
         e.occupied_sum += ind.occupied_landmarks as u64;
         e.min_dist_sum += ind.min_dist;
         e.steps += 1;
-        Ok(())
+        Ok(ending)
     }
 }
