@@ -31,6 +31,32 @@ pub trait MultiAgentEnv {
     ) -> Result<Ending, EnvError>;
 }
 
+impl<E: MultiAgentEnv + ?Sized> MultiAgentEnv for Box<E> {
+    fn num_agents(&self) -> usize {
+        (**self).num_agents()
+    }
+    fn obs_dim(&self, i: usize) -> usize {
+        (**self).obs_dim(i)
+    }
+    fn action_dim(&self, i: usize) -> usize {
+        (**self).action_dim(i)
+    }
+    fn action_kind(&self, i: usize) -> ActionKind {
+        (**self).action_kind(i)
+    }
+    fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), EnvError> {
+        (**self).reset(seed, obs)
+    }
+    fn step(
+        &mut self,
+        actions: &[f32],
+        obs: &mut [f32],
+        rewards: &mut [f64],
+    ) -> Result<Ending, EnvError> {
+        (**self).step(actions, obs, rewards)
+    }
+}
+
 /// How an episode stands after a step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Ending {

@@ -154,6 +154,18 @@ impl EnvState {
     }
 }
 
+/// What a checkpoint keeps of an own environment.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExternalEnv {
+    /// Its random state between episodes, as it describes itself (for a PettingZoo
+    /// environment, the state of its `np_random` generator, as JSON); `None` where it keeps
+    /// none that can be read, and a resumed run reseeds it.
+    pub state: Option<String>,
+    /// Each agent's observation and action spaces, as JSON: what a policy loaded without the
+    /// environment needs to map the actors' outputs to actions.
+    pub spaces: String,
+}
+
 /// Everything in a checkpoint except the tensors.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Meta {
@@ -181,8 +193,12 @@ pub struct Meta {
     pub critic_updates: Vec<u64>,
     /// Adam step counts per agent (actor, then critics).
     pub adam_steps: Vec<Vec<u64>>,
-    /// The environment.
-    pub env: EnvState,
+    /// The particle environment (absent for a run on an own environment).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env: Option<EnvState>,
+    /// An own environment (a run of `pcmarl.Trainer`; absent for the particle environments).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub external: Option<ExternalEnv>,
     /// Stored transitions.
     pub replay_len: usize,
     /// Next replay row to write.
@@ -202,8 +218,15 @@ impl Meta {
                 path.display()
             )
         };
-        let steps = (self.episodes_done as u128) * config.episode_len as u128;
-        if self.episodes_done > config.episodes || u128::from(self.global_step) != steps {
+        let most = (self.episodes_done as u128) * config.episode_len as u128;
+        // An own environment may end episodes early; a particle environment runs every one
+        // for `episode_len` steps.
+        let least = match self.external {
+            Some(_) => self.episodes_done as u128,
+            None => most,
+        };
+        let steps = u128::from(self.global_step);
+        if self.episodes_done > config.episodes || steps < least || steps > most {
             return Err(bad(format!(
                 "it records {} episodes and {} environment steps, which a run of {} episodes of {} steps cannot reach",
                 self.episodes_done, self.global_step, config.episodes, config.episode_len

@@ -250,6 +250,42 @@ pub struct TrainConfig {
     /// Episodes each evaluation plays.
     #[serde(skip_serializing_if = "is_default_eval_episodes")]
     pub eval_episodes: usize,
+    /// The environment of a run trained from Python on an environment of the user's own
+    /// (`pcmarl.Trainer`), as `module.Class`; unset for the particle environments, which
+    /// `scenario`, `flavour`, `agents` and `scenario_args` describe instead (and which such a
+    /// run leaves at their defaults and does not record).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub environment: Option<String>,
+    /// In an own environment, the agents whose names start with this form the adversary team
+    /// (the algorithm of `adversaries`), the others the good team (`good`); the particle
+    /// environments name their teams themselves.
+    #[serde(skip_serializing_if = "is_default_adversary_prefix")]
+    pub adversary_prefix: String,
+}
+
+/// The agents, their teams and sizes of an environment a config is validated against.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct EnvShape {
+    /// Agent names, in the environment's order.
+    pub names: Vec<String>,
+    /// Whether each agent is an adversary.
+    pub adversary: Vec<bool>,
+    /// Observation sizes.
+    pub obs_dims: Vec<usize>,
+    /// Action sizes (the actors' output widths).
+    pub action_dims: Vec<usize>,
+}
+
+impl EnvShape {
+    /// The shape of a particle environment.
+    pub fn of(env: &mpe::Env) -> EnvShape {
+        EnvShape {
+            names: env.agents().to_vec(),
+            adversary: (0..env.num_agents()).map(|i| env.is_adversary(i)).collect(),
+            obs_dims: env.obs_dims().to_vec(),
+            action_dims: (0..env.num_agents()).map(|i| env.action_dim(i)).collect(),
+        }
+    }
 }
 
 impl Default for TrainConfig {
@@ -293,6 +329,8 @@ impl Default for TrainConfig {
             diagnostics_every: 100,
             eval_every: 0,
             eval_episodes: 10,
+            environment: None,
+            adversary_prefix: "adversary".into(),
         }
     }
 }
@@ -335,6 +373,13 @@ fn is_default_eval_every(v: &usize) -> bool {
 fn is_default_eval_episodes(v: &usize) -> bool {
     *v == TrainConfig::default().eval_episodes
 }
+fn is_default_adversary_prefix(v: &str) -> bool {
+    v == TrainConfig::default().adversary_prefix
+}
+
+/// The keys that describe a particle environment, which a run on an own environment leaves
+/// unset.
+const PARTICLE_KEYS: [&str; 4] = ["scenario", "flavour", "agents", "scenario_args"];
 
 impl TrainConfig {
     /// Reads a TOML file; unknown keys and malformed values are errors naming the key and line.
@@ -356,9 +401,17 @@ impl TrainConfig {
         })
     }
 
-    /// The TOML text that reproduces this config.
+    /// The TOML text that reproduces this config (for a run on an own environment, without
+    /// the particle environment's keys, which it does not use).
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).expect("a TrainConfig always serialises")
+        if self.environment.is_none() {
+            return toml::to_string(self).expect("a TrainConfig always serialises");
+        }
+        let mut table = toml::Table::try_from(self).expect("a TrainConfig always serialises");
+        for key in PARTICLE_KEYS {
+            table.remove(key);
+        }
+        toml::to_string(&table).expect("a table always serialises")
     }
 
     /// The keys a TOML text sets (for messages that say where a value came from).
@@ -502,11 +555,64 @@ impl TrainConfig {
     /// own keys, and that the run fits in memory — and returns the environment and learner
     /// settings it describes. The error names the key and its valid range.
     pub fn validate(&self) -> Result<(EnvConfig, Settings), ConfigError> {
+        if let Some(name) = &self.environment {
+            return Err(ConfigError::new(
+                "environment",
+                format!("this run trains on {name}, an environment of your own: resume it from Python with `pcmarl.Trainer.resume(dir, env)`"),
+            ));
+        }
         let env_config = self.env_config()?;
         let env = mpe::Env::new(env_config.clone())
             .map_err(|e| ConfigError::new("scenario_args", e.to_string()))?;
-        let adversary: Vec<bool> = (0..env.num_agents()).map(|i| env.is_adversary(i)).collect();
-        let settings = self.settings(&adversary);
+        let settings = self.validate_for(&EnvShape::of(&env))?;
+        Ok((env_config, settings))
+    }
+
+    /// Checks a run on an own environment (`environment` set) of this shape, whose teams
+    /// `adversary_prefix` splits ([`TrainConfig::adversary_of`]): the particle environment's
+    /// keys must be left unset.
+    pub fn validate_external(&self, shape: &EnvShape) -> Result<Settings, ConfigError> {
+        let defaults = TrainConfig::default();
+        let set: [(&str, bool); 4] = [
+            ("scenario", self.scenario != defaults.scenario),
+            ("flavour", self.flavour != defaults.flavour),
+            ("agents", self.agents.is_some()),
+            ("scenario_args", !self.scenario_args.is_empty()),
+        ];
+        if let Some((key, _)) = set.iter().find(|(_, s)| *s) {
+            return Err(ConfigError::new(
+                key,
+                "describes a particle environment; a Trainer trains on the environment it is given: remove it",
+            ));
+        }
+        if self.environment.is_none() {
+            return Err(ConfigError::new(
+                "environment",
+                "must name the environment (module.Class)",
+            ));
+        }
+        if self.eval_every != 0 {
+            return Err(ConfigError::new(
+                "eval_every",
+                "periodic evaluation plays the particle environments only; evaluate your own environment's policy with `trainer.policy` (`pcmarl.load_policy`)",
+            ));
+        }
+        self.validate_for(shape)
+    }
+
+    /// Whether each agent of an own environment is in the adversary team: its name starts
+    /// with `adversary_prefix` (an empty prefix puts no agent there).
+    pub fn adversary_of(&self, names: &[String]) -> Vec<bool> {
+        names
+            .iter()
+            .map(|n| !self.adversary_prefix.is_empty() && n.starts_with(&self.adversary_prefix))
+            .collect()
+    }
+
+    /// The checks of [`TrainConfig::validate`] against an environment of this shape.
+    fn validate_for(&self, shape: &EnvShape) -> Result<Settings, ConfigError> {
+        let adversary = &shape.adversary;
+        let settings = self.settings(adversary);
         settings.validate(adversary.len()).map_err(|e| match e {
             learners::Error::Invalid { field, message } => {
                 match (key_of_learner_field(&field), self.named_critics()) {
@@ -542,11 +648,9 @@ impl TrainConfig {
                 ),
             ));
         }
-        let obs_dims = env.obs_dims().to_vec();
-        let action_dims: Vec<usize> = (0..env.num_agents()).map(|i| env.action_dim(i)).collect();
-        memory::check(&settings, &obs_dims, &action_dims)
+        memory::check(&settings, &shape.obs_dims, &shape.action_dims)
             .map_err(|m| ConfigError::new("", m.to_string()))?;
-        Ok((env_config, settings))
+        Ok(settings)
     }
 
     /// The memory a run of this config is estimated to need, in bytes ([`memory::estimate`]).

@@ -88,7 +88,7 @@ impl EvalEpisode {
         RowValues {
             total: self.return_all,
             agents: self.returns.clone(),
-            indicators: [
+            indicators: vec![
                 self.collisions as f64,
                 self.occupied_landmarks,
                 self.captures as f64,

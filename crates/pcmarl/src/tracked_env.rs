@@ -98,3 +98,74 @@ impl MultiAgentEnv for TrackedEnv {
         Ok(ending)
     }
 }
+
+/// An environment a run trains on: a particle environment ([`TrackedEnv`]) or one of the
+/// user's own, stepped by the Python bindings. Besides stepping, a run needs what its log
+/// adds after the returns, the time spent stepping, and the state a checkpoint keeps.
+pub trait RunEnv: MultiAgentEnv {
+    /// The values of the columns of episodes.csv after the returns
+    /// ([`crate::run::log_columns`]) for the episode that just ended (`steps` long).
+    fn indicator_values(&self, steps: usize) -> Vec<f64>;
+    /// Total time spent in `reset` and `step`.
+    fn env_time(&self) -> Duration;
+    /// What a checkpoint keeps of the environment, between episodes.
+    fn save(&self) -> anyhow::Result<SavedEnv>;
+    /// Restores what [`RunEnv::save`] kept.
+    fn restore(&mut self, saved: &SavedEnv) -> anyhow::Result<()>;
+}
+
+/// The environment's part of a checkpoint.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SavedEnv {
+    /// A particle environment's full dynamic state.
+    Particle(crate::checkpoint::EnvState),
+    /// An own environment's random state, as it describes it (`None`: it keeps none that can
+    /// be saved, and a resumed run reseeds it).
+    External(Option<String>),
+}
+
+impl<E: RunEnv + ?Sized> RunEnv for Box<E> {
+    fn indicator_values(&self, steps: usize) -> Vec<f64> {
+        (**self).indicator_values(steps)
+    }
+    fn env_time(&self) -> Duration {
+        (**self).env_time()
+    }
+    fn save(&self) -> anyhow::Result<SavedEnv> {
+        (**self).save()
+    }
+    fn restore(&mut self, saved: &SavedEnv) -> anyhow::Result<()> {
+        (**self).restore(saved)
+    }
+}
+
+impl RunEnv for TrackedEnv {
+    fn indicator_values(&self, _steps: usize) -> Vec<f64> {
+        let e = &self.episode;
+        vec![
+            e.collisions as f64,
+            e.occupied_mean(),
+            e.captures as f64,
+            e.min_dist_mean(),
+        ]
+    }
+
+    fn env_time(&self) -> Duration {
+        self.time
+    }
+
+    fn save(&self) -> anyhow::Result<SavedEnv> {
+        Ok(SavedEnv::Particle(crate::checkpoint::EnvState::of(
+            &self.env,
+        )))
+    }
+
+    fn restore(&mut self, saved: &SavedEnv) -> anyhow::Result<()> {
+        match saved {
+            SavedEnv::Particle(s) => s.restore(&mut self.env),
+            SavedEnv::External(_) => {
+                anyhow::bail!("the checkpoint is of an own environment, not a particle one")
+            }
+        }
+    }
+}

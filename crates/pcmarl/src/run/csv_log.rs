@@ -11,8 +11,14 @@ use anyhow::bail;
 use crate::run::files;
 use crate::tracked_env::EpisodeIndicators;
 
-/// Column names of episodes.csv for these agents.
+/// Column names of episodes.csv for these agents, with the particle environments' task
+/// indicators.
 pub fn header(agents: &[String], adversary: &[bool]) -> String {
+    header_with(agents, adversary, &INDICATORS.map(String::from))
+}
+
+/// Column names of episodes.csv for these agents, with these columns after the returns.
+pub fn header_with(agents: &[String], adversary: &[bool], indicators: &[String]) -> String {
     let mut cols = vec!["episode".to_string(), "return_all".to_string()];
     for a in agents {
         cols.push(format!("return_{}", column_safe(a)));
@@ -23,7 +29,7 @@ pub fn header(agents: &[String], adversary: &[bool]) -> String {
     if adversary.iter().any(|&a| !a) {
         cols.push("return_good".into());
     }
-    cols.extend(INDICATORS.map(String::from));
+    cols.extend(indicators.iter().cloned());
     cols.join(",")
 }
 
@@ -62,8 +68,9 @@ pub struct RowValues {
     pub total: f64,
     /// Each agent's return.
     pub agents: Vec<f64>,
-    /// The task indicators, in the order of [`INDICATORS`].
-    pub indicators: [f64; 4],
+    /// The task indicators, in the order of the header ([`INDICATORS`] for the particle
+    /// environments).
+    pub indicators: Vec<f64>,
 }
 
 impl RowValues {
@@ -72,7 +79,7 @@ impl RowValues {
         RowValues {
             total,
             agents: agent_returns.to_vec(),
-            indicators: [
+            indicators: vec![
                 ind.collisions as f64,
                 ind.occupied_mean(),
                 ind.captures as f64,
@@ -90,7 +97,9 @@ impl RowValues {
         RowValues {
             total: mean(&|r| r.total),
             agents: (0..agents).map(|i| mean(&|r| r.agents[i])).collect(),
-            indicators: std::array::from_fn(|k| mean(&|r| r.indicators[k])),
+            indicators: (0..rows.first().map_or(0, |r| r.indicators.len()))
+                .map(|k| mean(&|r| r.indicators[k]))
+                .collect(),
         }
     }
 }
@@ -104,7 +113,7 @@ pub fn row(episode: usize, values: &RowValues, adversary: &[bool]) -> String {
     for (_, r) in team_returns(&values.agents, adversary) {
         row.push_str(&format!(",{r}"));
     }
-    for x in values.indicators {
+    for x in &values.indicators {
         row.push_str(&format!(",{x}"));
     }
     row.push('\n');

@@ -27,12 +27,12 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
-use learners::{Settings, Trainer};
+use learners::{EpisodeReport, Settings, Trainer};
 
-use crate::checkpoint::{self, EnvState, Meta};
-use crate::config::TrainConfig;
+use crate::checkpoint::{self, ExternalEnv, Meta};
+use crate::config::{EnvShape, TrainConfig};
 use crate::signals;
-use crate::tracked_env::TrackedEnv;
+use crate::tracked_env::{RunEnv, SavedEnv, TrackedEnv};
 pub use summary::{Summary, Timing};
 
 /// Name of the resolved config file in a run directory.
@@ -52,9 +52,10 @@ pub enum Outcome {
     /// Nothing was left to train; the summary is the run's (rewritten from `episodes.csv` when
     /// it was missing).
     AlreadyFinished(Summary),
-    /// Stopped by a signal after a checkpoint at `episodes` episodes.
+    /// Stopped by a signal (or by the caller's per-episode hook) after a checkpoint at
+    /// `episodes` episodes.
     Interrupted {
-        /// The signal number (SIGINT 2, SIGTERM 15).
+        /// The signal number (SIGINT 2, SIGTERM 15; 0 when the hook asked to stop).
         signal: i32,
         /// Episodes in the checkpoint.
         episodes: usize,
@@ -95,7 +96,7 @@ pub fn start(config: &TrainConfig, dir: &Path, show_progress: bool) -> anyhow::R
     let prepared = (|| {
         refuse_unless_fresh(dir)?;
         files::remove_stale_temporaries(dir)?;
-        let prepared = Prepared::new(config, &settings, None)?;
+        let prepared = Prepared::particle(config, &settings, None)?;
         lock.record()?;
         files::write_atomic(&dir.join(CONFIG_FILE), config.to_toml().as_bytes())?;
         Ok(prepared)
@@ -112,7 +113,113 @@ pub fn start(config: &TrainConfig, dir: &Path, show_progress: bool) -> anyhow::R
             return Err(e);
         }
     };
-    execute(config, dir, prepared, lock, show_progress)
+    execute(config, dir, prepared, lock, show_progress, &mut |_| {
+        Ok(true)
+    })
+}
+
+/// An environment of the user's own, as the Python bindings hand it to a run: the
+/// environment, its agents' names and sizes, and its spaces as JSON (kept in the checkpoint).
+pub struct External {
+    /// The environment.
+    pub env: Box<dyn RunEnv>,
+    /// Its agents' names and sizes (the teams are set by the config's `adversary_prefix`).
+    pub names: Vec<String>,
+    /// Observation sizes.
+    pub obs_dims: Vec<usize>,
+    /// Action sizes.
+    pub action_dims: Vec<usize>,
+    /// The spaces, as JSON ([`ExternalEnv::spaces`]).
+    pub spaces: String,
+}
+
+/// Called after every episode with its report; `Ok(false)` asks the run to stop (it
+/// checkpoints first, like a signal), an error ends it at once (the last checkpoint is kept).
+pub type EpisodeHook<'a> = &'a mut dyn FnMut(&EpisodeReport) -> anyhow::Result<bool>;
+
+impl External {
+    fn shape(&self, config: &TrainConfig) -> EnvShape {
+        EnvShape {
+            adversary: config.adversary_of(&self.names),
+            names: self.names.clone(),
+            obs_dims: self.obs_dims.clone(),
+            action_dims: self.action_dims.clone(),
+        }
+    }
+}
+
+/// [`start`] for a run on an own environment (`config.environment` set): the same run
+/// directory and guarantees, with `hook` after every episode.
+pub fn start_external(
+    config: &TrainConfig,
+    env: External,
+    dir: &Path,
+    show_progress: bool,
+    hook: EpisodeHook<'_>,
+) -> anyhow::Result<Outcome> {
+    let config = &config.resolved();
+    let settings = config.validate_external(&env.shape(config))?;
+    let created = !dir.exists();
+    std::fs::create_dir_all(dir)
+        .map_err(|e| anyhow::anyhow!("cannot create run directory {}: {e}", dir.display()))?;
+    let lock = match lock::RunLock::acquire(dir) {
+        Ok(l) => l,
+        Err(e) => {
+            if created {
+                let _ = std::fs::remove_dir(dir);
+            }
+            return Err(e);
+        }
+    };
+    let prepared = (|| {
+        refuse_unless_fresh(dir)?;
+        files::remove_stale_temporaries(dir)?;
+        let prepared = Prepared::external(config, &settings, env, None)?;
+        lock.record()?;
+        files::write_atomic(&dir.join(CONFIG_FILE), config.to_toml().as_bytes())?;
+        Ok(prepared)
+    })();
+    let prepared = match prepared {
+        Ok(p) => p,
+        Err(e) => {
+            if created {
+                let _ = std::fs::remove_dir_all(dir);
+            } else {
+                let _ = std::fs::remove_file(lock.path());
+            }
+            drop(lock);
+            return Err(e);
+        }
+    };
+    execute(config, dir, prepared, lock, show_progress, hook)
+}
+
+/// [`resume`] for a run on an own environment: `env` must have the agents and sizes the run
+/// was started with.
+pub fn resume_external(
+    dir: &Path,
+    env: External,
+    show_progress: bool,
+    hook: EpisodeHook<'_>,
+) -> anyhow::Result<Outcome> {
+    let (config, lock, ckpt) = open_for_resume(dir)?;
+    if config.environment.is_none() {
+        bail!(
+            "{} is a run on a particle environment ({}); continue it with `pcmarl train --resume {}`",
+            dir.display(),
+            config.scenario,
+            dir.display()
+        );
+    }
+    let settings = config
+        .validate_external(&env.shape(&config))
+        .map_err(|e| anyhow::anyhow!("in {}: {e}", dir.join(CONFIG_FILE).display()))?;
+    let done = ckpt.as_ref().map_or(0, |c| c.meta.episodes_done);
+    if done >= config.episodes {
+        return finished_already(&config, dir, ckpt.as_ref());
+    }
+    let prepared = Prepared::external(&config, &settings, env, ckpt)?;
+    execute(&config, dir, prepared, lock, show_progress, hook)
 }
 
 /// Refuses to start a run in `dir` unless it is empty (a holder record or pcmarl's own
@@ -174,6 +281,25 @@ pub fn threads_for(config: &TrainConfig) -> usize {
 /// before its first one) starts again from episode 0, which is exact: nothing was continued.
 /// A finished run is left as it is.
 pub fn resume(dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
+    let (config, lock, ckpt) = open_for_resume(dir)?;
+    let (_, settings) = config
+        .validate()
+        .map_err(|e| anyhow::anyhow!("in {}: {e}", dir.join(CONFIG_FILE).display()))?;
+    let done = ckpt.as_ref().map_or(0, |c| c.meta.episodes_done);
+    if done >= config.episodes {
+        return finished_already(&config, dir, ckpt.as_ref());
+    }
+    let prepared = Prepared::particle(&config, &settings, ckpt)?;
+    execute(&config, dir, prepared, lock, show_progress, &mut |_| {
+        Ok(true)
+    })
+}
+
+/// The run in `dir`, locked, with its config and its checkpoint (checked against the config),
+/// if it has one.
+fn open_for_resume(
+    dir: &Path,
+) -> anyhow::Result<(TrainConfig, lock::RunLock, Option<checkpoint::Checkpoint>)> {
     let config_path = dir.join(CONFIG_FILE);
     if !config_path.is_file() {
         bail!(
@@ -189,9 +315,6 @@ pub fn resume(dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
             dir.display()
         )
     })?;
-    let (_, settings) = config
-        .validate()
-        .map_err(|e| anyhow::anyhow!("in {}: {e}", config_path.display()))?;
     lock.record()?;
     files::remove_stale_temporaries(dir)?;
     let ckpt = match checkpoint::find(dir)? {
@@ -222,12 +345,7 @@ pub fn resume(dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
             None
         }
     };
-    let done = ckpt.as_ref().map_or(0, |c| c.meta.episodes_done);
-    if done >= config.episodes {
-        return finished_already(&config, dir, ckpt.as_ref());
-    }
-    let prepared = Prepared::new(&config, &settings, ckpt)?;
-    execute(&config, dir, prepared, lock, show_progress)
+    Ok((config, lock, ckpt))
 }
 
 /// The outcome for a run whose checkpoint holds every episode: its summary, rewritten from
@@ -252,7 +370,8 @@ fn finished_already(
     if path.exists() {
         return Ok(Outcome::AlreadyFinished(summary::read(&path)?));
     }
-    let means = summary::final_means(&csv_path, &meta.agents, &meta.adversary)?;
+    let header = csv_log::header_with(&meta.agents, &meta.adversary, &log_columns(config));
+    let means = summary::final_means_with(&csv_path, &header, &meta.agents, &meta.adversary)?;
     let s = make_summary(
         config,
         &means,
@@ -264,27 +383,71 @@ fn finished_already(
     Ok(Outcome::AlreadyFinished(s))
 }
 
+/// The columns of episodes.csv after the returns: the particle environments' task
+/// indicators, or an own environment's episode length (its episodes may end early).
+pub fn log_columns(config: &TrainConfig) -> Vec<String> {
+    match config.environment {
+        None => csv_log::INDICATORS.map(String::from).to_vec(),
+        Some(_) => vec!["steps".to_string()],
+    }
+}
+
 /// The environment and learner of a run, built (and restored) before anything is written.
 struct Prepared {
-    trainer: Trainer<TrackedEnv>,
+    trainer: Trainer<Box<dyn RunEnv>>,
     names: Vec<String>,
     adversary: Vec<bool>,
     obs_dims: Vec<usize>,
     action_dims: Vec<usize>,
     done: usize,
+    /// An own environment's spaces (JSON), for its checkpoints.
+    spaces: Option<String>,
 }
 
 impl Prepared {
-    fn new(
+    /// A run on the particle environment `config` describes.
+    fn particle(
         config: &TrainConfig,
         settings: &Settings,
         ckpt: Option<checkpoint::Checkpoint>,
     ) -> anyhow::Result<Prepared> {
-        let mut env = mpe::Env::new(config.env_config()?)?;
-        let names = env.agents().to_vec();
-        let adversary: Vec<bool> = (0..env.num_agents()).map(|i| env.is_adversary(i)).collect();
-        let obs_dims = env.obs_dims().to_vec();
-        let action_dims: Vec<usize> = (0..env.num_agents()).map(|i| env.action_dim(i)).collect();
+        let env = mpe::Env::new(config.env_config()?)?;
+        let shape = EnvShape::of(&env);
+        Prepared::new(
+            config,
+            settings,
+            Box::new(TrackedEnv::new(env)),
+            shape,
+            None,
+            ckpt,
+        )
+    }
+
+    /// A run on an own environment.
+    fn external(
+        config: &TrainConfig,
+        settings: &Settings,
+        env: External,
+        ckpt: Option<checkpoint::Checkpoint>,
+    ) -> anyhow::Result<Prepared> {
+        let shape = env.shape(config);
+        Prepared::new(config, settings, env.env, shape, Some(env.spaces), ckpt)
+    }
+
+    fn new(
+        config: &TrainConfig,
+        settings: &Settings,
+        mut env: Box<dyn RunEnv>,
+        shape: EnvShape,
+        spaces: Option<String>,
+        ckpt: Option<checkpoint::Checkpoint>,
+    ) -> anyhow::Result<Prepared> {
+        let EnvShape {
+            names,
+            adversary,
+            obs_dims,
+            action_dims,
+        } = shape;
         let done = ckpt.as_ref().map_or(0, |c| c.meta.episodes_done);
         if let Some(c) = &ckpt {
             if c.meta.obs_dims != obs_dims
@@ -296,10 +459,23 @@ impl Prepared {
                     c.meta.agents, c.meta.obs_dims, c.meta.action_dims, names, obs_dims, action_dims
                 );
             }
-            c.meta.env.restore(&mut env)?;
+            match (&c.meta.env, &c.meta.external) {
+                (Some(particle), None) => env.restore(&SavedEnv::Particle(particle.clone()))?,
+                (None, Some(external)) => {
+                    if spaces.as_ref() != Some(&external.spaces) {
+                        bail!(
+                            "checkpoint does not fit: its environment's spaces were {}; this environment's are {}",
+                            external.spaces,
+                            spaces.as_deref().unwrap_or("those of a particle environment")
+                        );
+                    }
+                    env.restore(&SavedEnv::External(external.state.clone()))?
+                }
+                _ => bail!("checkpoint does not say which environment it was trained on"),
+            }
         }
         let env_seed = ckpt.is_none().then_some(config.seed);
-        let mut trainer = Trainer::new(TrackedEnv::new(env), settings, env_seed)?;
+        let mut trainer = Trainer::new(env, settings, env_seed)?;
         trainer
             .learner_mut()
             .set_threads(threads_for(config))
@@ -316,13 +492,24 @@ impl Prepared {
             obs_dims,
             action_dims,
             done,
+            spaces,
         })
     }
 
-    fn meta(&self, config: &TrainConfig, episodes_done: usize) -> Meta {
+    fn meta(&self, config: &TrainConfig, episodes_done: usize) -> anyhow::Result<Meta> {
         let state = self.trainer.learner().state();
         let replay = self.trainer.replay();
-        Meta {
+        let (env, external) = match self.trainer.env().save()? {
+            SavedEnv::Particle(s) => (Some(s), None),
+            SavedEnv::External(state) => (
+                None,
+                Some(ExternalEnv {
+                    state,
+                    spaces: self.spaces.clone().unwrap_or_default(),
+                }),
+            ),
+        };
+        Ok(Meta {
             format: checkpoint::FORMAT.into(),
             version: env!("CARGO_PKG_VERSION").into(),
             // `threads` and the monitoring keys do not change results: left out, so that
@@ -338,11 +525,12 @@ impl Prepared {
             learner_rng: state.rng,
             critic_updates: state.critic_updates,
             adam_steps: state.adam_steps,
-            env: EnvState::of(&self.trainer.env().env),
+            env,
+            external,
             replay_len: replay.len(),
             replay_pos: replay.position(),
             replay_capacity: replay.capacity(),
-        }
+        })
     }
 
     /// The state to checkpoint, after checking that every parameter is finite: `spare` (the
@@ -363,7 +551,7 @@ impl Prepared {
                 dir.display()
             );
         }
-        let meta = self.meta(config, episodes_done);
+        let meta = self.meta(config, episodes_done)?;
         Ok(match spare {
             Some(mut s) => {
                 s.refresh(&meta, learner, self.trainer.replay());
@@ -478,7 +666,10 @@ fn make_summary(
     timed: Option<(Timing, usize)>,
 ) -> Summary {
     Summary {
-        scenario: config.scenario.to_string(),
+        scenario: config
+            .environment
+            .clone()
+            .unwrap_or_else(|| config.scenario.to_string()),
         flavour: config.flavour.to_string(),
         label: config.resolved_label(),
         episodes: means.episodes,
@@ -501,10 +692,11 @@ fn execute(
     mut run: Prepared,
     lock: lock::RunLock,
     show_progress: bool,
+    hook: EpisodeHook<'_>,
 ) -> anyhow::Result<Outcome> {
     let _training = signals::Training::begin();
     let wall = Instant::now();
-    let header = csv_log::header(&run.names, &run.adversary);
+    let header = csv_log::header_with(&run.names, &run.adversary, &log_columns(config));
     let csv_path = dir.join(EPISODES_FILE);
     let mut csv = csv_log::CsvLog::open(&csv_path, &header, run.done)?;
     let mut monitor = monitor::Monitor::open(config, dir, &run.names, &run.adversary, run.done)?;
@@ -518,7 +710,7 @@ fn execute(
     let mut learner_time = Duration::ZERO;
     let mut logging = Duration::ZERO;
     let mut writer = Writer::new();
-    let started_env_time = run.trainer.env().time;
+    let started_env_time = run.trainer.env().env_time();
     for ep in run.done..config.episodes {
         let t = Instant::now();
         let report = run.trainer.run_episode()?;
@@ -539,9 +731,11 @@ fn execute(
             );
         }
         let t = Instant::now();
-        let ind = run.trainer.env().episode;
-        let values =
-            csv_log::RowValues::of_episode(report.total_return, &report.agent_returns, &ind);
+        let values = csv_log::RowValues {
+            total: report.total_return,
+            agents: report.agent_returns.clone(),
+            indicators: run.trainer.env().indicator_values(report.steps),
+        };
         csv.append(&csv_log::row(ep, &values, &run.adversary))?;
         monitor.after_episode(ep, &values, &mut run.trainer)?;
         recent.push_back(report.total_return);
@@ -550,7 +744,8 @@ fn execute(
         }
         let finished = ep + 1;
         writer.poll()?;
-        let stop = signals::requested();
+        let go_on = hook(&report)?;
+        let stop = signals::requested().or((!go_on).then_some(0));
         if finished % config.checkpoint_every == 0 || finished == config.episodes || stop.is_some()
         {
             csv.sync()?;
@@ -577,7 +772,7 @@ fn execute(
     drop(csv);
     writer.wait()?;
 
-    let env_s = (run.trainer.env().time - started_env_time).as_secs_f64();
+    let env_s = (run.trainer.env().env_time() - started_env_time).as_secs_f64();
     let (update_time, rounds_timed) = run.trainer.update_time();
     let [round_ms_median, round_ms_p95] =
         summary::round_quantiles_ms(run.trainer.round_micros(), [0.5, 0.95]);
@@ -591,7 +786,7 @@ fn execute(
         round_ms_median,
         round_ms_p95,
     };
-    let means = summary::final_means(&csv_path, &run.names, &run.adversary)?;
+    let means = summary::final_means_with(&csv_path, &header, &run.names, &run.adversary)?;
     let update_rounds = run
         .trainer
         .learner()
@@ -698,7 +893,7 @@ mod tests {
         }
         .resolved();
         let (_, settings) = config.validate().unwrap();
-        let mut run = Prepared::new(&config, &settings, None).unwrap();
+        let mut run = Prepared::particle(&config, &settings, None).unwrap();
         for _ in 0..episodes {
             run.trainer.run_episode().unwrap();
         }
@@ -736,7 +931,7 @@ mod tests {
         let root = std::env::temp_dir().join(format!("pcmarl-forged-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         let (config, run) = small_run(4);
-        let honest = run.meta(&config, 4);
+        let honest = run.meta(&config, 4).unwrap();
         let dir = forged_run(&root, "honest", &config, &run, &honest);
         honest
             .check_consistent(&config, &dir.join(checkpoint::FILE))
@@ -770,7 +965,7 @@ mod tests {
         let root = std::env::temp_dir().join(format!("pcmarl-huge-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         let (config, run) = small_run(1);
-        let mut meta = run.meta(&config, 1);
+        let mut meta = run.meta(&config, 1).unwrap();
         meta.config.hidden = vec![100_000, 100_000];
         let dir = forged_run(&root, "huge", &config, &run, &meta);
         let e = crate::evaluate::load_policy(&dir).err().expect("loaded");

@@ -24,14 +24,13 @@
 use std::path::Path;
 use std::time::Instant;
 
-use learners::{Learner, Trainer};
+use learners::{Learner, MultiAgentEnv, Trainer};
 
 use super::csv_log::{self, CsvLog, RowValues, INDICATORS};
 use super::tensorboard::EventLog;
 use super::{summary, EVALUATIONS_FILE};
 use crate::config::TrainConfig;
 use crate::evaluate;
-use crate::tracked_env::TrackedEnv;
 
 /// The first reset seed of the `k`-th evaluation (from 0) of a run seeded `seed`.
 pub fn eval_seed(seed: u64, k: usize) -> u64 {
@@ -113,11 +112,11 @@ impl Monitor {
 
     /// Logs training episode `episode` (numbered from 0), whose row of episodes.csv holds
     /// `values`, and evaluates the policies when one falls due.
-    pub fn after_episode(
+    pub fn after_episode<E: MultiAgentEnv>(
         &mut self,
         episode: usize,
         values: &RowValues,
-        trainer: &mut Trainer<TrackedEnv>,
+        trainer: &mut Trainer<E>,
     ) -> anyhow::Result<()> {
         let finished = episode + 1;
         let mut scalars = self.tagged("", values);
@@ -171,7 +170,7 @@ impl Monitor {
             .chain(
                 INDICATORS
                     .iter()
-                    .zip(v.indicators)
+                    .zip(v.indicators.iter().copied())
                     .map(|(name, x)| (format!("{prefix}task/{name}"), x as f32)),
             )
             .collect()
@@ -181,10 +180,10 @@ impl Monitor {
 impl Events {
     /// The losses of the last update round (when one ran since the last diagnostics: losses
     /// are not checkpointed) and the speed since the last diagnostics.
-    fn diagnostics(
+    fn diagnostics<E: MultiAgentEnv>(
         &mut self,
         finished: usize,
-        trainer: &Trainer<TrackedEnv>,
+        trainer: &Trainer<E>,
         names: &[String],
     ) -> Vec<(String, f32)> {
         let mut out = Vec::new();

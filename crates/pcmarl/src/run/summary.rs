@@ -108,11 +108,21 @@ pub fn final_means(
     agents: &[String],
     adversary: &[bool],
 ) -> anyhow::Result<FinalMeans> {
+    final_means_with(path, &csv_log::header(agents, adversary), agents, adversary)
+}
+
+/// [`final_means`] of a log with this header.
+pub fn final_means_with(
+    path: &Path,
+    expected_header: &str,
+    agents: &[String],
+    adversary: &[bool],
+) -> anyhow::Result<FinalMeans> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
-    if header != csv_log::header(agents, adversary) {
+    if header != expected_header {
         bail!(
             "{} has an unexpected header; it does not belong to this run",
             path.display()
