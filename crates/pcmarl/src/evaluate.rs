@@ -65,6 +65,37 @@ pub fn load_policy(path: &Path) -> anyhow::Result<Policy> {
     })
 }
 
+/// The networks of any run's checkpoint (a particle environment's or an own one's), with its
+/// metadata: what `pcmarl.load_policy` acts with.
+pub fn load_networks(path: &Path) -> anyhow::Result<(crate::checkpoint::Meta, Learner<f32>)> {
+    let ckpt = checkpoint::load(&checkpoint_path(path))?;
+    if ckpt.meta.external.is_none() {
+        let policy = load_policy(path)?;
+        return Ok((ckpt.meta, policy.learner));
+    }
+    let meta = &ckpt.meta;
+    let n = meta.agents.len();
+    if meta.adversary.len() != n || meta.obs_dims.len() != n || meta.action_dims.len() != n {
+        anyhow::bail!(
+            "checkpoint {}: its agents, teams and sizes do not match in count",
+            path.display()
+        );
+    }
+    let settings = meta.config.settings(&meta.adversary);
+    settings
+        .validate(n)
+        .map_err(|e| anyhow::anyhow!("checkpoint {}: {e}", path.display()))?;
+    let acting = learners::Settings {
+        buffer: 0,
+        ..settings.clone()
+    };
+    crate::memory::check(&acting, &meta.obs_dims, &meta.action_dims)
+        .map_err(|e| anyhow::anyhow!("checkpoint {}: {e}", path.display()))?;
+    let mut learner = Learner::new(&settings, &meta.obs_dims, &meta.action_dims)?;
+    ckpt.restore_learner(&mut learner)?;
+    Ok((ckpt.meta, learner))
+}
+
 /// One evaluation episode.
 #[derive(Clone, Debug, Serialize)]
 pub struct EvalEpisode {

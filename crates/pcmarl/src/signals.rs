@@ -88,6 +88,14 @@ pub fn request(signal: i32) {
     f.stop.store(true, Ordering::SeqCst);
 }
 
+/// Forgets a stop request, before a run of a process that goes on after an interrupted one
+/// (the Python bindings: a `KeyboardInterrupt` caught, then another `train`).
+pub fn clear() {
+    let f = flags();
+    f.stop.store(false, Ordering::SeqCst);
+    f.which.store(0, Ordering::SeqCst);
+}
+
 /// The name of a signal number, for messages.
 pub fn name(signal: i32) -> &'static str {
     match signal {

@@ -11,6 +11,8 @@
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
+mod trainer;
+
 use mpe::render::{cam_range, RenderOptions};
 use mpe::{Env, EnvConfig, Error, Flavour, Goals, Space, WorldState};
 use numpy::{
@@ -1388,6 +1390,12 @@ fn scenario_args(scenario: &str, flavour: &str) -> PyResult<Vec<&'static str>> {
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEnv>()?;
     m.add_class::<PyVecEnv>()?;
+    m.add_class::<trainer::PyPolicy>()?;
+    m.add_function(wrap_pyfunction!(trainer::check_external, m)?)?;
+    m.add_function(wrap_pyfunction!(trainer::check_particle, m)?)?;
+    m.add_function(wrap_pyfunction!(trainer::train_external, m)?)?;
+    m.add_function(wrap_pyfunction!(trainer::train_particle, m)?)?;
+    m.add_function(wrap_pyfunction!(trainer::request_stop, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_test, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_detached_for_test, m)?)?;
     m.add_function(wrap_pyfunction!(scenarios, m)?)?;

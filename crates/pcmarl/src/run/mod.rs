@@ -79,6 +79,16 @@ impl Outcome {
 /// checkpoints) the [resolved](TrainConfig::resolved) config, so that a resumed run carries the
 /// same one.
 pub fn start(config: &TrainConfig, dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
+    start_with_hook(config, dir, show_progress, &mut |_| Ok(true))
+}
+
+/// [`start`] with `hook` after every episode.
+pub fn start_with_hook(
+    config: &TrainConfig,
+    dir: &Path,
+    show_progress: bool,
+    hook: EpisodeHook<'_>,
+) -> anyhow::Result<Outcome> {
     let config = &config.resolved();
     let (_, settings) = config.validate()?;
     let created = !dir.exists();
@@ -113,16 +123,14 @@ pub fn start(config: &TrainConfig, dir: &Path, show_progress: bool) -> anyhow::R
             return Err(e);
         }
     };
-    execute(config, dir, prepared, lock, show_progress, &mut |_| {
-        Ok(true)
-    })
+    execute(config, dir, prepared, lock, show_progress, hook)
 }
 
 /// An environment of the user's own, as the Python bindings hand it to a run: the
 /// environment, its agents' names and sizes, and its spaces as JSON (kept in the checkpoint).
 pub struct External {
     /// The environment.
-    pub env: Box<dyn RunEnv>,
+    pub env: Box<dyn RunEnv + Send>,
     /// Its agents' names and sizes (the teams are set by the config's `adversary_prefix`).
     pub names: Vec<String>,
     /// Observation sizes.
@@ -281,6 +289,15 @@ pub fn threads_for(config: &TrainConfig) -> usize {
 /// before its first one) starts again from episode 0, which is exact: nothing was continued.
 /// A finished run is left as it is.
 pub fn resume(dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
+    resume_with_hook(dir, show_progress, &mut |_| Ok(true))
+}
+
+/// [`resume`] with `hook` after every episode.
+pub fn resume_with_hook(
+    dir: &Path,
+    show_progress: bool,
+    hook: EpisodeHook<'_>,
+) -> anyhow::Result<Outcome> {
     let (config, lock, ckpt) = open_for_resume(dir)?;
     let (_, settings) = config
         .validate()
@@ -290,9 +307,7 @@ pub fn resume(dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
         return finished_already(&config, dir, ckpt.as_ref());
     }
     let prepared = Prepared::particle(&config, &settings, ckpt)?;
-    execute(&config, dir, prepared, lock, show_progress, &mut |_| {
-        Ok(true)
-    })
+    execute(&config, dir, prepared, lock, show_progress, hook)
 }
 
 /// The run in `dir`, locked, with its config and its checkpoint (checked against the config),
