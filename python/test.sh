@@ -24,6 +24,9 @@ if [ ! -f "$mpe2_12/mpe2/__init__.py" ]; then
   pip install -q --no-deps --target "$mpe2_12" mpe2==1.2.0
 fi
 export MPE2_1_2_PATH="$mpe2_12"
+# The command-line program, for the test that trains the same run from Python and with it.
+cargo build -q -p pcmarl --bin pcmarl
+export PCMARL_BIN="$root/target/debug/pcmarl"
 # The wheel (abi3: one file for CPython >= 3.9 on Linux x86-64), with maturin's progress.
 wheels="$root/target/wheels"
 rm -f "$wheels"/pcmarl-*.whl

@@ -1,6 +1,6 @@
 """Type stubs of the compiled module ``pcmarl._native`` (the Rust MPE)."""
 
-from typing import Any, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -126,3 +126,45 @@ class VecEnv:
         Optional[npt.NDArray[np.float32]],
         npt.NDArray[np.bool_],
     ]: ...
+
+# Training (pcmarl._trainer wraps these; see docs/python-training.md).
+AgentSpec = tuple[str, int, str, int, Sequence[float], Sequence[float]]
+
+def check_external(keys: dict[str, Any], environment: str, specs: Sequence[AgentSpec]) -> str: ...
+def check_particle(keys: dict[str, Any]) -> str: ...
+def train_external(
+    env: Any,
+    keys: dict[str, Any],
+    environment: str,
+    specs: Sequence[AgentSpec],
+    spaces: str,
+    helpers: Any,
+    out: str,
+    resume: bool,
+    progress: bool,
+    callback: Optional[Callable[[dict[str, Any]], Any]] = None,
+) -> dict[str, Any]: ...
+def train_particle(
+    keys: dict[str, Any],
+    out: str,
+    resume: bool,
+    progress: bool,
+    callback: Optional[Callable[[dict[str, Any]], Any]] = None,
+) -> dict[str, Any]: ...
+def request_stop(signal: int) -> None: ...
+
+class Policy:
+    def __init__(self, path: str) -> None: ...
+    @property
+    def agents(self) -> list[str]: ...
+    @property
+    def obs_dims(self) -> list[int]: ...
+    @property
+    def action_dims(self) -> list[int]: ...
+    @property
+    def spaces(self) -> Optional[str]: ...
+    @property
+    def config(self) -> str: ...
+    @property
+    def episodes_trained(self) -> int: ...
+    def act(self, obs: npt.NDArray[np.float32], deterministic: bool) -> npt.NDArray[np.float32]: ...

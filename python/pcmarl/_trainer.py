@@ -217,6 +217,13 @@ class Trainer:
         for key, why in _RESERVED.items():
             if key in keys:
                 raise TypeError(f"Trainer() got the key `{key}`: {why}")
+        for key in ("scenario", "flavour", "scenario_args", "agents"):
+            if key in keys:
+                raise TypeError(
+                    f"Trainer() got the key `{key}`, which describes a particle environment: "
+                    "the Trainer trains on the environment it is given (build a pcmarl.mpe one "
+                    "with the arguments you want)"
+                )
         self.env = env
         self.keys: dict[str, Any] = {"algorithm": algorithm, **keys}
         self._particle = _particle_keys(env)
@@ -225,9 +232,6 @@ class Trainer:
         self._out: str | None = None
         if self._particle is not None:
             particle = {k: v for k, v in self._particle.items() if not k.startswith("_")}
-            for key in ("scenario", "flavour", "scenario_args", "agents"):
-                if key in keys:
-                    raise TypeError(f"Trainer() got the key `{key}`: the environment given sets it")
             self.config_toml = _native.check_particle({**particle, **self.keys})
         else:
             self._specs, self._spaces = _agent_specs(env)

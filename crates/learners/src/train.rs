@@ -160,6 +160,11 @@ impl<E: MultiAgentEnv> Trainer<E> {
         &self.env
     }
 
+    /// The environment, writable (stepping it between episodes changes what training sees).
+    pub fn env_mut(&mut self) -> &mut E {
+        &mut self.env
+    }
+
     /// Wall time spent in update rounds by this trainer, and the number of those rounds (the
     /// figure to hold against `pcmarl bench update`; not restored from checkpoints).
     pub fn update_time(&self) -> (Duration, u64) {

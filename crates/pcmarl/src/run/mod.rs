@@ -27,7 +27,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
-use learners::{EpisodeReport, Settings, Trainer};
+use learners::{EpisodeReport, MultiAgentEnv, Settings, Trainer};
 
 use crate::checkpoint::{self, ExternalEnv, Meta};
 use crate::config::{EnvShape, TrainConfig};
@@ -182,7 +182,11 @@ pub fn start_external(
     let prepared = (|| {
         refuse_unless_fresh(dir)?;
         files::remove_stale_temporaries(dir)?;
-        let prepared = Prepared::external(config, &settings, env, None)?;
+        let mut prepared = Prepared::external(config, &settings, env, None)?;
+        // One reset before anything is written, so that an environment whose observations
+        // are missing, of the wrong size or not finite fails the start and leaves nothing
+        // behind; training's first reset draws the same world again from the same seed.
+        prepared.probe(config.seed)?;
         lock.record()?;
         files::write_atomic(&dir.join(CONFIG_FILE), config.to_toml().as_bytes())?;
         Ok(prepared)
@@ -509,6 +513,15 @@ impl Prepared {
             done,
             spaces,
         })
+    }
+
+    /// Resets the environment once with `seed`, checking what it returns.
+    fn probe(&mut self, seed: u64) -> anyhow::Result<()> {
+        let mut obs = vec![0.0; self.obs_dims.iter().sum()];
+        self.trainer
+            .env_mut()
+            .reset(Some(seed), &mut obs)
+            .map_err(|e| anyhow::anyhow!("the environment's first reset failed: {e}"))
     }
 
     fn meta(&self, config: &TrainConfig, episodes_done: usize) -> anyhow::Result<Meta> {
