@@ -63,19 +63,18 @@ impl<T: Real> Adam<T> {
 
 /// Scales `grad[range]` to L2 norm at most `max_norm` (TensorFlow's `clip_by_norm`:
 /// `g · max_norm / max(‖g‖, max_norm)`). Applied to each tensor separately, never globally.
-pub fn clip_tensor<T: Real>(grad: &mut [T], range: Range<usize>, max_norm: f64) {
+/// Returns `‖g‖²` before clipping.
+pub fn clip_tensor<T: Real>(grad: &mut [T], range: Range<usize>, max_norm: f64) -> f64 {
     let g = &mut grad[range];
-    let norm = g
-        .iter()
-        .map(|&x| x.to_f64() * x.to_f64())
-        .sum::<f64>()
-        .sqrt();
+    let norm_sq = g.iter().map(|&x| x.to_f64() * x.to_f64()).sum::<f64>();
+    let norm = norm_sq.sqrt();
     if norm > max_norm {
         let s = T::from_f64(max_norm / norm);
         for x in g {
             *x *= s;
         }
     }
+    norm_sq
 }
 
 /// `target ← (1−τ)·target + τ·online`, element-wise.

@@ -5,6 +5,7 @@ use std::ops::Range;
 use std::sync::Mutex;
 
 use crate::adam::{clip_tensor, soft_update, Adam};
+use crate::diagnostics::{mean_std, Diagnostics, Sums};
 use smallvec::SmallVec;
 
 use crate::kernels::par;
@@ -36,6 +37,17 @@ pub struct CriticSet<T> {
     q_mean: Vec<T>,
     /// Each piece's share of the critic loss.
     loss_shares: Vec<f64>,
+    /// Each critic's `‖∇‖²` before clipping, of the last critic step.
+    grad_norms_sq: Vec<f64>,
+    /// The diagnostics' per-piece sums and the last update's diagnostics, when on.
+    diagnostics: Option<DiagnosticsWork>,
+}
+
+/// What [`Diagnostics`] are computed in: a slot of [`Sums`] per piece of rows.
+#[derive(Clone, Debug)]
+struct DiagnosticsWork {
+    sums: Vec<f64>,
+    last: Option<Diagnostics>,
 }
 
 /// Critics kept inline (without allocating) in a parallel pass over the critics of a set.
@@ -103,7 +115,71 @@ impl<T: Real> CriticSet<T> {
             y_private: vec![vec![T::ZERO; batch]; u],
             q_mean: vec![T::ZERO; batch],
             loss_shares: vec![0.0; batch.div_ceil(par::ROW_CHUNK)],
+            grad_norms_sq: vec![0.0; u],
+            diagnostics: None,
         }
+    }
+
+    /// Turns the diagnostics of the updates on or off (off: no diagnostics kept).
+    pub(crate) fn set_diagnostics(&mut self, on: bool) {
+        match (on, &self.diagnostics) {
+            (true, None) => {
+                let pieces = self.y.len().div_ceil(par::ROW_CHUNK);
+                self.diagnostics = Some(DiagnosticsWork {
+                    sums: vec![0.0; pieces * Sums::len(self.len())],
+                    last: None,
+                });
+            }
+            (false, _) => self.diagnostics = None,
+            (true, Some(_)) => {}
+        }
+    }
+
+    /// The diagnostics of the last update, when they are on and an update ran since.
+    pub(crate) fn diagnostics(&self) -> Option<&Diagnostics> {
+        self.diagnostics.as_ref().and_then(|d| d.last.as_ref())
+    }
+
+    /// The same, to add what the actor step computes.
+    pub(crate) fn diagnostics_mut(&mut self) -> Option<&mut Diagnostics> {
+        self.diagnostics.as_mut().and_then(|d| d.last.as_mut())
+    }
+
+    /// After the critic step of update number `update` on `rows` rows: the diagnostics from
+    /// the pieces' sums of its [`LossPass`] (added in piece order), the targets and the
+    /// gradient norms; `smoothed` entries of target actions took smoothing noise. Nothing when
+    /// the diagnostics are off.
+    pub(crate) fn record_diagnostics(&mut self, rows: usize, update: u64, smoothed: Option<usize>) {
+        let u = self.len();
+        let Some(work) = &mut self.diagnostics else {
+            return;
+        };
+        let width = Sums::len(u);
+        let pieces = rows.div_ceil(par::ROW_CHUNK);
+        let total = |k: usize| -> f64 {
+            work.sums[..pieces * width]
+                .chunks_exact(width)
+                .map(|slot| slot[k])
+                .sum()
+        };
+        let inv_b = 1.0 / rows as f64;
+        let (y_mean, y_std) = mean_std(self.y[..rows].iter().map(|v| v.to_f64()));
+        let grad_sq: f64 = self.grad_norms_sq.iter().sum();
+        work.last = Some(Diagnostics {
+            update,
+            critic_losses: (0..u).map(|j| total(Sums::own_loss(j)) * inv_b).collect(),
+            shared_loss: total(Sums::SHARED) * inv_b,
+            q_means: (0..u).map(|j| total(Sums::q(u, j)) * inv_b).collect(),
+            q_mean: total(Sums::Q_MEAN) * inv_b,
+            disagreement: total(Sums::DISAGREEMENT) * inv_b,
+            y_mean,
+            y_std,
+            yj_spread: total(Sums::YJ_SPREAD) * inv_b,
+            td_abs: total(Sums::TD_ABS) * inv_b,
+            critic_grad_norm: grad_sq.sqrt(),
+            actor_grad_norm: None,
+            smoothing_abs: smoothed.map(|n| total(Sums::SMOOTHING) / n.max(1) as f64),
+        });
     }
 
     /// Number of critics U.
@@ -162,6 +238,7 @@ impl<T: Real> CriticSet<T> {
             combine,
             phi,
             shared_scale,
+            diagnostics,
             ..
         } = self;
         let y = par::RowPieces::new(y, rows, 1);
@@ -181,6 +258,9 @@ impl<T: Real> CriticSet<T> {
             q_mean: par::RowPieces::new(q_mean, rows, 1),
             losses: par::Slots::new(&mut loss_shares[..], 1, rows.div_ceil(par::ROW_CHUNK)),
             weights: LossWeights::new(rows, u, *phi, *shared_scale, *combine),
+            sums: diagnostics
+                .as_mut()
+                .map(|d| par::Slots::new(&mut d.sums, Sums::len(u), rows.div_ceil(par::ROW_CHUNK))),
         });
         let targets = TargetPass {
             nets: target
@@ -208,7 +288,7 @@ impl<T: Real> CriticSet<T> {
             let first = p * par::ROW_CHUNK;
             let n = par::ROW_CHUNK.min(rows - first);
             // SAFETY: for_each_piece runs each index once; the targets are not written.
-            unsafe { loss.piece(p, inputs.row_band(first, n)) };
+            unsafe { loss.piece(p, inputs.row_band(first, n), 0.0) };
         });
         loss.finish()
     }
@@ -251,15 +331,18 @@ impl<T: Real> CriticSet<T> {
     /// Clips each gradient tensor to L2 norm `clip` and takes one Adam step per critic, and
     /// runs `beside` (an independent task): one parallel call whose pieces are `beside` and
     /// each critic's step, so that U critics' steps spread over the team (a critic's step is
-    /// the same whichever thread takes it).
+    /// the same whichever thread takes it). Keeps each critic's `‖∇‖²` before clipping (the
+    /// sum of its tensors', which the clipping computes).
     pub(crate) fn apply_grads(&mut self, clip: f64, beside: impl FnOnce() + Send) {
-        type Step<'a, T> = Mutex<Option<(&'a mut Mlp<T>, &'a mut Vec<T>, &'a mut Adam<T>)>>;
+        type Step<'a, T> =
+            Mutex<Option<(&'a mut Mlp<T>, &'a mut Vec<T>, &'a mut Adam<T>, &'a mut f64)>>;
         let steps: SmallVec<[Step<'_, T>; INLINE]> = self
             .online
             .iter_mut()
             .zip(&mut self.grads)
             .zip(&mut self.adam)
-            .map(|((q, g), adam)| Mutex::new(Some((q, g, adam))))
+            .zip(&mut self.grad_norms_sq)
+            .map(|(((q, g), adam), norm_sq)| Mutex::new(Some((q, g, adam, norm_sq))))
             .collect();
         let beside = Mutex::new(Some(beside));
         par::for_each_piece(steps.len() + 1, &|i| {
@@ -267,8 +350,9 @@ impl<T: Real> CriticSet<T> {
                 if let Some(f) = par::take_once(&beside) {
                     f();
                 }
-            } else if let Some((q, g, adam)) = par::take_once(&steps[i - 1]) {
-                q.for_each_range(|r| clip_tensor(g, r, clip));
+            } else if let Some((q, g, adam, norm_sq)) = par::take_once(&steps[i - 1]) {
+                *norm_sq = 0.0;
+                q.for_each_range(|r| *norm_sq += clip_tensor(g, r, clip));
                 adam.step(q.params_mut(), g);
             }
         });
@@ -378,6 +462,8 @@ pub(crate) struct LossPass<'w, T> {
     q_mean: par::RowPieces<T>,
     losses: par::Slots<f64>,
     weights: LossWeights<T>,
+    /// A slot of [`Sums`] per piece, when the diagnostics are on.
+    sums: Option<par::Slots<f64>>,
 }
 
 // SAFETY: the raw row pieces and slots are handed out one piece per index
@@ -385,13 +471,20 @@ pub(crate) struct LossPass<'w, T> {
 unsafe impl<T: Send + Sync> Sync for LossPass<'_, T> {}
 
 impl<T: Real> LossPass<'_, T> {
+    /// Whether the pieces add up diagnostics ([`LossPass::piece`]'s `smoothed`).
+    pub(crate) fn diagnosing(&self) -> bool {
+        self.sums.is_some()
+    }
+
     /// Piece `p`: its rows `x` of the inputs through every critic, their errors against its
-    /// rows of the targets, and back to the piece's share of each critic's gradient.
+    /// rows of the targets, and back to the piece's share of each critic's gradient; with
+    /// the diagnostics on, also the piece's sums of them, `smoothed` (the sum of `|e|` over the
+    /// smoothing noise of its rows' target actions) among them.
     ///
     /// # Safety
     /// Each `p` at most once while `self` lives, and, with the [`TargetPass`] made beside it,
     /// after that pass's piece `p` has returned.
-    pub(crate) unsafe fn piece(&self, p: usize, x: MatRef<'_, T>) {
+    pub(crate) unsafe fn piece(&self, p: usize, x: MatRef<'_, T>, smoothed: f64) {
         let LossWeights {
             inv_b,
             two_over_b,
@@ -410,6 +503,17 @@ impl<T: Real> LossPass<'_, T> {
         assert_eq!(x.rows(), n);
         for piece in &mut pieces {
             piece.forward_band(x);
+        }
+        if let Some(sums) = &self.sums {
+            // SAFETY: as above; the private targets are read here and released before the
+            // loss below takes them.
+            let y_private: SmallVec<[&[T]; INLINE]> = self
+                .y_private
+                .iter()
+                .map(|y_j| &*unsafe { y_j.piece(p) }.1)
+                .collect();
+            let slot = unsafe { sums.slot(p) };
+            add_sums(slot, &pieces, y, &y_private, single, smoothed);
         }
         let mut loss = 0.0;
         if single {
@@ -458,6 +562,42 @@ impl<T: Real> LossPass<'_, T> {
         crate::mlp::finish_all(&self.nets);
         // SAFETY: the loss shares stay borrowed while `self` lives.
         unsafe { self.losses.values() }.iter().sum()
+    }
+}
+
+/// The diagnostics' sums ([`Sums`]) over the `n` rows of one piece into its `slot`: the
+/// critics' outputs on the piece's rows, its targets `y` and `y_private`, whether every critic
+/// has the target `y` (`single`), and the piece's sum of `|e|` of the smoothing noise.
+fn add_sums<T: Real>(
+    slot: &mut [f64],
+    pieces: &[NetPiece<'_, T>],
+    y: &[T],
+    y_private: &[&[T]],
+    single: bool,
+    smoothed: f64,
+) {
+    let u = pieces.len();
+    let inv_u = 1.0 / u as f64;
+    slot.fill(0.0);
+    slot[Sums::SMOOTHING] = smoothed;
+    for (b, &y_b) in y.iter().enumerate() {
+        let y_b = y_b.to_f64();
+        let q = |j: usize| pieces[j].output()[b].to_f64();
+        let q_mean = (0..u).map(q).sum::<f64>() * inv_u;
+        let q_var = (0..u).map(|j| (q(j) - q_mean).powi(2)).sum::<f64>() * inv_u;
+        let y_j = |j: usize| y_private[j][b].to_f64();
+        let y_j_mean = (0..u).map(y_j).sum::<f64>() * inv_u;
+        let y_j_var = (0..u).map(|j| (y_j(j) - y_j_mean).powi(2)).sum::<f64>() * inv_u;
+        slot[Sums::SHARED] += (q_mean - y_b).powi(2);
+        slot[Sums::Q_MEAN] += q_mean;
+        slot[Sums::DISAGREEMENT] += q_var.sqrt();
+        slot[Sums::TD_ABS] += (y_b - q_mean).abs();
+        slot[Sums::YJ_SPREAD] += y_j_var.sqrt();
+        for j in 0..u {
+            let t_j = if single { y_b } else { y_j(j) };
+            slot[Sums::own_loss(j)] += (q(j) - t_j).powi(2);
+            slot[Sums::q(u, j)] += q(j);
+        }
     }
 }
 

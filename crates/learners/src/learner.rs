@@ -3,6 +3,7 @@
 
 use crate::adam::{clip_tensor, soft_update, Adam};
 use crate::critics::{AdamConfig, CriticSet};
+use crate::diagnostics::Diagnostics;
 use crate::draws::{DrawPlan, Draws, Outputs};
 use crate::error::{invalid, Error};
 use crate::gumbel;
@@ -89,7 +90,12 @@ impl<T: Real> Agent<T> {
     /// soft updates θ′ ← (1 − τ)·θ′ + τ·θ of the target actor and the target critics.
     fn actor_step(&mut self, clip: f64, tau: f64) {
         let grad = &mut self.actor_grad;
-        self.actor.for_each_range(|r| clip_tensor(grad, r, clip));
+        let mut norm_sq = 0.0;
+        self.actor
+            .for_each_range(|r| norm_sq += clip_tensor(grad, r, clip));
+        if let Some(d) = self.critics.diagnostics_mut() {
+            d.actor_grad_norm = Some(norm_sq.sqrt());
+        }
         self.actor_adam
             .step(self.actor.params_mut(), &self.actor_grad);
         soft_update(self.actor_target.params_mut(), self.actor.params(), tau);
@@ -318,6 +324,22 @@ impl<T: Real> Learner<T> {
         &self.losses
     }
 
+    /// Turns the [`Diagnostics`] of every agent's updates on or off (off by default; off
+    /// forgets them). They change nothing else: the same networks, optimisers and random
+    /// stream, bit for bit, either way.
+    pub fn set_diagnostics(&mut self, on: bool) {
+        for agent in &mut self.agents {
+            agent.critics.set_diagnostics(on);
+        }
+    }
+
+    /// Agent `i`'s diagnostics of its last update (`None` while they are off, and until an
+    /// update of agent `i` has run with them on). [`Diagnostics::update`] tells one update's
+    /// from the next.
+    pub fn diagnostics(&self, i: usize) -> Option<&Diagnostics> {
+        self.agents[i].critics.diagnostics()
+    }
+
     /// Training actions: for every agent a soft Gumbel-softmax sample
     /// `softmax(logits + g)` of its actor on its observation (`obs` and `actions`
     /// concatenated in agent order).
@@ -439,6 +461,8 @@ impl<T: Real> Learner<T> {
         // 1. minibatch, 2. target actions on o′ (+ smoothing), 3. y, y_j, and, row by row in
         // the same pass, 4. critic loss φ·L_PC + (1 − φ)·Σ_j L_j and its gradient
         let critic = self.target_pass(i, replay, true).expect("asked for");
+        let smoothed = self.smoothed_entries(i);
+        let batch_size = self.settings.batch;
         let (clip, tau) = (self.settings.grad_clip, self.settings.tau);
         let actor_noise = self.settings.batch * self.act_dims[i];
         let Learner {
@@ -453,6 +477,9 @@ impl<T: Real> Learner<T> {
             }
         });
         agent.critic_updates += 1;
+        agent
+            .critics
+            .record_diagnostics(batch_size, agent.critic_updates, smoothed);
         let mut actor = None;
         if actor_step {
             // 6. actor loss −mean Q(o, a_i = softmax(μ_i(o_i) + g), a_−i) and its gradient
@@ -479,6 +506,15 @@ impl<T: Real> Learner<T> {
             draw_beside(draws, plan, rng, batch, replay, || {});
         }
         self.losses[i] = AgentLosses { critic, actor };
+    }
+
+    /// For the diagnostics, when agent `i` smooths: how many entries of target actions an
+    /// update smooths (the batch times the widths of the actions its critic sees).
+    fn smoothed_entries(&self, i: usize) -> Option<usize> {
+        self.agents[i].cfg.smoothing.map(|_| {
+            let seen = (0..self.agents.len()).filter(|&k| self.layout(i, k).1.is_some());
+            self.settings.batch * seen.map(|k| self.act_dims[k]).sum::<usize>()
+        })
     }
 
     /// What agent `i`'s update draws before its passes ([`draw_beside`]).
@@ -595,6 +631,7 @@ impl<T: Real> Learner<T> {
         let reward = par::RowPieces::new(&mut batch.reward, batch_size, 1);
         let discount = par::RowPieces::new(&mut batch.discount, batch_size, 1);
         let indices = &batch.indices;
+        let diagnosing = loss.as_ref().is_some_and(|l| l.diagnosing());
         par::for_each_piece(reward.count(), &|p| {
             // SAFETY: for_each_piece runs each index once, and piece p of every buffer belongs
             // to index p alone (its rows).
@@ -602,6 +639,7 @@ impl<T: Real> Learner<T> {
             let n = reward.len();
             let (mut x, mut x_next) =
                 unsafe { (inputs.band(first, n), next_inputs.band(first, n)) };
+            let mut smoothed = 0.0;
             // 1. rows of x = (o, a) and of the observation columns of x′ = (o′, a′), agent i's
             //    reward and γ·(1 − done); each row hints its successors a few ahead (the gather
             //    waits on memory, not on arithmetic)
@@ -650,6 +688,9 @@ impl<T: Real> Learner<T> {
                 if let Some(s) = &smoothing {
                     let (_, z) = unsafe { target_noise.piece(p) };
                     noise::apply(x_next.rb_mut().columns(act_cols.clone()), z, s);
+                    if diagnosing {
+                        smoothed += noise::applied_abs_sum(z, act_cols.len(), s);
+                    }
                 }
             }
             // 3. y = r + γ(1 − done)·Q′_comb(x′) and y_j = r + γ(1 − done)·Q′_j(x′)
@@ -658,7 +699,7 @@ impl<T: Real> Learner<T> {
             // 4. the critics on x, their errors against y and y_j, back to their gradients
             if let Some(loss) = &loss {
                 // SAFETY: as above, after the targets of these rows.
-                unsafe { loss.piece(p, x.as_ref()) };
+                unsafe { loss.piece(p, x.as_ref(), smoothed) };
             }
         });
         loss.map(|l| l.finish())

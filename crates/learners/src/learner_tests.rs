@@ -246,6 +246,8 @@ struct Hand {
     y_j: Vec<Vec<f64>>,
     loss: f64,
     dq: Vec<Vec<f64>>,
+    /// `Σ |e|` over the smoothing noise of the target actions.
+    smoothing_abs_sum: f64,
 }
 
 fn hand_critic(snap: &Learner<f64>, i: usize, replay: &Replay, rng: &mut Rng) -> Hand {
@@ -264,6 +266,7 @@ fn hand_critic(snap: &Learner<f64>, i: usize, replay: &Replay, rng: &mut Rng) ->
     };
     // Target actions on o' (never o), per agent: Gumbel draws for the batch, then smoothing.
     let mut target_act = vec![vec![vec![]; n]; b];
+    let mut smoothing_abs_sum = 0.0;
     for &k in &seen {
         for (row, &t) in idx.iter().enumerate() {
             let z = out(&snap.agents[k].actor_target, &obs_of(replay.next_obs(t), k));
@@ -277,6 +280,7 @@ fn hand_critic(snap: &Learner<f64>, i: usize, replay: &Replay, rng: &mut Rng) ->
                     let e = (sm.sigma as f32 * z[row * ACT[k] + c])
                         .clamp(-sm.noise_clip as f32, sm.noise_clip as f32);
                     *v += e as f64;
+                    smoothing_abs_sum += e.abs() as f64;
                 }
             }
         }
@@ -337,6 +341,7 @@ fn hand_critic(snap: &Learner<f64>, i: usize, replay: &Replay, rng: &mut Rng) ->
         y_j,
         loss,
         dq,
+        smoothing_abs_sum,
     }
 }
 
@@ -806,4 +811,243 @@ fn any_thread_count_gives_bit_identical_rounds() {
     assert_eq!(one, run(3));
     let mut l: Learner<f32> = Learner::new(&s, &obs, &act).unwrap();
     assert!(l.set_threads(0).is_err());
+}
+
+/// The population mean and standard deviation of `v`.
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64;
+    (m, var.sqrt())
+}
+
+/// Agent `i`'s diagnostics from its hand-computed update `h` on the networks of `snap`.
+fn check_diagnostics(learner: &Learner<f64>, snap: &Learner<f64>, i: usize, h: &Hand) {
+    let d = learner.diagnostics(i).expect("on, after an update");
+    let cfg = snap.agents[i].cfg;
+    let (b, u) = (h.x.len(), cfg.critics);
+    let what = |name: &str| format!("agent {i} {name}");
+    let q: Vec<Vec<f64>> = (0..b)
+        .map(|row| {
+            let critics = &snap.agents[i].critics.online;
+            critics.iter().map(|c| out(c, &h.x[row])[0]).collect()
+        })
+        .collect();
+    let q_mean: Vec<f64> = q.iter().map(|qs| mean_std(qs).0).collect();
+    let single = u == 1 || cfg.combine == Combine::Min;
+    let mean_b = |f: &dyn Fn(usize) -> f64| (0..b).map(f).sum::<f64>() / b as f64;
+    assert_eq!(
+        d.update,
+        snap.agents[i].critic_updates + 1,
+        "{}",
+        what("update")
+    );
+    for j in 0..u {
+        let own = mean_b(&|r| {
+            let t = if single { h.y[r] } else { h.y_j[j][r] };
+            (q[r][j] - t).powi(2)
+        });
+        close(d.critic_losses[j], own, &what(&format!("L_{j}")));
+        close(
+            d.q_means[j],
+            mean_b(&|r| q[r][j]),
+            &what(&format!("mean Q_{j}")),
+        );
+    }
+    let shared = mean_b(&|r| (q_mean[r] - h.y[r]).powi(2));
+    close(d.shared_loss, shared, &what("L_PC"));
+    close(d.q_mean, mean_b(&|r| q_mean[r]), &what("mean Q_mean"));
+    close(
+        d.disagreement,
+        mean_b(&|r| mean_std(&q[r]).1),
+        &what("disagreement"),
+    );
+    let (y_mean, y_std) = mean_std(&h.y);
+    close(d.y_mean, y_mean, &what("mean y"));
+    close(d.y_std, y_std, &what("std y"));
+    let spread = mean_b(&|r| mean_std(&(0..u).map(|j| h.y_j[j][r]).collect::<Vec<_>>()).1);
+    close(d.yj_spread, spread, &what("spread of y_j"));
+    close(
+        d.td_abs,
+        mean_b(&|r| (h.y[r] - q_mean[r]).abs()),
+        &what("|TD|"),
+    );
+    // The critics' gradients before clipping, by hand.
+    let mut norm_sq = 0.0;
+    for j in 0..u {
+        let q0 = &snap.agents[i].critics.online[j];
+        let mut grad = vec![0.0; q0.params().len()];
+        for row in 0..b {
+            let acts = fwd(q0, &h.x[row]);
+            bwd(q0, &acts, &[h.dq[j][row]], &mut grad);
+        }
+        norm_sq += grad.iter().map(|g| g * g).sum::<f64>();
+    }
+    close(
+        d.critic_grad_norm,
+        norm_sq.sqrt(),
+        &what("critic gradient norm"),
+    );
+    match cfg.smoothing {
+        Some(_) => {
+            let entries = (h.x[0].len()
+                - match cfg.critic_input {
+                    CriticInput::Local => OBS[i],
+                    CriticInput::Centralized => OBS.iter().sum(),
+                })
+                * b;
+            close(
+                d.smoothing_abs.expect("smoothing"),
+                h.smoothing_abs_sum / entries as f64,
+                &what("mean |smoothing noise|"),
+            );
+        }
+        None => assert_eq!(d.smoothing_abs, None, "{}", what("no smoothing")),
+    }
+}
+
+/// Every diagnostic against the hand computation of `a_hand_computed_update_round_matches`:
+/// MADDPG-2PC with smoothing, MADDPG, and a DDPG agent.
+#[test]
+fn diagnostics_match_a_hand_computation() {
+    let pc = AgentSettings {
+        phi: 0.3,
+        smoothing: Some(Smoothing {
+            sigma: 0.2,
+            noise_clip: 0.1,
+            clamp_noisy_actions: false,
+            ..Smoothing::default()
+        }),
+        ..AgentSettings::maddpg_pc(2)
+    };
+    let mut settings = small_settings(vec![pc, AgentSettings::maddpg(), AgentSettings::ddpg()], 4);
+    settings.buffer = 7;
+    let replay = random_replay(7, 3, &OBS, &ACT);
+    let mut learner: Learner<f64> = Learner::new(&settings, &OBS, &ACT).unwrap();
+    for p in learner.agents[0].critics.online[0].params_mut() {
+        *p *= 3.0;
+    }
+    assert!(learner.diagnostics(0).is_none(), "off by default");
+    learner.set_diagnostics(true);
+    assert!(learner.diagnostics(0).is_none(), "no update yet");
+    let before = learner.clone();
+    let mut rng = before.rng.clone();
+    learner.update_round(&replay).unwrap();
+
+    let h = hand_critic(&before, 0, &replay, &mut rng);
+    check_diagnostics(&learner, &before, 0, &h);
+    let d0 = learner.diagnostics(0).unwrap();
+    assert!(d0.disagreement > 0.0 && d0.yj_spread > 0.0);
+    // U critics: L_PC and the L_j give the objective φ·L_PC + (1−φ)·Σ_j L_j.
+    let objective = 0.3 * d0.shared_loss + 0.7 * d0.critic_losses.iter().sum::<f64>();
+    close(
+        objective,
+        learner.last_losses()[0].critic,
+        "objective from the diagnostics",
+    );
+    let mut snap = before.clone();
+    snap.agents[0] = learner.agents[0].clone();
+    snap.agents[0].critic_updates = before.agents[0].critic_updates;
+    for &t in &h.idx {
+        let z = out(&before.agents[0].actor, &to64(&replay.obs(t)[0..3]));
+        gumbel_sample(&z, &mut rng);
+    }
+    let h1 = hand_critic(&snap, 1, &replay, &mut rng);
+    check_diagnostics(&learner, &snap, 1, &h1);
+    let d1 = learner.diagnostics(1).unwrap();
+    assert_eq!((d1.disagreement, d1.yj_spread), (0.0, 0.0), "one critic");
+    close(
+        d1.shared_loss,
+        d1.critic_losses[0],
+        "one critic: L_PC = L_1",
+    );
+    for &t in &h1.idx {
+        let z = out(&before.agents[1].actor, &to64(&replay.obs(t)[3..5]));
+        gumbel_sample(&z, &mut rng);
+    }
+    snap.agents[1] = learner.agents[1].clone();
+    snap.agents[1].critic_updates = before.agents[1].critic_updates;
+    let h2 = hand_critic(&snap, 2, &replay, &mut rng);
+    check_diagnostics(&learner, &snap, 2, &h2);
+
+    // The actor's gradient before clipping: with a clip that never acts, the norm of the
+    // gradient the actor step used.
+    settings.grad_clip = 1e30;
+    let mut learner: Learner<f64> = Learner::new(&settings, &OBS, &ACT).unwrap();
+    learner.set_diagnostics(true);
+    learner.update_round(&replay).unwrap();
+    for i in 0..3 {
+        let g = &learner.agents[i].actor_grad;
+        let norm = g.iter().map(|g| g * g).sum::<f64>().sqrt();
+        close(
+            learner.diagnostics(i).unwrap().actor_grad_norm.unwrap(),
+            norm,
+            "actor gradient norm",
+        );
+    }
+    learner.set_diagnostics(false);
+    assert!(learner.diagnostics(0).is_none());
+}
+
+/// Diagnostics on or off give the same networks, optimisers, random stream and losses bit for
+/// bit, and the diagnostics are the same on 1, 2 or 3 threads; MATD3's actor norm is there on
+/// its actor steps only.
+#[test]
+fn diagnostics_change_nothing_and_are_bit_identical_for_any_thread_count() {
+    // A batch of 600 rows is cut into pieces of 256, 256 and 88 rows.
+    let obs = [4, 4, 3];
+    let act = [3, 3, 2];
+    let replay = random_replay(900, 8, &obs, &act);
+    let s = Settings {
+        hidden: vec![16, 16],
+        buffer: 1000,
+        ..small_settings(
+            vec![
+                AgentSettings::maddpg_pc(3),
+                AgentSettings::matd3(),
+                AgentSettings::ddpg(),
+            ],
+            600,
+        )
+    };
+    let run = |threads: usize, on: bool| {
+        let mut l: Learner<f32> = Learner::new(&s, &obs, &act).unwrap();
+        l.set_threads(threads).unwrap();
+        l.set_diagnostics(on);
+        let mut diagnostics = vec![];
+        for _ in 0..3 {
+            l.update_round(&replay).unwrap();
+            diagnostics.push(
+                (0..3)
+                    .map(|i| l.diagnostics(i).cloned())
+                    .collect::<Vec<_>>(),
+            );
+        }
+        (
+            (tensors(&l), l.state(), l.last_losses().to_vec()),
+            diagnostics,
+        )
+    };
+    let (off, none) = run(1, false);
+    assert!(none.iter().flatten().all(|d| d.is_none()));
+    let (on, diagnostics) = run(1, true);
+    assert_eq!(off, on, "diagnostics changed the training");
+    for threads in [2, 3] {
+        let (on_t, diagnostics_t) = run(threads, true);
+        assert_eq!(on_t, off);
+        assert_eq!(diagnostics_t, diagnostics, "{threads} threads");
+    }
+    for (round, agents) in diagnostics.iter().enumerate() {
+        let [pc, matd3, ddpg] = [0, 1, 2].map(|i| agents[i].as_ref().unwrap());
+        assert_eq!(pc.update, round as u64 + 1);
+        assert!(pc.smoothing_abs.is_some_and(|e| e > 0.0 && e <= 2.0 * 0.5));
+        assert!(matd3.smoothing_abs.is_some() && ddpg.smoothing_abs.is_none());
+        assert_eq!(
+            matd3.actor_grad_norm.is_some(),
+            round % 2 == 1,
+            "policy delay"
+        );
+        assert!(pc.actor_grad_norm.is_some() && pc.critic_grad_norm > 0.0);
+        assert_eq!((pc.critic_losses.len(), pc.q_means.len()), (3, 3));
+        assert_eq!(ddpg.disagreement, 0.0);
+    }
 }

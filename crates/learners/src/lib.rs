@@ -39,6 +39,7 @@
 mod adam;
 pub mod bench;
 mod critics;
+mod diagnostics;
 mod draws;
 mod env;
 mod error;
@@ -56,6 +57,7 @@ mod settings;
 mod train;
 
 pub use critics::CriticSet;
+pub use diagnostics::Diagnostics;
 pub use env::{action_dims, action_kinds, obs_dims, ActionKind, Ending, EnvError, MultiAgentEnv};
 pub use error::Error;
 pub use learner::{AgentLosses, Learner, LearnerState};

@@ -91,6 +91,31 @@ pub(crate) fn apply<T: Real>(mut a: MatMut<'_, T>, z: &mut [f32], s: &Smoothing)
     }
 }
 
+/// `Σ |ã − a|` over the entries that [`apply`] with `z` (as it left it) and `s` moved, before
+/// any clamp to [0, 1]: `Σ |clip(σ·z, −λ, λ)|`, or for [`NoiseGeometry::Simplex`] (whose `z`
+/// [`apply`] overwrote with `e`) `Σ |e − mean(e)|` over the rows of `cols` entries. The same
+/// f32 operations as [`apply`].
+pub(crate) fn applied_abs_sum(z: &[f32], cols: usize, s: &Smoothing) -> f64 {
+    let (sigma, clip) = (s.sigma as f32, s.noise_clip as f32);
+    match s.geometry {
+        NoiseGeometry::Elementwise => z
+            .iter()
+            .map(|&z| f64::from((sigma * z).clamp(-clip, clip).abs()))
+            .sum(),
+        NoiseGeometry::Simplex => z
+            .chunks_exact(cols)
+            .map(|e| {
+                let mut mean = 0.0f32;
+                for &v in e {
+                    mean += v;
+                }
+                mean /= cols as f32;
+                e.iter().map(|&v| f64::from((v - mean).abs())).sum::<f64>()
+            })
+            .sum(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
