@@ -247,6 +247,18 @@ pub fn bench_update_round(
     threads: usize,
     peak: &mut dyn FnMut() -> f64,
 ) -> BenchResult {
+    bench_update_round_with(agent, rounds, buffer_len, threads, false, peak)
+}
+
+/// [`bench_update_round`] with the learner's [`crate::Diagnostics`] on or off.
+pub fn bench_update_round_with(
+    agent: AgentSettings,
+    rounds: usize,
+    buffer_len: usize,
+    threads: usize,
+    diagnostics: bool,
+    peak: &mut dyn FnMut() -> f64,
+) -> BenchResult {
     let settings = Settings {
         agents: vec![agent],
         ..Settings::default()
@@ -266,6 +278,7 @@ pub fn bench_update_round(
     }
     let mut learner: Learner<f32> = Learner::new(&settings, obs, act).expect("valid settings");
     learner.set_threads(threads).expect("threads start");
+    learner.set_diagnostics(diagnostics);
     for _ in 0..3 {
         learner.update_round(&replay).expect("shapes match");
     }

@@ -165,11 +165,20 @@ impl<T: Real> CriticSet<T> {
         let inv_b = 1.0 / rows as f64;
         let (y_mean, y_std) = mean_std(self.y[..rows].iter().map(|v| v.to_f64()));
         let grad_sq: f64 = self.grad_norms_sq.iter().sum();
+        // The per-critic vectors of the last diagnostics, refilled (no allocation per update).
+        let (mut critic_losses, mut q_means) = work
+            .last
+            .take()
+            .map_or_else(Default::default, |d| (d.critic_losses, d.q_means));
+        critic_losses.clear();
+        critic_losses.extend((0..u).map(|j| total(Sums::own_loss(j)) * inv_b));
+        q_means.clear();
+        q_means.extend((0..u).map(|j| total(Sums::q(u, j)) * inv_b));
         work.last = Some(Diagnostics {
             update,
-            critic_losses: (0..u).map(|j| total(Sums::own_loss(j)) * inv_b).collect(),
+            critic_losses,
             shared_loss: total(Sums::SHARED) * inv_b,
-            q_means: (0..u).map(|j| total(Sums::q(u, j)) * inv_b).collect(),
+            q_means,
             q_mean: total(Sums::Q_MEAN) * inv_b,
             disagreement: total(Sums::DISAGREEMENT) * inv_b,
             y_mean,

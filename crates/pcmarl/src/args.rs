@@ -256,6 +256,9 @@ pub enum BenchCommand {
         /// Threads the rounds run on (results are the same for any count).
         #[arg(long, default_value_t = 1, value_parser = RangedU64ValueParser::<usize>::new().range(1..=1024))]
         threads: usize,
+        /// Keep the critic ensembles' diagnostics of every round (as a run's `diagnostics`).
+        #[arg(long)]
+        diagnostics: bool,
     },
     /// Environment steps per second with random actions and a reset every 25 steps.
     Env {
@@ -463,7 +466,11 @@ pub struct TrainArgs {
     /// Write TensorBoard event files into DIR/tb (`--tensorboard` alone: true).
     #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true")]
     pub tensorboard: Option<bool>,
-    /// Episodes between the TensorBoard diagnostics (losses, speed).
+    /// Keep the critic ensembles' diagnostics and write them into DIR/rounds.csv every
+    /// `--diagnostics-every` episodes (on with `--tensorboard` too; `--diagnostics` alone: true).
+    #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true")]
+    pub diagnostics: Option<bool>,
+    /// Episodes between the diagnostics (TensorBoard's losses and speed, rounds.csv).
     #[arg(long, value_parser = at_least_one())]
     pub diagnostics_every: Option<usize>,
     /// Episodes between evaluations of the deterministic policies into DIR/evaluations.csv
@@ -506,7 +513,7 @@ impl TrainArgs {
         overrides!(self, c, given;
             scenario, flavour, algorithm, critics, phi, smoothing, sigma, noise_clip,
             clamp_noisy_actions, smooth_replay_actions, critic_loss, target_init, lr, gamma, tau, batch, hidden, update_every, buffer,
-            episodes, episode_len, seed, checkpoint_every, threads, tensorboard, diagnostics_every,
+            episodes, episode_len, seed, checkpoint_every, threads, tensorboard, diagnostics, diagnostics_every,
             eval_every, eval_episodes, label, experiment;
             agents, adversaries, good, noise_geometry);
         for kv in &self.args {

@@ -239,8 +239,15 @@ pub struct TrainConfig {
     /// existed.
     #[serde(skip_serializing_if = "is_default_tensorboard")]
     pub tensorboard: bool,
-    /// Episodes between the TensorBoard diagnostics: each agent's losses of the last update
-    /// round, episodes per second and the median round time.
+    /// Keep the critic ensembles' diagnostics of the update rounds (losses per critic, values,
+    /// disagreement, targets, TD error, gradient norms, smoothing noise) and write them every
+    /// `diagnostics_every` episodes into the run's `rounds.csv` (see [`crate::run::monitor`]).
+    /// `tensorboard = true` turns them on as well (and writes them as scalars too).
+    #[serde(skip_serializing_if = "is_default_diagnostics")]
+    pub diagnostics: bool,
+    /// Episodes between the diagnostics: for TensorBoard each agent's losses of the last update
+    /// round, episodes per second and the median round time; with [`TrainConfig::diagnostics`]
+    /// on (or `tensorboard`), the critic ensembles' diagnostics.
     #[serde(skip_serializing_if = "is_default_diagnostics_every")]
     pub diagnostics_every: usize,
     /// Episodes between evaluations of the deterministic policies (0: none), each a row of
@@ -250,6 +257,14 @@ pub struct TrainConfig {
     /// Episodes each evaluation plays.
     #[serde(skip_serializing_if = "is_default_eval_episodes")]
     pub eval_episodes: usize,
+}
+
+impl TrainConfig {
+    /// Whether the run keeps the critic ensembles' diagnostics (`diagnostics` or
+    /// `tensorboard`), written into `rounds.csv`.
+    pub fn diagnostics_on(&self) -> bool {
+        self.diagnostics || self.tensorboard
+    }
 }
 
 impl Default for TrainConfig {
@@ -290,6 +305,7 @@ impl Default for TrainConfig {
             checkpoint_every: 10_000,
             threads: 0,
             tensorboard: false,
+            diagnostics: false,
             diagnostics_every: 100,
             eval_every: 0,
             eval_episodes: 10,
@@ -325,6 +341,9 @@ fn key_of_learner_field(field: &str) -> &str {
 
 fn is_default_tensorboard(v: &bool) -> bool {
     *v == TrainConfig::default().tensorboard
+}
+fn is_default_diagnostics(v: &bool) -> bool {
+    *v == TrainConfig::default().diagnostics
 }
 fn is_default_diagnostics_every(v: &usize) -> bool {
     *v == TrainConfig::default().diagnostics_every
@@ -614,13 +633,15 @@ impl TrainConfig {
     }
 
     /// This config with the keys that do not change a run's results at their defaults:
-    /// `threads` and the monitoring keys (`tensorboard`, `diagnostics_every`, `eval_every`,
-    /// `eval_episodes`). What a checkpoint records, so that its bytes do not depend on them.
+    /// `threads` and the monitoring keys (`tensorboard`, `diagnostics`, `diagnostics_every`,
+    /// `eval_every`, `eval_episodes`). What a checkpoint records, so that its bytes do not
+    /// depend on them.
     pub fn results_only(&self) -> TrainConfig {
         let d = TrainConfig::default();
         TrainConfig {
             threads: d.threads,
             tensorboard: d.tensorboard,
+            diagnostics: d.diagnostics,
             diagnostics_every: d.diagnostics_every,
             eval_every: d.eval_every,
             eval_episodes: d.eval_episodes,
@@ -866,6 +887,7 @@ mod tests {
         let mut b = a.clone();
         for (key, value) in [
             ("tensorboard", "true"),
+            ("diagnostics", "true"),
             ("diagnostics_every", "7"),
             ("eval_every", "50"),
             ("eval_episodes", "3"),

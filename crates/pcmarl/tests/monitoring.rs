@@ -1,6 +1,6 @@
-//! Watching a run: TensorBoard event files and periodic evaluations leave training
-//! bit-identical, agree with episodes.csv and `pcmarl eval`, and survive a kill between
-//! checkpoints without a duplicate or a gap.
+//! Watching a run: TensorBoard event files, the critic ensembles' diagnostics (rounds.csv) and
+//! periodic evaluations leave training bit-identical, agree with episodes.csv and `pcmarl
+//! eval`, and survive a kill between checkpoints without a duplicate or a gap.
 
 mod common;
 
@@ -56,6 +56,20 @@ fn column(dir: &Path, file: &str, name: &str) -> BTreeMap<i64, f64> {
         .collect()
 }
 
+/// rounds.csv's column `name` for agent `agent`, as (episode, value) in row order (empty
+/// cells left out).
+fn rounds_column(dir: &Path, agent: &str, name: &str) -> Vec<(i64, f64)> {
+    let text = String::from_utf8(read(dir, "rounds.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let k = header.iter().position(|h| *h == name).unwrap();
+    lines
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|cells| cells[1] == agent && !cells[k].is_empty())
+        .map(|cells| (cells[0].parse().unwrap(), cells[k].parse().unwrap()))
+        .collect()
+}
+
 /// Every scalar of the run's event files by tag, as (step, value) in the order written.
 fn scalars(dir: &Path) -> BTreeMap<String, Vec<(i64, f32)>> {
     let mut by_tag: BTreeMap<String, Vec<(i64, f32)>> = BTreeMap::new();
@@ -91,6 +105,49 @@ fn check_events(dir: &Path, episodes: i64) {
     assert_eq!(steps("speed/episodes_per_sec"), every(10));
     assert_eq!(steps("eval/return/all"), every(50));
     assert!(by_tag.contains_key("agent/agent_0/critic_loss"));
+    // The diagnostics: each tag is rounds.csv's column, at diagnostics points only.
+    for column in [
+        "critic0_loss",
+        "critic1_loss",
+        "shared_loss",
+        "q0_mean",
+        "q_mean",
+        "disagreement",
+        "y_mean",
+        "y_std",
+        "yj_spread",
+        "td_abs",
+        "critic_grad_norm",
+        "actor_grad_norm",
+        "smoothing_abs",
+    ] {
+        for agent in ["agent_0", "agent_2"] {
+            let tag = format!("agent/{agent}/{column}");
+            let logged: Vec<(i64, f32)> = rounds_column(dir, agent, column)
+                .into_iter()
+                .map(|(step, v)| (step, v as f32))
+                .collect();
+            assert!(!logged.is_empty(), "{tag}");
+            assert!(logged.iter().all(|(step, _)| (step + 1) % 10 == 0), "{tag}");
+            assert_eq!(by_tag[&tag], logged, "{tag} against rounds.csv");
+        }
+    }
+    // φ·L_PC + (1 − φ)·(L_0 + L_1) is the objective the update reported (φ = 0.5).
+    let losses = |c: &str| rounds_column(dir, "agent_1", c);
+    let (shared, l0, l1) = (
+        losses("shared_loss"),
+        losses("critic0_loss"),
+        losses("critic1_loss"),
+    );
+    let reported = &by_tag["agent/agent_1/critic_loss"];
+    for (k, &(step, pc)) in shared.iter().enumerate() {
+        let objective = (0.5 * pc + 0.5 * (l0[k].1 + l1[k].1)) as f32;
+        let (_, r) = *reported.iter().find(|r| r.0 == step).expect("a loss");
+        assert!(
+            (objective - r).abs() <= 1e-5 * r.abs().max(1.0),
+            "{objective} vs {r}"
+        );
+    }
     for (tag, file, col) in [
         ("return/all", "episodes.csv", "return_all"),
         ("eval/return/all", "evaluations.csv", "return_all"),
@@ -108,15 +165,29 @@ fn check_events(dir: &Path, episodes: i64) {
 fn monitoring_leaves_training_bit_identical_and_evaluations_match_pcmarl_eval() {
     let root = scratch("monitor-same");
     let (plain, watched) = (root.join("plain"), root.join("watched"));
+    let diagnosed = root.join("diagnosed");
     train(&args(&plain, 150, false, 40));
     train(&args(&watched, 150, true, 40));
+    let mut diagnostics_only = args(&diagnosed, 150, false, 40);
+    diagnostics_only.extend([
+        "--diagnostics".to_string(),
+        "--diagnostics-every".into(),
+        "10".into(),
+    ]);
+    train(&diagnostics_only);
     for f in ["episodes.csv", "checkpoint.safetensors"] {
         assert!(
             read(&plain, f) == read(&watched, f),
             "{f} differs with monitoring on"
         );
+        assert!(
+            read(&plain, f) == read(&diagnosed, f),
+            "{f} differs with diagnostics on"
+        );
     }
     assert!(!plain.join("tb").exists() && !plain.join("evaluations.csv").exists());
+    assert!(!plain.join("rounds.csv").exists() && !diagnosed.join("tb").exists());
+    assert!(read(&diagnosed, "rounds.csv") == read(&watched, "rounds.csv"));
     check_events(&watched, 150);
 
     // The third evaluation (k = 2, after 150 episodes) is `pcmarl eval --deterministic` of
@@ -190,7 +261,12 @@ fn a_run_killed_between_checkpoints_logs_each_step_and_evaluation_once() {
 
     let (code, _, err) = pcmarl(&["train", "--quiet", "--resume", killed.to_str().unwrap()]);
     assert_eq!(code, 0, "resume failed: {err}");
-    for f in ["episodes.csv", "checkpoint.safetensors", "evaluations.csv"] {
+    for f in [
+        "episodes.csv",
+        "checkpoint.safetensors",
+        "evaluations.csv",
+        "rounds.csv",
+    ] {
         assert!(
             read(&reference, f) == read(&killed, f),
             "{f} differs from the uninterrupted run's"
@@ -198,7 +274,13 @@ fn a_run_killed_between_checkpoints_logs_each_step_and_evaluation_once() {
     }
     check_events(&killed, 400);
     let (a, b) = (scalars(&reference), scalars(&killed));
-    for tag in ["return/all", "eval/return/all", "eval/task/min_dist"] {
+    for tag in [
+        "return/all",
+        "eval/return/all",
+        "eval/task/min_dist",
+        "agent/agent_0/td_abs",
+        "agent/agent_2/critic1_loss",
+    ] {
         assert_eq!(a[tag], b[tag], "{tag}");
     }
     std::fs::remove_dir_all(&root).unwrap();

@@ -13,6 +13,7 @@ pub fn update(
     rounds: usize,
     buffer: usize,
     threads: usize,
+    diagnostics: bool,
     out: &mut dyn Write,
 ) -> anyhow::Result<ExitCode> {
     let agent = if critics == 1 {
@@ -22,15 +23,22 @@ pub fn update(
     };
     // The peak is sampled between the blocks of rounds (one 1024³ product, about 13 ms).
     let mut probe = learners::bench::PeakProbe::new(1024);
-    let r =
-        learners::bench::bench_update_round(agent, rounds, buffer, threads, &mut || probe.sample());
+    let r = learners::bench::bench_update_round_with(
+        agent,
+        rounds,
+        buffer,
+        threads,
+        diagnostics,
+        &mut || probe.sample(),
+    );
     say!(
         out,
-        "simple_spread shapes, {} agents, U = {}, batch 1024, hidden 64-64, {} rounds, buffer of {buffer} transitions, {} thread(s)",
+        "simple_spread shapes, {} agents, U = {}, batch 1024, hidden 64-64, {} rounds, buffer of {buffer} transitions, {} thread(s), diagnostics {}",
         r.agents,
         r.critics,
         r.rounds,
-        r.threads
+        r.threads,
+        if diagnostics { "on" } else { "off" }
     );
     say!(
         out,

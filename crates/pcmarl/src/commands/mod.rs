@@ -66,7 +66,8 @@ pub fn run(command: Command, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
             rounds,
             buffer,
             threads,
-        }) => bench::update(critics, rounds, buffer, threads, out)?,
+            diagnostics,
+        }) => bench::update(critics, rounds, buffer, threads, diagnostics, out)?,
         Command::Bench(env @ BenchCommand::Env { .. }) => bench::env(env, out)?,
     };
     out.flush().map_err(output_error)?;

@@ -20,11 +20,12 @@ pub fn rename_durably(tmp: &Path, path: &Path) -> anyhow::Result<()> {
 
 /// The files pcmarl writes into a run directory (the temporaries of atomic writes go through
 /// `.NAME.tmp` beside each).
-pub const OWN_FILES: [&str; 8] = [
+pub const OWN_FILES: [&str; 9] = [
     super::CONFIG_FILE,
     super::EPISODES_FILE,
     super::SUMMARY_FILE,
     super::EVALUATIONS_FILE,
+    super::monitor::ROUNDS_FILE,
     crate::checkpoint::FILE,
     super::lock::LOCK_FILE,
     "eval.csv",

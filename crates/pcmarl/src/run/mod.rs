@@ -507,7 +507,9 @@ fn execute(
     let header = csv_log::header(&run.names, &run.adversary);
     let csv_path = dir.join(EPISODES_FILE);
     let mut csv = csv_log::CsvLog::open(&csv_path, &header, run.done)?;
-    let mut monitor = monitor::Monitor::open(config, dir, &run.names, &run.adversary, run.done)?;
+    let learner = run.trainer.learner_mut();
+    let mut monitor =
+        monitor::Monitor::open(config, dir, &run.names, &run.adversary, run.done, learner)?;
     if show_progress && config.tensorboard {
         let logdir = dir.join(tensorboard::DIR);
         eprintln!("watch it with: tensorboard --logdir {}", logdir.display());
@@ -554,7 +556,7 @@ fn execute(
         if finished % config.checkpoint_every == 0 || finished == config.episodes || stop.is_some()
         {
             csv.sync()?;
-            monitor.sync()?;
+            monitor.sync(run.trainer.learner())?;
             lock.verify()?;
             // The last one (end of the run, or a signal) is written before returning.
             let last = finished == config.episodes || stop.is_some();
