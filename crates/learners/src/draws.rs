@@ -19,13 +19,17 @@ use crate::rng::{Jump, Rng};
 /// The draws of an agent's update before its passes (`Learner::draw_plan`), in this order:
 /// its B minibatch indices, uniform with replacement; (only with `on_replay_actions`) the
 /// normals of the noise on each replay action it sees; for each agent seen, the uniforms of
-/// its target action's soft sample, then its smoothing normals.
+/// its target action's soft sample (a simplex agent's only: a
+/// [`Box`](crate::ActionKind::Box) agent's target action `tanh(μ′(o′))` draws none), then its
+/// smoothing normals.
 #[derive(Clone, Debug)]
 pub(crate) struct DrawPlan {
     /// Minibatch rows B.
     pub batch: usize,
     /// For each agent the critic sees, its `B × A_k` region of the noise buffers.
     pub regions: SmallVec<[Range<usize>; 8]>,
+    /// For each region, whether its target action is a soft sample whose uniforms are drawn.
+    pub sampled: SmallVec<[bool; 8]>,
     /// Target policy smoothing.
     pub smoothing: bool,
     /// The same noise on the replay actions (`on_replay_actions`).
@@ -64,6 +68,11 @@ impl DrawPlan {
     /// The segments of the stream in the order of the draws, and the number of values in all.
     /// Normals take an even number of uniforms (pairs; an odd last entry uses one of a pair).
     fn layout(&self) -> (Segments, usize) {
+        assert_eq!(
+            self.sampled.len(),
+            self.regions.len(),
+            "one flag per region"
+        );
         let mut segments = Segments::new();
         let (mut at, mut scratch) = (0, 0);
         let mut push = |into: Dest, len: usize| {
@@ -90,8 +99,10 @@ impl DrawPlan {
                 scratch += pairs(r);
             }
         }
-        for r in &self.regions {
-            push(Dest::Uniforms(r.clone()), r.len());
+        for (r, &sampled) in self.regions.iter().zip(&self.sampled) {
+            if sampled {
+                push(Dest::Uniforms(r.clone()), r.len());
+            }
             if self.smoothing {
                 let range = r.clone();
                 push(
@@ -285,6 +296,17 @@ mod tests {
     /// order by the plain draws, and leave the generator where those leave it.
     #[test]
     fn chunks_give_the_stream_drawn_in_order() {
+        chunks_match_the_plain_draws([true; 3]);
+    }
+
+    /// The same with regions whose target actions draw no uniforms (Box agents').
+    #[test]
+    fn chunks_give_the_stream_drawn_in_order_without_some_uniforms() {
+        chunks_match_the_plain_draws([false, true, false]);
+        chunks_match_the_plain_draws([false; 3]);
+    }
+
+    fn chunks_match_the_plain_draws(sampled: [bool; 3]) {
         let (b, dims) = (37usize, [3usize, 5, 1]);
         let mut replay = Replay::new(500, &[2, 2, 2], &dims).unwrap();
         for t in 0..500 {
@@ -300,6 +322,7 @@ mod tests {
         let plan = DrawPlan {
             batch: b,
             regions,
+            sampled: sampled.into_iter().collect(),
             smoothing: true,
             replay_smoothing: true,
         };
@@ -314,8 +337,10 @@ mod tests {
         for r in &plan.regions {
             noise::normals(&mut rng, &mut replay_noise[r.clone()], &mut scratch);
         }
-        for r in &plan.regions {
-            gumbel::draw(&mut rng, &mut uniforms[r.clone()]);
+        for (r, &sampled) in plan.regions.iter().zip(&sampled) {
+            if sampled {
+                gumbel::draw(&mut rng, &mut uniforms[r.clone()]);
+            }
             noise::normals(&mut rng, &mut target_noise[r.clone()], &mut scratch);
         }
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
@@ -323,7 +348,7 @@ mod tests {
         for chunks in [1, 2, 3, 4, 7, 16] {
             let mut r = Rng::new(5);
             let mut got_indices = vec![usize::MAX; b];
-            let (mut u, mut tn, mut rn) = (vec![-1.0f32; n], vec![-1.0f32; n], vec![-1.0f32; n]);
+            let (mut u, mut tn, mut rn) = (vec![0.0f32; n], vec![-1.0f32; n], vec![-1.0f32; n]);
             let mut s = vec![0.0f32; 2 * (n + dims.len())];
             let mut ran = false;
             draws.make(

@@ -1,9 +1,13 @@
 //! One learner for MADDPG, DDPG agents, MATD3 and MADDPG-PC: acting, and the update round
-//! of docs/algorithms.md (sections 1, 3 and 4), with settings choosing the algorithm per agent.
+//! of docs/algorithms.md (sections 1, 3 and 4), with settings choosing the algorithm per agent
+//! and each agent's [`ActionKind`] its actor's head (Gumbel-softmax samples on the simplex, or
+//! the deterministic `tanh` actor of continuous MADDPG / MATD3).
 
 use crate::adam::{clip_tensor, soft_update, Adam};
+use crate::box_head;
 use crate::critics::{AdamConfig, CriticSet};
 use crate::draws::{DrawPlan, Draws, Outputs};
+use crate::env::ActionKind;
 use crate::error::{invalid, Error};
 use crate::gumbel;
 use smallvec::SmallVec;
@@ -49,11 +53,14 @@ pub(crate) struct Batch<T> {
     pub discount: Vec<T>,
     /// `B × A_i`: gradient of the actor loss with respect to the agent's own action.
     action_grad: Vec<T>,
-    /// `B × A_i`: the same with respect to the logits.
+    /// `B × A_i`: the same with respect to the logits (the pre-activation of a Box agent).
     logits_grad: Vec<T>,
     /// One agent's observation and action when acting.
     one_obs: Vec<T>,
     one_action: Vec<T>,
+    /// A Box agent's exploration normals when acting, and the uniforms behind them.
+    act_noise: Vec<f32>,
+    act_uniforms: Vec<f32>,
     scratch: Vec<T>,
     /// `B × A_k` per agent k, one after another: the uniforms of the target actions' soft
     /// samples, their smoothing normals, and the normals of the noise on the replay actions.
@@ -102,7 +109,8 @@ impl<T: Real> Agent<T> {
 pub struct AgentLosses {
     /// Critic objective (see [`crate::settings::Combine`]).
     pub critic: f64,
-    /// Actor loss `−mean Q + reg·mean(logits²)`, when the actor updated (policy delay).
+    /// Actor loss `−mean Q + reg·mean(z²)` (`z` the actor's output: the logits, or a Box
+    /// agent's pre-activation), when the actor updated (policy delay).
     pub actor: Option<f64>,
 }
 
@@ -121,11 +129,19 @@ pub struct LearnerState {
 /// Actors, critic sets and optimisers of all agents, and one random stream (initialisation,
 /// exploration, target-action sampling, smoothing noise and replay sampling), so that the same
 /// seed gives bit-identical results. `T` is `f32` for training (`f64` for gradient tests).
+///
+/// Each agent's [`ActionKind`] sets its actor's head: a [`Simplex`](ActionKind::Simplex) agent
+/// acts by soft Gumbel-softmax samples `softmax(z + g)` of its logits `z`; a
+/// [`Box`](ActionKind::Box) agent by the deterministic `a = tanh(z)` ∈ (−1, 1)ⁿ, explored with
+/// Gaussian noise `clip(tanh(z) + N(0, σ_e²), −1, 1)` (`Settings::exploration_noise`), its
+/// target actions `tanh(μ′(o′))` (smoothed element-wise and clipped to [−1, 1]) and its actor
+/// step through the `tanh` (docs/algorithms.md, section 3a).
 #[derive(Clone, Debug)]
 pub struct Learner<T: Real = f32> {
     settings: Settings,
     obs_dims: Vec<usize>,
     act_dims: Vec<usize>,
+    kinds: Vec<ActionKind>,
     obs_off: Vec<usize>,
     act_off: Vec<usize>,
     obs_width: usize,
@@ -166,19 +182,43 @@ fn offsets(dims: &[usize]) -> Vec<usize> {
 }
 
 impl<T: Real> Learner<T> {
-    /// A learner for agents with these observation and action sizes; `settings.agents` gives
-    /// each agent's algorithm. Draws, per agent in order: actor, target actor (unless copied),
-    /// then the critic set.
+    /// A learner for agents with these observation and action sizes, all of them
+    /// [`ActionKind::Simplex`] (Gumbel-softmax actors); `settings.agents` gives each agent's
+    /// algorithm. Draws, per agent in order: actor, target actor (unless copied), then the
+    /// critic set.
     pub fn new(
         settings: &Settings,
         obs_dims: &[usize],
         action_dims: &[usize],
+    ) -> Result<Self, Error> {
+        Self::with_action_kinds(
+            settings,
+            obs_dims,
+            action_dims,
+            &vec![ActionKind::Simplex; obs_dims.len()],
+        )
+    }
+
+    /// [`Learner::new`] with each agent's kind of actions, one per agent (`kinds[i]` sets
+    /// agent `i`'s actor head; see [`Learner`]). The networks and the draws that initialise
+    /// them do not depend on the kinds.
+    pub fn with_action_kinds(
+        settings: &Settings,
+        obs_dims: &[usize],
+        action_dims: &[usize],
+        kinds: &[ActionKind],
     ) -> Result<Self, Error> {
         let n = obs_dims.len();
         if n != action_dims.len() {
             return Err(invalid(
                 "action_dims",
                 format!("need one per agent ({n}), got {}", action_dims.len()),
+            ));
+        }
+        if n != kinds.len() {
+            return Err(invalid(
+                "action_kinds",
+                format!("need one per agent ({n}), got {}", kinds.len()),
             ));
         }
         settings.validate(n)?;
@@ -249,6 +289,8 @@ impl<T: Real> Learner<T> {
             logits_grad: vec![T::ZERO; b * max_a],
             one_obs: vec![T::ZERO; max_o],
             one_action: vec![T::ZERO; max_a],
+            act_noise: vec![0.0; max_a],
+            act_uniforms: vec![0.0; 2 * max_a.div_ceil(2)],
             scratch: vec![T::ZERO; b * max_a],
             actor_sums: vec![0.0; 2 * b.div_ceil(par::ROW_CHUNK)],
             target_uniforms: vec![T::ZERO; b * act_width],
@@ -262,6 +304,7 @@ impl<T: Real> Learner<T> {
             act_off: offsets(action_dims),
             obs_dims: obs_dims.to_vec(),
             act_dims: action_dims.to_vec(),
+            kinds: kinds.to_vec(),
             obs_width,
             act_width,
             agents,
@@ -293,6 +336,11 @@ impl<T: Real> Learner<T> {
         &self.act_dims
     }
 
+    /// The kind of each agent's actions (its actor's head).
+    pub fn action_kinds(&self) -> &[ActionKind] {
+        &self.kinds
+    }
+
     /// Agent `i`'s actor.
     pub fn actor(&self, i: usize) -> &Mlp<T> {
         &self.agents[i].actor
@@ -318,9 +366,12 @@ impl<T: Real> Learner<T> {
         &self.losses
     }
 
-    /// Training actions: for every agent a soft Gumbel-softmax sample
-    /// `softmax(logits + g)` of its actor on its observation (`obs` and `actions`
-    /// concatenated in agent order).
+    /// Training actions of every agent from its actor's output `z` on its observation (`obs`
+    /// and `actions` concatenated in agent order): for a simplex agent the soft Gumbel-softmax
+    /// sample `softmax(z + g)`, for a Box agent `clip(tanh(z) + σ_e·ε, −1, 1)` with
+    /// `ε ~ N(0, 1)` per entry. The draws come from the learner's stream, agent after agent
+    /// in index order: a simplex agent's `A_i` uniforms of `g`, a Box agent's `2·⌈A_i / 2⌉`
+    /// uniforms of the Box–Muller pairs behind `ε` (drawn whatever σ_e, 0 included).
     ///
     /// # Panics
     /// If the buffer lengths are not the sums of the observation and action sizes.
@@ -328,14 +379,16 @@ impl<T: Real> Learner<T> {
         self.act_with(obs, actions, true);
     }
 
-    /// Evaluation actions: the deterministic `softmax(logits)` of every agent's actor (not the
-    /// argmax one-hot). Panics like [`Learner::act`].
+    /// Evaluation actions: the deterministic `softmax(z)` of every simplex agent's actor (not
+    /// the argmax one-hot) and `tanh(z)` of every Box agent's; no draws. Panics like
+    /// [`Learner::act`].
     pub fn act_deterministic(&mut self, obs: &[f32], actions: &mut [f32]) {
         self.act_with(obs, actions, false);
     }
 
     fn act_with(&mut self, obs: &[f32], actions: &mut [f32], sample: bool) {
         assert!(obs.len() == self.obs_width && actions.len() == self.act_width);
+        let sigma_e = self.settings.exploration_noise as f32;
         for (i, agent) in self.agents.iter_mut().enumerate() {
             let (obs_dim, act_dim) = (self.obs_dims[i], self.act_dims[i]);
             let (obs_start, act_start) = (self.obs_off[i], self.act_off[i]);
@@ -343,11 +396,25 @@ impl<T: Real> Learner<T> {
             copy_into(own_obs, &obs[obs_start..obs_start + obs_dim]);
             let logits = agent.actor.forward_row(own_obs, &mut agent.act_work);
             let action = MatMut::dense(&mut self.batch.one_action[..act_dim], 1, act_dim);
-            let logits = MatRef::dense(logits, 1, act_dim);
-            if sample {
-                gumbel::soft_sample(logits, &mut self.rng, action, &mut self.batch.scratch);
-            } else {
-                gumbel::softmax(logits, action, &mut self.batch.scratch);
+            match self.kinds[i] {
+                ActionKind::Simplex => {
+                    let logits = MatRef::dense(logits, 1, act_dim);
+                    if sample {
+                        gumbel::soft_sample(logits, &mut self.rng, action, &mut self.batch.scratch);
+                    } else {
+                        gumbel::softmax(logits, action, &mut self.batch.scratch);
+                    }
+                }
+                ActionKind::Box => {
+                    // a = tanh(z), then (training) a ← clip(a + σ_e·ε, −1, 1)
+                    box_head::squash(logits, action);
+                    if sample {
+                        let eps = &mut self.batch.act_noise[..act_dim];
+                        let u = &mut self.batch.act_uniforms[..2 * act_dim.div_ceil(2)];
+                        noise::normals_from(&mut self.rng, u, eps);
+                        box_head::explore(&mut self.batch.one_action[..act_dim], eps, sigma_e);
+                    }
+                }
             }
             for (dst, &v) in actions[act_start..act_start + act_dim]
                 .iter_mut()
@@ -440,7 +507,7 @@ impl<T: Real> Learner<T> {
         // the same pass, 4. critic loss φ·L_PC + (1 − φ)·Σ_j L_j and its gradient
         let critic = self.target_pass(i, replay, true).expect("asked for");
         let (clip, tau) = (self.settings.grad_clip, self.settings.tau);
-        let actor_noise = self.settings.batch * self.act_dims[i];
+        let actor_noise = self.actor_draws(i);
         let Learner {
             agents, rng, batch, ..
         } = self;
@@ -455,7 +522,8 @@ impl<T: Real> Learner<T> {
         agent.critic_updates += 1;
         let mut actor = None;
         if actor_step {
-            // 6. actor loss −mean Q(o, a_i = softmax(μ_i(o_i) + g), a_−i) and its gradient
+            // 6. actor loss −mean Q(o, a_i, a_−i) and its gradient, a_i = softmax(μ_i(o_i) + g)
+            //    (simplex) or tanh(μ_i(o_i)) (Box)
             actor = Some(self.actor_pass(i));
             // 7. actor step, 8. soft updates (beside the next agent's draws)
             let Learner {
@@ -481,15 +549,27 @@ impl<T: Real> Learner<T> {
         self.losses[i] = AgentLosses { critic, actor };
     }
 
+    /// The uniforms of agent `i`'s actor step: `B × A_i` for a simplex agent's soft sample,
+    /// none for a Box agent's deterministic `tanh(μ_i(o_i))`.
+    fn actor_draws(&self, i: usize) -> usize {
+        match self.kinds[i] {
+            ActionKind::Simplex => self.settings.batch * self.act_dims[i],
+            ActionKind::Box => 0,
+        }
+    }
+
     /// What agent `i`'s update draws before its passes ([`draw_beside`]).
     pub(crate) fn draw_plan(&self, i: usize) -> DrawPlan {
         let b = self.settings.batch;
         let smoothing = self.agents[i].cfg.smoothing;
+        let seen = || (0..self.agents.len()).filter(|&k| self.layout(i, k).1.is_some());
         DrawPlan {
             batch: b,
-            regions: (0..self.agents.len())
-                .filter(|&k| self.layout(i, k).1.is_some())
+            regions: seen()
                 .map(|k| b * self.act_off[k]..b * (self.act_off[k] + self.act_dims[k]))
+                .collect(),
+            sampled: seen()
+                .map(|k| self.kinds[k] == ActionKind::Simplex)
                 .collect(),
             smoothing: smoothing.is_some(),
             replay_smoothing: smoothing.is_some_and(|s| s.on_replay_actions),
@@ -512,8 +592,8 @@ impl<T: Real> Learner<T> {
     }
 
     /// Steps 1–3 of agent `i`'s update: draws its indices, gathers its minibatch, computes
-    /// every needed target action (fresh soft samples of the target actors on o′, then
-    /// smoothing) and the targets y, y_j.
+    /// every needed target action (fresh soft samples of the simplex agents' target actors on
+    /// o′, `tanh` of the Box agents', then smoothing) and the targets y, y_j.
     ///
     /// Every random draw comes first, in the order of the steps ([`DrawPlan`]); then one
     /// parallel call takes each piece of rows through all of it. (An update round makes the
@@ -558,6 +638,7 @@ impl<T: Real> Learner<T> {
         let local = agents[i].cfg.critic_input == CriticInput::Local;
         let (obs_start, act_start) = (obs_off[i], act_off[i]);
         let (obs_dim, act_dim) = (obs_dims[i], act_dims[i]);
+        let kinds = &self.kinds;
         let mut actors: SmallVec<[_; 8]> = SmallVec::new();
         let mut passes = None;
         for (k, agent) in agents.iter_mut().enumerate() {
@@ -571,6 +652,7 @@ impl<T: Real> Learner<T> {
                 let (o, a) = (obs_dims[k], act_dims[k]);
                 let region = batch_size * act_off[k]..batch_size * (act_off[k] + a);
                 actors.push((
+                    kinds[k],
                     actor_target.pieces(target_work, batch_size, false, None),
                     obs_col..obs_col + o,
                     act_col..act_col + a,
@@ -634,22 +716,31 @@ impl<T: Real> Learner<T> {
                 let done = replay.dones(t)[i] != 0.0;
                 discount[row] = T::from_f64(if done { 0.0 } else { gamma });
             }
-            for (net, obs_cols, act_cols, uniforms, target_noise, replay_noise) in &actors {
+            for (kind, net, obs_cols, act_cols, uniforms, target_noise, replay_noise) in &actors {
+                let kind = *kind;
                 // 1b. the noise on the replay actions a_k the critic is trained on
                 if let Some(s) = &replay_smoothing {
                     // SAFETY: as above.
                     let (_, z) = unsafe { replay_noise.piece(p) };
-                    noise::apply(x.rb_mut().columns(act_cols.clone()), z, s);
+                    noise::apply_to(kind, x.rb_mut().columns(act_cols.clone()), z, s);
                 }
-                // 2. a′_k = softmax(μ′_k(o′_k) + g), then a′_k + clip(N(0, ς), −λ, λ)
+                // 2. a′_k = softmax(μ′_k(o′_k) + g) (simplex) or tanh(μ′_k(o′_k)) (Box), then
+                //    a′_k + clip(N(0, ς), −λ, λ) (a Box agent's element-wise, then clipped to
+                //    [−1, 1])
                 // SAFETY: as above.
                 let mut piece = unsafe { net.piece(p) };
                 piece.forward_band(x_next.as_ref().columns(obs_cols.clone()));
-                let (_, u) = unsafe { uniforms.piece(p) };
-                gumbel::transform(u, piece.output(), x_next.rb_mut().columns(act_cols.clone()));
+                let a_next = x_next.rb_mut().columns(act_cols.clone());
+                match kind {
+                    ActionKind::Simplex => {
+                        let (_, u) = unsafe { uniforms.piece(p) };
+                        gumbel::transform(u, piece.output(), a_next);
+                    }
+                    ActionKind::Box => box_head::squash(piece.output(), a_next),
+                }
                 if let Some(s) = &smoothing {
                     let (_, z) = unsafe { target_noise.piece(p) };
-                    noise::apply(x_next.rb_mut().columns(act_cols.clone()), z, s);
+                    noise::apply_to(kind, x_next.rb_mut().columns(act_cols.clone()), z, s);
                 }
             }
             // 3. y = r + γ(1 − done)·Q′_comb(x′) and y_j = r + γ(1 − done)·Q′_j(x′)
@@ -674,11 +765,12 @@ impl<T: Real> Learner<T> {
     }
 
     /// Step 6: agent `i`'s actor loss and gradient on the prepared minibatch: its own action
-    /// a fresh soft sample of its actor on o (written over its buffer action), the others'
-    /// from the buffer, through the critic(s) it ascends; plus the logits regulariser.
+    /// a fresh soft sample of its actor on o (a Box agent's `tanh(μ_i(o_i))`, written over its
+    /// buffer action), the others' from the buffer, through the critic(s) it ascends; plus the
+    /// regulariser on the actor's output.
     #[cfg(test)]
     pub(crate) fn actor_loss_grad(&mut self, i: usize) -> f64 {
-        let n = self.settings.batch * self.act_dims[i];
+        let n = self.actor_draws(i);
         self.batch.draw_actor(&mut self.rng, n);
         self.actor_pass(i)
     }
@@ -693,14 +785,15 @@ impl<T: Real> Learner<T> {
         let (obs_dim, act_dim) = (self.obs_dims[i], self.act_dims[i]);
         let (own_obs, own_action) = (obs_col..obs_col + obs_dim, act_col..act_col + act_dim);
         let reg = self.settings.logits_reg;
+        let kind = self.kinds[i];
         let agent = &mut self.agents[i];
         let batch = &mut self.batch;
         let uniforms = &mut batch.scratch[..batch_size * act_dim];
         let scale = T::from_f64(2.0 * reg / (batch_size * act_dim) as f64);
         // The weights of the actor and the critic(s) transposed for the backward passes,
         // then one parallel call: each piece of rows forward through the actor, its own action
-        // sampled over its buffer action, through the critic(s) to that action, back through
-        // the sample and the actor to the actor's share of the gradient.
+        // (sampled, or tanh) over its buffer action, through the critic(s) to that action, back
+        // through the sample (or the tanh) and the actor to the actor's share of the gradient.
         crate::mlp::transpose_all(
             std::iter::once((&agent.actor, &mut agent.actor_work))
                 .chain(agent.critics.ascended_nets()),
@@ -730,9 +823,16 @@ impl<T: Real> Learner<T> {
             // SAFETY: as above (the piece's rows).
             let mut x = unsafe { inputs.band(first, n) };
             piece.forward_band(x.as_ref().columns(own_obs.clone()));
-            // SAFETY: as above.
-            let (_, u) = unsafe { uniforms.piece(p) };
-            gumbel::transform(u, piece.output(), x.rb_mut().columns(own_action.clone()));
+            // a_i = softmax(z + g) (simplex) or tanh(z) (Box)
+            let a = x.rb_mut().columns(own_action.clone());
+            match kind {
+                ActionKind::Simplex => {
+                    // SAFETY: as above.
+                    let (_, u) = unsafe { uniforms.piece(p) };
+                    gumbel::transform(u, piece.output(), a);
+                }
+                ActionKind::Box => box_head::squash(piece.output(), a),
+            }
             // ∇_{a_i} of −mean Q over the critics ascended (Q_mean, or Q_1 for MATD3)
             // SAFETY: as above.
             let (_, da) = unsafe { action_grad.piece(p) };
@@ -744,14 +844,19 @@ impl<T: Real> Learner<T> {
                     MatMut::dense(&mut *da, n, act_dim),
                 )
             };
-            // back through the soft sample to the logits, plus the regulariser reg·mean(z²)
+            // back through the soft sample, dz = a ⊙ (da − ⟨a, da⟩), or the tanh,
+            // dz = da ⊙ (1 − a²), to the actor's output z, plus the regulariser reg·mean(z²)
             // SAFETY: as above.
             let (_, dz) = unsafe { logits_grad.piece(p) };
-            gumbel::softmax_backward(
+            let (a, da) = (
                 x.as_ref().columns(own_action.clone()),
                 MatRef::dense(da, n, act_dim),
-                MatMut::dense(&mut *dz, n, act_dim),
             );
+            let dz_mat = MatMut::dense(&mut *dz, n, act_dim);
+            match kind {
+                ActionKind::Simplex => gumbel::softmax_backward(a, da, dz_mat),
+                ActionKind::Box => box_head::squash_backward(a, da, dz_mat),
+            }
             let (logits, out_grad) = piece.output_and_out_grad();
             let mut sum_sq = 0.0;
             for ((g, &d), &z) in out_grad.iter_mut().zip(&*dz).zip(logits) {

@@ -807,3 +807,392 @@ fn any_thread_count_gives_bit_identical_rounds() {
     let mut l: Learner<f32> = Learner::new(&s, &obs, &act).unwrap();
     assert!(l.set_threads(0).is_err());
 }
+
+// ---- Box (continuous) actors ----
+
+/// Agents 0 and 2 continuous, agent 1 on the simplex.
+const KINDS: [ActionKind; 3] = [ActionKind::Box, ActionKind::Simplex, ActionKind::Box];
+
+fn box_learner(settings: &Settings) -> Learner<f64> {
+    Learner::with_action_kinds(settings, &OBS, &ACT, &KINDS).unwrap()
+}
+
+#[test]
+fn box_actor_loss_gradients_match_finite_differences() {
+    let replay = random_replay(20, 2, &OBS, &ACT);
+    for cfg in [
+        AgentSettings::maddpg(),
+        AgentSettings::maddpg_pc(3),
+        AgentSettings::matd3(),
+        AgentSettings::ddpg(),
+        AgentSettings {
+            critics: 2,
+            ..AgentSettings::ddpg()
+        },
+    ] {
+        let mut settings = small_settings(vec![cfg], 6);
+        // A larger regulariser weight makes its share of the gradient visible to the check.
+        settings.logits_reg = 0.05;
+        let mut l = box_learner(&settings);
+        jitter(&mut l);
+        for i in [0, 2] {
+            l.prepare(i, &replay);
+            let state = l.rng.state();
+            l.actor_loss_grad(i);
+            assert_eq!(l.rng.state(), state, "a Box actor step draws nothing");
+            let grad = l.agents[i].actor_grad.clone();
+            check_grad(
+                &mut l,
+                &grad,
+                |l| l.agents[i].actor.params_mut(),
+                |l| l.actor_loss_grad(i),
+                &format!("{cfg:?} Box agent {i} actor"),
+            );
+        }
+    }
+}
+
+/// Agent `i`'s minibatch `x`, `x′` and targets computed row by row, replaying the learner's
+/// draws with each agent's kind: indices; (with `on_replay_actions`) the replay actions'
+/// normals per agent seen; per agent seen, a simplex agent's Gumbel uniforms, then its
+/// smoothing normals.
+struct HandTargets {
+    idx: Vec<usize>,
+    x: Vec<Vec<f64>>,
+    x_next: Vec<Vec<f64>>,
+    y: Vec<f64>,
+    y_j: Vec<Vec<f64>>,
+}
+
+/// `a + e` with `e = clip(σ·z, −λ, λ)`: for a Box agent element-wise and clipped to [−1, 1];
+/// for a simplex agent as its geometry says (`clamp_noisy_actions` off).
+fn hand_noise(kind: ActionKind, a: &mut [f64], z: &[f32], sm: &Smoothing) {
+    let e: Vec<f32> = z
+        .iter()
+        .map(|&v| (sm.sigma as f32 * v).clamp(-sm.noise_clip as f32, sm.noise_clip as f32))
+        .collect();
+    match kind {
+        ActionKind::Box => {
+            for (v, &e) in a.iter_mut().zip(&e) {
+                *v = (*v + e as f64).clamp(-1.0, 1.0);
+            }
+        }
+        ActionKind::Simplex => {
+            let mean = match sm.geometry {
+                NoiseGeometry::Simplex => e.iter().fold(0.0f32, |s, &x| s + x) / e.len() as f32,
+                NoiseGeometry::Elementwise => 0.0,
+            };
+            for (v, &e) in a.iter_mut().zip(&e) {
+                *v += (e - mean) as f64;
+            }
+        }
+    }
+}
+
+fn hand_targets(l: &Learner<f64>, i: usize, replay: &Replay, rng: &mut Rng) -> HandTargets {
+    let s = &l.settings;
+    let b = s.batch;
+    let cfg = l.agents[i].cfg;
+    let idx: Vec<usize> = (0..b).map(|_| rng.below(replay.len())).collect();
+    let (oo, ao) = (offsets(&OBS), offsets(&ACT));
+    let obs_of = |v: &[f32], k: usize| to64(&v[oo[k]..oo[k] + OBS[k]]);
+    let act_of = |v: &[f32], k: usize| to64(&v[ao[k]..ao[k] + ACT[k]]);
+    let seen: Vec<usize> = if cfg.critic_input == CriticInput::Local {
+        vec![i]
+    } else {
+        (0..OBS.len()).collect()
+    };
+    let normals = |rng: &mut Rng, k: usize| {
+        let mut z = vec![0.0f32; b * ACT[k]];
+        crate::noise::normals(rng, &mut z, &mut vec![0.0; b * ACT[k] + 1]);
+        z
+    };
+    // The replay actions, smoothed with `on_replay_actions`.
+    let mut actions: Vec<Vec<Vec<f64>>> = idx
+        .iter()
+        .map(|&t| {
+            (0..OBS.len())
+                .map(|k| act_of(replay.actions(t), k))
+                .collect()
+        })
+        .collect();
+    if let Some(sm) = cfg.smoothing.filter(|s| s.on_replay_actions) {
+        for &k in &seen {
+            let z = normals(rng, k);
+            for (row, a) in actions.iter_mut().enumerate() {
+                hand_noise(KINDS[k], &mut a[k], &z[row * ACT[k]..][..ACT[k]], &sm);
+            }
+        }
+    }
+    // Target actions on o′: tanh of a Box agent's target actor, a soft sample of a simplex
+    // agent's; then smoothing.
+    let mut target_act = vec![vec![vec![]; OBS.len()]; b];
+    for &k in &seen {
+        for (row, &t) in idx.iter().enumerate() {
+            let z = out(&l.agents[k].actor_target, &obs_of(replay.next_obs(t), k));
+            target_act[row][k] = match KINDS[k] {
+                ActionKind::Box => z.iter().map(|v| v.tanh()).collect(),
+                ActionKind::Simplex => gumbel_sample(&z, rng),
+            };
+        }
+        if let Some(sm) = cfg.smoothing {
+            let z = normals(rng, k);
+            for (row, ta) in target_act.iter_mut().enumerate() {
+                hand_noise(KINDS[k], &mut ta[k], &z[row * ACT[k]..][..ACT[k]], &sm);
+            }
+        }
+    }
+    let (mut x, mut x_next, mut y, mut y_j) = (vec![], vec![], vec![], vec![vec![]; cfg.critics]);
+    for (row, &t) in idx.iter().enumerate() {
+        let (mut xr, mut xn) = (vec![], vec![]);
+        for &k in &seen {
+            xr.extend(obs_of(replay.obs(t), k));
+            xn.extend(obs_of(replay.next_obs(t), k));
+        }
+        for &k in &seen {
+            xr.extend(&actions[row][k]);
+            xn.extend(&target_act[row][k]);
+        }
+        let r = replay.rewards(t)[i] as f64;
+        let notdone = if replay.dones(t)[i] != 0.0 { 0.0 } else { 1.0 };
+        let qn: Vec<f64> = l.agents[i]
+            .critics
+            .target
+            .iter()
+            .map(|q| out(q, &xn)[0])
+            .collect();
+        let comb = match cfg.combine {
+            Combine::Mean => qn.iter().sum::<f64>() / qn.len() as f64,
+            Combine::Min => qn.iter().cloned().fold(f64::MAX, f64::min),
+        };
+        y.push(r + s.gamma * notdone * comb);
+        for (j, q) in qn.iter().enumerate() {
+            y_j[j].push(r + s.gamma * notdone * q);
+        }
+        x.push(xr);
+        x_next.push(xn);
+    }
+    HandTargets {
+        idx,
+        x,
+        x_next,
+        y,
+        y_j,
+    }
+}
+
+/// A Box agent's critic targets by hand: target actions `tanh(μ′(o′))`, clipped element-wise
+/// smoothing noise (whatever the geometry) clipped to [−1, 1], the simplex agent beside it
+/// smoothed by its own geometry, noise on the replay actions, done masking; centralized
+/// MADDPG-2PC and a local MATD3 critic. Then the Box agent's actor loss on that minibatch.
+#[test]
+fn a_box_agents_targets_match_a_hand_computation() {
+    let smoothing = Smoothing {
+        sigma: 0.4,
+        noise_clip: 0.3,
+        geometry: NoiseGeometry::Simplex,
+        on_replay_actions: true,
+        ..Smoothing::default()
+    };
+    let pc = AgentSettings {
+        smoothing: Some(smoothing),
+        ..AgentSettings::maddpg_pc(2)
+    };
+    let local_td3 = AgentSettings {
+        critic_input: CriticInput::Local,
+        smoothing: Some(Smoothing {
+            geometry: NoiseGeometry::Elementwise,
+            ..smoothing
+        }),
+        ..AgentSettings::matd3()
+    };
+    let mut settings = small_settings(vec![pc, AgentSettings::maddpg(), local_td3], 8);
+    settings.logits_reg = 0.05;
+    let replay = random_replay(20, 5, &OBS, &ACT);
+    let mut l = box_learner(&settings);
+    // Target actors scaled up so that tanh comes near ±1 and the clip to [−1, 1] acts.
+    for k in [0, 2] {
+        for p in l.agents[k].actor_target.params_mut() {
+            *p *= 2.0;
+        }
+    }
+    jitter(&mut l);
+    let (mut done_rows, mut clipped) = (0, 0);
+    for i in [0, 2] {
+        let mut rng = l.rng.clone();
+        let h = hand_targets(&l, i, &replay, &mut rng);
+        l.prepare(i, &replay);
+        assert_eq!(l.batch.indices, h.idx);
+        assert_eq!(l.rng, rng, "the draws the hand computation replays");
+        let width = h.x[0].len();
+        for row in 0..8 {
+            let (x, xn) = (
+                &l.batch.inputs[row * width..(row + 1) * width],
+                &l.batch.next_inputs[row * width..(row + 1) * width],
+            );
+            for c in 0..width {
+                close(x[c], h.x[row][c], &format!("agent {i} x[{row}][{c}]"));
+                close(
+                    xn[c],
+                    h.x_next[row][c],
+                    &format!("agent {i} x′[{row}][{c}]"),
+                );
+            }
+            clipped += xn.iter().filter(|v| v.abs() == 1.0).count();
+            done_rows += (replay.dones(h.idx[row])[i] != 0.0) as usize;
+        }
+        let (y, y_j) = l.agents[i].critics.targets(8);
+        for row in 0..8 {
+            close(y[row], h.y[row], &format!("agent {i} y[{row}]"));
+            if settings.agent(i).combine == Combine::Mean {
+                for j in 0..2 {
+                    close(
+                        y_j[j][row],
+                        h.y_j[j][row],
+                        &format!("agent {i} y_{j}[{row}]"),
+                    );
+                }
+            }
+        }
+        // The actor loss: own action tanh(μ_i(o_i)) over the minibatch's, through Q_mean
+        // (MADDPG-PC) or Q_1 (MATD3), plus reg·mean(z²).
+        let cfg = settings.agent(i);
+        let own_col = if cfg.critic_input == CriticInput::Local {
+            OBS[i]
+        } else {
+            OBS.iter().sum::<usize>() + offsets(&ACT)[i]
+        };
+        let (mut q_sum, mut sq) = (0.0, 0.0);
+        for (row, &t) in h.idx.iter().enumerate() {
+            let o = offsets(&OBS)[i];
+            let z = out(&l.agents[i].actor, &to64(&replay.obs(t)[o..o + OBS[i]]));
+            sq += z.iter().map(|v| v * v).sum::<f64>();
+            let mut x = h.x[row].clone();
+            for (c, v) in z.iter().enumerate() {
+                x[own_col + c] = v.tanh();
+            }
+            let critics = &l.agents[i].critics.online;
+            q_sum += match cfg.combine {
+                Combine::Mean => {
+                    critics.iter().map(|c| out(c, &x)[0]).sum::<f64>() / critics.len() as f64
+                }
+                Combine::Min => out(&critics[0], &x)[0],
+            };
+        }
+        let want = -q_sum / 8.0 + 0.05 * sq / (8 * ACT[i]) as f64;
+        close(l.actor_loss_grad(i), want, &format!("agent {i} actor loss"));
+    }
+    assert!(done_rows > 0, "the minibatches hold terminal rows");
+    assert!(clipped > 0, "the clip to [−1, 1] acts");
+}
+
+#[test]
+fn box_actions_lie_in_the_box_and_evaluation_is_tanh_of_the_actor() {
+    let s = Settings {
+        exploration_noise: 0.5,
+        ..small_settings(vec![AgentSettings::maddpg()], 4)
+    };
+    let mut l = box_learner(&s);
+    assert_eq!(l.action_kinds(), &KINDS);
+    let obs: Vec<f32> = (0..9).map(|k| (k as f32 * 1.7).sin()).collect();
+    let oo = offsets(&OBS);
+    let z: Vec<Vec<f64>> = (0..3)
+        .map(|k| out(&l.agents[k].actor, &to64(&obs[oo[k]..oo[k] + OBS[k]])))
+        .collect();
+    let mut a = vec![0.0f32; 7];
+    let state = l.rng.state();
+    l.act_deterministic(&obs, &mut a);
+    assert_eq!(l.rng.state(), state, "evaluation draws nothing");
+    for (k, off) in [(0, 0), (2, 5)] {
+        for c in 0..ACT[k] {
+            let want = z[k][c].tanh();
+            assert!(
+                (a[off + c] as f64 - want).abs() < 1e-6,
+                "{} vs {want}",
+                a[off + c]
+            );
+        }
+    }
+    assert!((a[2..5].iter().sum::<f32>() - 1.0).abs() < 1e-5);
+    // Training actions: the stream's draws agent after agent (a Box agent's normals, the
+    // simplex agent's Gumbel uniforms), the noise added to tanh(z) and clipped to [−1, 1].
+    let mut rng = l.rng.clone();
+    let mut at_edge = 0;
+    for _ in 0..300 {
+        l.act(&obs, &mut a);
+        let mut want = vec![];
+        for k in 0..3 {
+            match KINDS[k] {
+                ActionKind::Box => {
+                    let mut eps = vec![0.0f32; ACT[k]];
+                    crate::noise::normals(&mut rng, &mut eps, &mut [0.0; 4]);
+                    want.extend(
+                        z[k].iter()
+                            .zip(&eps)
+                            .map(|(v, &e)| (v.tanh() + (0.5f32 * e) as f64).clamp(-1.0, 1.0)),
+                    );
+                }
+                ActionKind::Simplex => want.extend(gumbel_sample(&z[k], &mut rng)),
+            }
+        }
+        for (got, want) in a.iter().zip(&want) {
+            assert!((*got as f64 - want).abs() < 1e-6, "{got} vs {want}");
+        }
+        assert!(a[..2]
+            .iter()
+            .chain(&a[5..])
+            .all(|v| (-1.0..=1.0).contains(v)));
+        at_edge += a[..2]
+            .iter()
+            .chain(&a[5..])
+            .filter(|v| v.abs() == 1.0)
+            .count();
+    }
+    assert_eq!(l.rng, rng);
+    assert!(at_edge > 0, "the clip to [−1, 1] acts");
+    let simplex_only: Learner<f32> = Learner::new(&s, &OBS, &ACT).unwrap();
+    assert_eq!(simplex_only.action_kinds(), &[ActionKind::Simplex; 3]);
+    assert!(Learner::<f32>::with_action_kinds(&s, &OBS, &ACT, &KINDS[..2]).is_err());
+}
+
+#[test]
+fn any_thread_count_gives_bit_identical_rounds_with_box_agents() {
+    // A batch of 600 rows is cut into pieces of 256, 256 and 88 rows.
+    let obs = [4, 4, 3];
+    let act = [3, 3, 2];
+    let replay = random_replay(900, 8, &obs, &act);
+    let on_replay = Smoothing {
+        on_replay_actions: true,
+        ..Smoothing::maddpg_pc()
+    };
+    let s = Settings {
+        hidden: vec![16, 16],
+        buffer: 1000,
+        ..small_settings(
+            vec![
+                AgentSettings {
+                    smoothing: Some(on_replay),
+                    ..AgentSettings::maddpg_pc(3)
+                },
+                AgentSettings::matd3(),
+                AgentSettings::ddpg(),
+            ],
+            600,
+        )
+    };
+    let run = |threads: usize| {
+        let mut l: Learner<f32> = Learner::with_action_kinds(&s, &obs, &act, &KINDS).unwrap();
+        l.set_threads(threads).unwrap();
+        let mut a = vec![0.0; 8];
+        let mut acted = vec![];
+        for _ in 0..4 {
+            l.act(replay.obs(3), &mut a);
+            acted.extend(a.iter().map(|v| v.to_bits()));
+            l.update_round(&replay).unwrap();
+        }
+        (tensors(&l), l.state(), l.last_losses().to_vec(), acted)
+    };
+    let one = run(1);
+    assert_eq!(one, run(2));
+    assert_eq!(one, run(3));
+}

@@ -38,6 +38,7 @@
 
 mod adam;
 pub mod bench;
+mod box_head;
 mod critics;
 mod draws;
 mod env;

@@ -1,5 +1,7 @@
 //! Clipped Gaussian target policy smoothing.
 
+use crate::box_head::clip_unit;
+use crate::env::ActionKind;
 use crate::kernels::simd::{add_clipped_noise, box_muller};
 use crate::linalg::MatMut;
 use crate::real::Real;
@@ -91,6 +93,32 @@ pub(crate) fn apply<T: Real>(mut a: MatMut<'_, T>, z: &mut [f32], s: &Smoothing)
     }
 }
 
+/// Target policy smoothing of agents whose actions are of `kind`: [`apply`] for
+/// [`ActionKind::Simplex`], [`apply_box`] for [`ActionKind::Box`].
+pub(crate) fn apply_to<T: Real>(kind: ActionKind, a: MatMut<'_, T>, z: &mut [f32], s: &Smoothing) {
+    match kind {
+        ActionKind::Simplex => apply(a, z, s),
+        ActionKind::Box => apply_box(a, z, s),
+    }
+}
+
+/// Target policy smoothing of actions in [−1, 1] (TD3's): `a ← clip(a + e, −1, 1)` with
+/// `e = clip(σ·z, −λ, λ)` per entry, `z ~ N(0, 1)` drawn beforehand over the entries of `a` row
+/// after row. Element-wise whatever `s.geometry` says (the sum-preserving noise is a simplex's),
+/// and always clipped to the action box (`s.clamp_noisy_actions`, a clamp to the simplex's
+/// [0, 1], is not read). Rows are independent, as in [`apply`].
+pub(crate) fn apply_box<T: Real>(mut a: MatMut<'_, T>, z: &[f32], s: &Smoothing) {
+    let cols = a.cols();
+    assert_eq!(z.len(), a.rows() * cols, "one normal sample per entry");
+    let (sigma, clip) = (s.sigma as f32, s.noise_clip as f32);
+    for (r, zr) in z.chunks_exact(cols).enumerate() {
+        for (x, &zz) in a.row_mut(r).iter_mut().zip(zr) {
+            let e = (sigma * zz).clamp(-clip, clip);
+            *x = clip_unit(*x + T::from_f32(e));
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -138,6 +166,30 @@ mod tests {
             .filter(|r| (b[r * cols..(r + 1) * cols].iter().sum::<f32>() - 1.0).abs() > 1e-3)
             .count();
         assert!(off > rows / 2, "{off}");
+    }
+
+    #[test]
+    fn box_noise_is_elementwise_clipped_and_kept_in_the_box() {
+        let mut rng = Rng::new(4);
+        let (rows, cols) = (2000, 3);
+        for geometry in [NoiseGeometry::Elementwise, NoiseGeometry::Simplex] {
+            let s = Smoothing {
+                sigma: 0.3,
+                noise_clip: 0.2,
+                geometry,
+                ..Smoothing::default()
+            };
+            let before: Vec<f64> = (0..rows * cols).map(|k| [0.0, 0.9, -0.95][k % 3]).collect();
+            let mut a = before.clone();
+            let mut z = vec![0.0f32; rows * cols];
+            normals(&mut rng, &mut z, &mut vec![0.0; rows * cols + 1]);
+            apply_box(MatMut::dense(&mut a, rows, cols), &z, &s);
+            for ((x, b), zz) in a.iter().zip(&before).zip(&z) {
+                let e = (0.3f32 * zz).clamp(-0.2, 0.2) as f64;
+                assert_eq!(*x, (b + e).clamp(-1.0, 1.0), "{geometry}");
+            }
+            assert!(a.iter().any(|&x| x == 1.0) && a.iter().any(|&x| x == -1.0));
+        }
     }
 
     #[test]

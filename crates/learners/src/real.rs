@@ -38,6 +38,8 @@ pub trait Real:
     fn exp(self) -> Self;
     /// Natural logarithm.
     fn ln(self) -> Self;
+    /// Hyperbolic tangent.
+    fn tanh(self) -> Self;
     /// `v ← −ln v` element-wise (positive normal inputs; vectorised for `f32`).
     fn neg_ln_in_place(v: &mut [Self]);
     /// `v ← eᵛ` element-wise (non-positive inputs; vectorised for `f32`).
@@ -81,6 +83,10 @@ macro_rules! impl_real {
             #[inline(always)]
             fn ln(self) -> Self {
                 <$t>::ln(self)
+            }
+            #[inline(always)]
+            fn tanh(self) -> Self {
+                <$t>::tanh(self)
             }
             #[inline(always)]
             fn neg_ln_in_place(v: &mut [Self]) {

@@ -384,8 +384,14 @@ pub struct Settings {
     pub buffer: usize,
     /// Per-tensor gradient L2-norm clip (0.5).
     pub grad_clip: f64,
-    /// Weight of the actor's `mean(logits²)` regulariser (1e-3).
+    /// Weight of the actor's `mean(logits²)` regulariser (1e-3); for a
+    /// [`Box`](crate::ActionKind::Box) agent, on the pre-activation `z` of `a = tanh(z)`.
     pub logits_reg: f64,
+    /// σ_e, the standard deviation of the Gaussian exploration noise of
+    /// [`Box`](crate::ActionKind::Box) agents' training actions,
+    /// `a = clip(tanh(z) + N(0, σ_e²), −1, 1)` (0.1, as TD3); simplex agents explore by their
+    /// Gumbel-softmax samples and do not use it.
+    pub exploration_noise: f64,
     /// Target network initialisation (independent).
     pub target_init: TargetInit,
     /// Seed of the learner's random stream (initialisation, exploration, noise, sampling).
@@ -410,6 +416,7 @@ impl Default for Settings {
             buffer: 1_000_000,
             grad_clip: 0.5,
             logits_reg: 1e-3,
+            exploration_noise: 0.1,
             target_init: TargetInit::Independent,
             seed: 0,
             agents: vec![AgentSettings::maddpg()],
@@ -501,6 +508,15 @@ impl Settings {
             return Err(invalid(
                 "logits_reg",
                 format!("must be finite and ≥ 0, got {}", self.logits_reg),
+            ));
+        }
+        if !self.exploration_noise.is_finite() || self.exploration_noise < 0.0 {
+            return Err(invalid(
+                "exploration_noise",
+                format!(
+                    "{} is out of range; valid: 0 or more (finite)",
+                    self.exploration_noise
+                ),
             ));
         }
         if self.batch == 0 {
@@ -762,6 +778,28 @@ mod tests {
             assert_eq!(field_of(e), field, "{msg}");
             assert!(msg.contains(field), "{msg}");
         }
+    }
+
+    #[test]
+    fn exploration_noise_is_at_least_zero_and_finite() {
+        assert_eq!(Settings::default().exploration_noise, 0.1);
+        for bad in [-0.1, f64::NAN, f64::INFINITY] {
+            let e = Settings {
+                exploration_noise: bad,
+                ..Settings::default()
+            }
+            .validate(2)
+            .unwrap_err();
+            let msg = e.to_string();
+            assert_eq!(field_of(e), "exploration_noise", "{msg}");
+            assert!(msg.contains("exploration_noise"), "{msg}");
+        }
+        Settings {
+            exploration_noise: 0.0,
+            ..Settings::default()
+        }
+        .validate(2)
+        .unwrap();
     }
 
     #[test]

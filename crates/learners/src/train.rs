@@ -2,7 +2,7 @@
 
 use std::time::{Duration, Instant};
 
-use crate::env::{action_dims, obs_dims, Ending, MultiAgentEnv};
+use crate::env::{action_dims, action_kinds, obs_dims, Ending, MultiAgentEnv};
 use crate::error::Error;
 use crate::learner::Learner;
 use crate::replay::Replay;
@@ -51,7 +51,7 @@ impl<E: MultiAgentEnv> Trainer<E> {
     /// the first reset seeds the environment with `env_seed`, later resets continue its stream.
     pub fn new(env: E, settings: &Settings, env_seed: Option<u64>) -> Result<Self, Error> {
         let (od, ad) = (obs_dims(&env), action_dims(&env));
-        let learner = Learner::new(settings, &od, &ad)?;
+        let learner = Learner::with_action_kinds(settings, &od, &ad, &action_kinds(&env))?;
         let replay = Replay::new(settings.buffer, &od, &ad)?;
         let n = od.len();
         let (ow, aw) = (od.iter().sum(), ad.iter().sum());

@@ -1,10 +1,14 @@
 //! The training loop on a tiny deterministic environment: agents on a line, each rewarded for
 //! being close to its own target.
 
-use learners::{train, AgentSettings, Ending, EnvError, MultiAgentEnv, Rng, Settings, Trainer};
+use learners::{
+    train, ActionKind, AgentSettings, Ending, EnvError, MultiAgentEnv, Rng, Settings, Trainer,
+};
 
 /// Agent i sits at x_i ∈ [−1, 1] and sees `[x_i − t_i, t_i]`; its action is a 3-vector
-/// (stay, right, left) and it moves by `0.2·(a₁ − a₂)`; its reward is `−|x_i − t_i|`.
+/// (stay, right, left) and it moves by `0.2·(a₁ − a₂)` — or, in the continuous version, one
+/// number a ∈ [−1, 1] ([`ActionKind::Box`]) and it moves by `0.2·a`; its reward is
+/// `−|x_i − t_i|`.
 struct Line {
     x: Vec<f64>,
     t: Vec<f64>,
@@ -12,6 +16,8 @@ struct Line {
     steps: usize,
     /// The episode terminates once every agent is within this distance of its target.
     reach: Option<f64>,
+    /// One action in [−1, 1] per agent instead of a point of the simplex.
+    continuous: bool,
 }
 
 impl Line {
@@ -22,6 +28,15 @@ impl Line {
             rng: Rng::new(0),
             steps: 0,
             reach: None,
+            continuous: false,
+        }
+    }
+
+    /// The continuous version: agent i moves by `0.2·a_i`, `a_i ∈ [−1, 1]`.
+    fn continuous(n: usize) -> Self {
+        Line {
+            continuous: true,
+            ..Line::new(n)
         }
     }
 
@@ -49,7 +64,18 @@ impl MultiAgentEnv for Line {
         2
     }
     fn action_dim(&self, _: usize) -> usize {
-        3
+        if self.continuous {
+            1
+        } else {
+            3
+        }
+    }
+    fn action_kind(&self, _: usize) -> ActionKind {
+        if self.continuous {
+            ActionKind::Box
+        } else {
+            ActionKind::Simplex
+        }
     }
     fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), EnvError> {
         if let Some(s) = seed {
@@ -72,9 +98,17 @@ impl MultiAgentEnv for Line {
             return Err(EnvError("non-finite action".into()));
         }
         self.steps += 1;
+        if self.continuous && actions.iter().any(|a| a.abs() > 1.0) {
+            return Err(EnvError("action outside [−1, 1]".into()));
+        }
         for i in 0..self.x.len() {
-            let a = &actions[3 * i..3 * i + 3];
-            self.x[i] = (self.x[i] + 0.2 * (a[1] - a[2]) as f64).clamp(-1.0, 1.0);
+            let step = if self.continuous {
+                actions[i]
+            } else {
+                let a = &actions[3 * i..3 * i + 3];
+                a[1] - a[2]
+            };
+            self.x[i] = (self.x[i] + 0.2 * step as f64).clamp(-1.0, 1.0);
             rewards[i] = -(self.x[i] - self.t[i]).abs();
         }
         self.write_obs(obs);
@@ -219,4 +253,31 @@ fn maddpg_pc_learns_a_task_with_terminations() {
         "first 50 episodes {first:.1}, last 50 {last:.1}, last 50 lengths {:.1}",
         mean(&len[350..])
     );
+}
+
+/// The continuous line with Box actors (learning from episode 64 on, at batch 64 · 25 steps):
+/// the untrained actors (tanh of an untrained network plus N(0, 0.1²) noise) drift away from
+/// the targets, −39 (MADDPG) and −44 (MADDPG-3PC) per episode for two agents over the first 30
+/// episodes; the learned policies walk to their targets and stay, −3.2 for both over the last
+/// 30 of 200 (measured on these seeds; four other seed pairs gave −25 to −35 first and −3.4 to
+/// −4.3 last). Both runs take about a second together.
+#[test]
+fn box_actors_learn_the_continuous_line_task() {
+    for (name, a) in [
+        ("maddpg", AgentSettings::maddpg()),
+        ("maddpg-3pc", AgentSettings::maddpg_pc(3)),
+    ] {
+        let s = Settings {
+            batch: 64,
+            ..toy_settings(a, 7)
+        };
+        let (trained, reports) = train(Line::continuous(2), &s, Some(2), 200).unwrap();
+        assert_eq!(trained.action_kinds(), &[ActionKind::Box; 2]);
+        let ret: Vec<f64> = reports.iter().map(|r| r.total_return).collect();
+        let (first, last) = (mean(&ret[..30]), mean(&ret[170..]));
+        assert!(
+            first < -20.0 && last > -8.0,
+            "{name}: first 30 episodes {first:.1}, last 30 {last:.1}"
+        );
+    }
 }
