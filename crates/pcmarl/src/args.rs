@@ -418,6 +418,9 @@ pub struct TrainArgs {
     /// Also smooth the replay actions the critics are trained on (true/false).
     #[arg(long, value_name = "BOOL")]
     pub smooth_replay_actions: Option<bool>,
+    /// σ_e, exploration noise standard deviation of continuous (Box) agents.
+    #[arg(long, allow_negative_numbers = true)]
+    pub exploration_noise: Option<f64>,
     /// Critic loss convention of maddpg-pc: per-critic or sum.
     #[arg(long)]
     pub critic_loss: Option<CriticLoss>,
@@ -505,7 +508,7 @@ impl TrainArgs {
         let mut given = BTreeSet::new();
         overrides!(self, c, given;
             scenario, flavour, algorithm, critics, phi, smoothing, sigma, noise_clip,
-            clamp_noisy_actions, smooth_replay_actions, critic_loss, target_init, lr, gamma, tau, batch, hidden, update_every, buffer,
+            clamp_noisy_actions, smooth_replay_actions, critic_loss, target_init, exploration_noise, lr, gamma, tau, batch, hidden, update_every, buffer,
             episodes, episode_len, seed, checkpoint_every, threads, tensorboard, diagnostics_every,
             eval_every, eval_episodes, label, experiment;
             agents, adversaries, good, noise_geometry);

@@ -206,6 +206,12 @@ pub struct TrainConfig {
     /// `independent` (as the original) or `copy`.
     #[serde(with = "as_text")]
     pub target_init: TargetInit,
+    /// σ_e, the standard deviation of the Gaussian exploration noise of continuous (`Box`)
+    /// agents' training actions, `clip(tanh(z) + N(0, σ_e²), −1, 1)` (default 0.1, TD3's);
+    /// simplex agents (every particle-environment agent) do not use it. Written only away from
+    /// its default, so configs recorded before it existed keep their bytes.
+    #[serde(skip_serializing_if = "is_default_exploration_noise")]
+    pub exploration_noise: f64,
     /// Adam learning rate of actors and critics.
     pub lr: f64,
     /// Discount γ.
@@ -277,6 +283,7 @@ impl Default for TrainConfig {
             smooth_replay_actions: smoothing.on_replay_actions,
             critic_loss: pc.critic_loss,
             target_init: s.target_init,
+            exploration_noise: s.exploration_noise,
             lr: s.lr,
             gamma: s.gamma,
             tau: s.tau,
@@ -323,6 +330,9 @@ fn key_of_learner_field(field: &str) -> &str {
     }
 }
 
+fn is_default_exploration_noise(v: &f64) -> bool {
+    v.to_bits() == TrainConfig::default().exploration_noise.to_bits()
+}
 fn is_default_tensorboard(v: &bool) -> bool {
     *v == TrainConfig::default().tensorboard
 }
@@ -489,6 +499,7 @@ impl TrainConfig {
             episode_len: self.episode_len,
             buffer: self.buffer,
             target_init: self.target_init,
+            exploration_noise: self.exploration_noise,
             seed: self.seed,
             agents: adversary
                 .iter()
@@ -858,6 +869,34 @@ mod tests {
         assert_eq!(d.len(), 2, "{d:?}");
         assert_eq!(d[0], "`episodes` is 60000 in the checkpoint, 100 here");
         assert!(a.differences(&a, "a", "b").is_empty());
+    }
+
+    #[test]
+    fn exploration_noise_is_written_only_away_from_its_default() {
+        let a = TrainConfig::default();
+        assert_eq!(a.exploration_noise, 0.1);
+        assert!(!a.to_toml().contains("exploration_noise"));
+        assert_eq!(a.validate().unwrap().1.exploration_noise, 0.1);
+        let mut b = a.clone();
+        b.set("exploration_noise", "0.3").unwrap();
+        assert!(
+            b.to_toml().contains("exploration_noise = 0.3"),
+            "{}",
+            b.to_toml()
+        );
+        assert_eq!(TrainConfig::parse(&b.to_toml()).unwrap(), b);
+        assert_eq!(b.validate().unwrap().1.exploration_noise, 0.3);
+        assert!(!a.same_run(&b));
+        assert_eq!(
+            a.differences(&b, "a", "b"),
+            vec!["`exploration_noise` is (unset) in a, 0.3 b".to_string()]
+        );
+        for bad in ["-0.1", "nan", "inf"] {
+            let mut c = TrainConfig::default();
+            c.set("exploration_noise", bad).unwrap();
+            let e = c.validate().unwrap_err();
+            assert_eq!(e.key, "exploration_noise", "{bad}: {e}");
+        }
     }
 
     #[test]

@@ -22,6 +22,7 @@ const KEYS: &[&str] = &[
     "smooth_replay_actions",
     "critic_loss",
     "target_init",
+    "exploration_noise",
     "lr",
     "gamma",
     "tau",
