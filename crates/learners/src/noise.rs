@@ -188,7 +188,7 @@ mod tests {
                 let e = (0.3f32 * zz).clamp(-0.2, 0.2) as f64;
                 assert_eq!(*x, (b + e).clamp(-1.0, 1.0), "{geometry}");
             }
-            assert!(a.iter().any(|&x| x == 1.0) && a.iter().any(|&x| x == -1.0));
+            assert!(a.contains(&1.0) && a.contains(&-1.0));
         }
     }
 
