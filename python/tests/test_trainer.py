@@ -246,3 +246,44 @@ def test_bad_environments_get_clear_errors_and_leave_nothing(tmp_path: Path) -> 
     # A directory that holds a run is not trained over.
     with pytest.raises(RuntimeError, match="already holds a run"):
         pcmarl.Trainer(Reach(), **SMALL).train(out=tmp_path / "boom", progress=False)
+
+
+class ReachBox(Reach):
+    """Reach with continuous moves: a Box(−2, 2) action, the agent moving by 0.1·a."""
+
+    metadata = {"name": "reach_box_v0"}
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return spaces.Box(-2.0, 2.0, (1,), np.float32)
+
+    def step(self, actions: dict):
+        for a in self.agents:
+            assert actions[a].shape == (1,) and np.all(np.abs(actions[a]) <= 2.0), actions[a]
+        self.steps += 1
+        for i, a in enumerate(self.agents):
+            self.x[i] = np.clip(self.x[i] + 0.1 * float(actions[a][0]), -1, 1)
+        dist = np.abs(self.x - self.t)
+        done = bool(np.all(dist < 0.1))
+        rewards = {a: -float(dist[i]) for i, a in enumerate(self.agents)}
+        return (self._obs(), rewards, {a: done for a in self.agents},
+                {a: False for a in self.agents}, {a: {} for a in self.agents})
+
+
+def test_a_box_action_environment_learns_with_the_tanh_actor(tmp_path: Path) -> None:
+    keys = dict(batch=128, hidden=[32, 32], update_every=4, buffer=50_000, seed=7, threads=1, checkpoint_every=1000)
+    rows: list[dict] = []
+    trainer = pcmarl.Trainer(ReachBox(), "maddpg-3pc", **keys)
+    trainer.train(episodes=300, out=tmp_path / "box", progress=False, callback=rows.append)
+    returns = [r["return"] for r in rows]
+    first, last = np.mean(returns[:50]), np.mean(returns[-50:])
+    # Measured on seed 7: first 50 episodes ≈ −39 (25 steps on average), last 50 ≈ −3.3 in
+    # 5.3 steps.
+    assert first < -20 and last > -8, (first, last)
+    _, meta = tensors(tmp_path / "box" / "checkpoint.safetensors")
+    assert [s["action"] for s in json.loads(meta["external"]["spaces"])] == ["box", "box"]
+    policy = trainer.policy
+    env = ReachBox()
+    obs, _ = env.reset(seed=11)
+    actions = policy.act(obs)
+    assert all(a.dtype == np.float32 and a.shape == (1,) and abs(a[0]) <= 2.0 for a in actions.values())
+    env.step(actions)

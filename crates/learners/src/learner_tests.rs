@@ -1052,7 +1052,6 @@ fn diagnostics_change_nothing_and_are_bit_identical_for_any_thread_count() {
     }
 }
 
-
 // ---- Box (continuous) actors ----
 
 /// Agents 0 and 2 continuous, agent 1 on the simplex.

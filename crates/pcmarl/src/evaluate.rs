@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use learners::ActionKind;
 use learners::Learner;
 use serde::Serialize;
 
@@ -91,9 +92,33 @@ pub fn load_networks(path: &Path) -> anyhow::Result<(crate::checkpoint::Meta, Le
     };
     crate::memory::check(&acting, &meta.obs_dims, &meta.action_dims)
         .map_err(|e| anyhow::anyhow!("checkpoint {}: {e}", path.display()))?;
-    let mut learner = Learner::new(&settings, &meta.obs_dims, &meta.action_dims)?;
+    let kinds = external_action_kinds(&meta.external.as_ref().expect("checked").spaces, n)
+        .map_err(|e| anyhow::anyhow!("checkpoint {}: {e}", path.display()))?;
+    let mut learner =
+        Learner::with_action_kinds(&settings, &meta.obs_dims, &meta.action_dims, &kinds)?;
     ckpt.restore_learner(&mut learner)?;
     Ok((ckpt.meta, learner))
+}
+
+/// The action kinds of an own environment's agents from the spaces its checkpoint records
+/// (`[{"action": "discrete" | "simplex" | "box", ...}, ...]`, one entry per agent).
+pub fn external_action_kinds(spaces: &str, agents: usize) -> anyhow::Result<Vec<ActionKind>> {
+    let entries: Vec<serde_json::Value> = serde_json::from_str(spaces)
+        .map_err(|e| anyhow::anyhow!("its spaces are not readable: {e}"))?;
+    if entries.len() != agents {
+        anyhow::bail!(
+            "its spaces describe {} agents, its networks {agents}",
+            entries.len()
+        );
+    }
+    entries
+        .iter()
+        .map(|e| match e.get("action").and_then(|a| a.as_str()) {
+            Some("discrete") | Some("simplex") => Ok(ActionKind::Simplex),
+            Some("box") => Ok(ActionKind::Box),
+            other => anyhow::bail!("unknown action kind {other:?} in its spaces"),
+        })
+        .collect()
 }
 
 /// One evaluation episode.

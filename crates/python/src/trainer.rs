@@ -65,7 +65,10 @@ impl PyRunEnv {
         let obs = obs.cast::<PyDict>().map_err(|_| {
             PyTypeError::new_err(format!(
                 "the environment returned observations of type {}, not a dict keyed by agent",
-                obs.get_type().name().map(|n| n.to_string()).unwrap_or_default()
+                obs.get_type()
+                    .name()
+                    .map(|n| n.to_string())
+                    .unwrap_or_default()
             ))
         })?;
         let mut at = 0;
@@ -242,7 +245,10 @@ fn read_flat(obj: &Bound<'_, PyAny>, out: &mut Vec<f32>) -> PyResult<()> {
         .map_err(|_| {
             PyTypeError::new_err(format!(
                 "an observation of type {} is not an array of numbers",
-                obj.get_type().name().map(|n| n.to_string()).unwrap_or_default()
+                obj.get_type()
+                    .name()
+                    .map(|n| n.to_string())
+                    .unwrap_or_default()
             ))
         })?;
     let a = converted.cast::<PyArrayDyn<f32>>()?.readonly();
@@ -275,10 +281,7 @@ impl MultiAgentEnv for PyRunEnv {
         let r = Python::attach(|py| -> PyResult<()> {
             let kwargs = PyDict::new(py);
             kwargs.set_item("seed", seed)?;
-            let out = self
-                .env
-                .bind(py)
-                .call_method("reset", (), Some(&kwargs))?;
+            let out = self.env.bind(py).call_method("reset", (), Some(&kwargs))?;
             let out = out.cast::<PyTuple>().map_err(|_| {
                 PyTypeError::new_err("the environment's reset returned no tuple: a ParallelEnv returns (observations, infos)")
             })?;
@@ -342,9 +345,10 @@ fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
         return Ok(toml::Value::Boolean(v.extract()?));
     }
     if v.is_instance_of::<PyInt>() {
-        return v.extract::<i64>().map(toml::Value::Integer).map_err(|_| {
-            PyValueError::new_err(format!("`{key}` = {v} is out of range"))
-        });
+        return v
+            .extract::<i64>()
+            .map(toml::Value::Integer)
+            .map_err(|_| PyValueError::new_err(format!("`{key}` = {v} is out of range")));
     }
     if v.is_instance_of::<PyFloat>() {
         return Ok(toml::Value::Float(v.extract()?));
@@ -372,7 +376,10 @@ fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
     }
     Err(PyTypeError::new_err(format!(
         "`{key}` has type {}; config values are bool, int, float, str, lists and dicts of them",
-        v.get_type().name().map(|n| n.to_string()).unwrap_or_default()
+        v.get_type()
+            .name()
+            .map(|n| n.to_string())
+            .unwrap_or_default()
     )))
 }
 
@@ -477,10 +484,7 @@ fn hook(
             info.set_item("return", report.total_return)?;
             info.set_item("agent_returns", report.agent_returns.clone())?;
             info.set_item("steps", report.steps)?;
-            info.set_item(
-                "terminated",
-                report.ending == learners::Ending::Terminated,
-            )?;
+            info.set_item("terminated", report.ending == learners::Ending::Terminated)?;
             let r = cb.bind(py).call1((info,))?;
             Ok(!(r.is_instance_of::<PyBool>() && !r.is_truthy()?))
         })
@@ -678,7 +682,9 @@ impl PyPolicy {
         obs: numpy::PyReadonlyArray1<'py, f32>,
         deterministic: bool,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        let obs = obs.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let obs = obs
+            .as_slice()
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
         if obs.len() != self.obs_width {
             return Err(PyValueError::new_err(format!(
                 "{} observation values given; the agents' observations have {} in all",
