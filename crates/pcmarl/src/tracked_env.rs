@@ -118,9 +118,9 @@ pub trait RunEnv: MultiAgentEnv {
 #[derive(Clone, Debug, PartialEq)]
 pub enum SavedEnv {
     /// A particle environment's full dynamic state.
-    Particle(crate::checkpoint::EnvState),
+    Particle(Box<crate::checkpoint::EnvState>),
     /// An own environment's random state, as it describes it (`None`: it keeps none that can
-    /// be saved, and a resumed run reseeds it).
+    /// be saved, and a resumed run continues without it).
     External(Option<String>),
 }
 
@@ -155,8 +155,8 @@ impl RunEnv for TrackedEnv {
     }
 
     fn save(&self) -> anyhow::Result<SavedEnv> {
-        Ok(SavedEnv::Particle(crate::checkpoint::EnvState::of(
-            &self.env,
+        Ok(SavedEnv::Particle(Box::new(
+            crate::checkpoint::EnvState::of(&self.env),
         )))
     }
 

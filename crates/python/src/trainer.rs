@@ -486,7 +486,8 @@ fn hook(
             info.set_item("steps", report.steps)?;
             info.set_item("terminated", report.ending == learners::Ending::Terminated)?;
             let r = cb.bind(py).call1((info,))?;
-            Ok(!(r.is_instance_of::<PyBool>() && !r.is_truthy()?))
+            // Only `False` itself stops the run (a callback returning None goes on).
+            Ok(!r.is_instance_of::<PyBool>() || r.is_truthy()?)
         })
         .map_err(|e| anyhow::anyhow!(keep(&raised, e)))
     }

@@ -479,7 +479,9 @@ impl Prepared {
                 );
             }
             match (&c.meta.env, &c.meta.external) {
-                (Some(particle), None) => env.restore(&SavedEnv::Particle(particle.clone()))?,
+                (Some(particle), None) => {
+                    env.restore(&SavedEnv::Particle(Box::new(particle.clone())))?
+                }
                 (None, Some(external)) => {
                     if spaces.as_ref() != Some(&external.spaces) {
                         bail!(
@@ -528,7 +530,7 @@ impl Prepared {
         let state = self.trainer.learner().state();
         let replay = self.trainer.replay();
         let (env, external) = match self.trainer.env().save()? {
-            SavedEnv::Particle(s) => (Some(s), None),
+            SavedEnv::Particle(s) => (Some(*s), None),
             SavedEnv::External(state) => (
                 None,
                 Some(ExternalEnv {
