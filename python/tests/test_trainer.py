@@ -287,3 +287,23 @@ def test_a_box_action_environment_learns_with_the_tanh_actor(tmp_path: Path) -> 
     actions = policy.act(obs)
     assert all(a.dtype == np.float32 and a.shape == (1,) and abs(a[0]) <= 2.0 for a in actions.values())
     env.step(actions)
+
+
+def test_ctrl_c_checkpoints_raises_keyboard_interrupt_and_resumes_exactly(tmp_path: Path) -> None:
+    import signal
+
+    keys = dict(SMALL, episodes=80)
+    pcmarl.Trainer(Reach(), **keys).train(out=tmp_path / "whole", progress=False)
+
+    def interrupt_at_30(info: dict) -> None:
+        if info["episode"] == 30:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt, match="after 32 episodes|after 31 episodes"):
+        pcmarl.Trainer(Reach(), **keys).train(out=tmp_path / "cut", progress=False, callback=interrupt_at_30)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler, "the handler is restored"
+    _, meta = tensors(tmp_path / "cut" / "checkpoint.safetensors")
+    assert meta["episodes_done"] in (31, 32)
+    pcmarl.Trainer.resume(tmp_path / "cut", Reach(), progress=False)
+    for name in ("episodes.csv", "checkpoint.safetensors"):
+        assert (tmp_path / "cut" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
