@@ -146,6 +146,7 @@ def train_external(
 ) -> dict[str, Any]: ...
 def train_particle(
     keys: dict[str, Any],
+    agent_names: Sequence[str],
     out: str,
     resume: bool,
     progress: bool,

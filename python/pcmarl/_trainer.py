@@ -251,8 +251,11 @@ class Trainer:
         callback: Callable[[dict], Any] | None = None,
     ) -> TrainResult:
         """Trains a new run into ``out`` (a new or empty directory). ``callback(info)`` runs
-        after every episode with ``episode``, ``return``, ``agent_returns``, ``steps`` and
-        ``terminated``; returning ``False`` stops the run after a checkpoint."""
+        after every episode with ``episode``, ``return``, ``agent_returns``, ``steps``,
+        ``terminated`` and, when the run's diagnostics are on (``diagnostics=True`` or
+        ``tensorboard=True``), ``diagnostics``: per agent, the critic ensemble's diagnostics of
+        its last update (the columns of ``rounds.csv``); returning ``False`` stops the run
+        after a checkpoint."""
         keys = dict(self.keys)
         if episodes is not None:
             keys["episodes"] = episodes
@@ -293,7 +296,8 @@ class Trainer:
         with _StopOnSignals():
             if self._particle is not None:
                 particle = {k: v for k, v in self._particle.items() if not k.startswith("_")}
-                d = _native.train_particle({**particle, **keys}, out, resume, progress, callback)
+                agents = list(self.env.possible_agents)
+                d = _native.train_particle({**particle, **keys}, agents, out, resume, progress, callback)
             else:
                 d = _native.train_external(
                     self.env, keys, _describe(self.env), self._specs, self._spaces,

@@ -30,7 +30,19 @@ def main() -> int:
     rng = np.random.default_rng(0)
     for _ in range(30):
         envs.step(rng.random(envs.action_shape, dtype=np.float32))
-    print(f"wheel smoke test: {len(modules)} modules and VecEnv passed ({pcmarl.__name__}, {native})")
+    # The Trainer, stepped in Rust, and a policy loaded back from its run directory.
+    import tempfile
+
+    from pcmarl.mpe import simple_spread_v3
+
+    with tempfile.TemporaryDirectory() as tmp:
+        env = simple_spread_v3.parallel_env(continuous_actions=True)
+        trainer = pcmarl.Trainer(env, "maddpg-3pc", episodes=12, batch=8, buffer=400)
+        result = trainer.train(out=f"{tmp}/run", progress=False)
+        assert result.status == "finished" and trainer.stepped_in_rust, result
+        obs, _ = env.reset(seed=1)
+        assert set(pcmarl.load_policy(f"{tmp}/run").act(obs)) == set(env.agents)
+    print(f"wheel smoke test: {len(modules)} modules, VecEnv and the Trainer passed ({pcmarl.__name__}, {native})")
     return 0
 
 

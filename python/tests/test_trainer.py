@@ -307,3 +307,27 @@ def test_ctrl_c_checkpoints_raises_keyboard_interrupt_and_resumes_exactly(tmp_pa
     pcmarl.Trainer.resume(tmp_path / "cut", Reach(), progress=False)
     for name in ("episodes.csv", "checkpoint.safetensors"):
         assert (tmp_path / "cut" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
+
+
+def test_the_callback_sees_the_critic_diagnostics(tmp_path: Path) -> None:
+    rows: list[dict] = []
+    pcmarl.Trainer(Reach(), "maddpg-3pc", diagnostics=True, diagnostics_every=20, **dict(SMALL, episodes=100)).train(
+        out=tmp_path / "d", progress=False, callback=rows.append
+    )
+    assert "diagnostics" not in rows[0], "no update yet"
+    d = rows[-1]["diagnostics"]
+    assert set(d) == {"walker_0", "walker_1"}
+    w = d["walker_0"]
+    assert len(w["critic_losses"]) == 3 and len(w["q_means"]) == 3 and w["update"] > 0
+    assert w["disagreement"] > 0 and np.isclose(w["q_mean"], np.mean(w["q_means"]))
+    # The same values as the run's rounds.csv, row by row (its `episode`: the one just played).
+    lines = (tmp_path / "d" / "rounds.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    csv_rows = [dict(zip(header, line.split(","))) for line in lines[1:]]
+    ours = [r for r in csv_rows if r["agent"] == "walker_0"]
+    assert len(ours) >= 2
+    for row in ours:
+        seen = rows[int(row["episode"])]["diagnostics"]["walker_0"]
+        assert int(row["update"]) == seen["update"]
+        assert float(row["disagreement"]) == seen["disagreement"]
+        assert float(row["critic1_loss"]) == seen["critic_losses"][1]

@@ -471,9 +471,10 @@ fn outcome_dict<'py>(py: Python<'py>, outcome: &Outcome) -> PyResult<Bound<'py, 
 /// run after a checkpoint.
 fn hook(
     callback: Option<Py<PyAny>>,
+    names: Vec<String>,
     raised: Raised,
-) -> impl FnMut(&EpisodeReport) -> anyhow::Result<bool> + Send {
-    move |report: &EpisodeReport| {
+) -> impl FnMut(&EpisodeReport, &learners::Learner<f32>) -> anyhow::Result<bool> + Send {
+    move |report: &EpisodeReport, learner: &learners::Learner<f32>| {
         Python::attach(|py| -> PyResult<bool> {
             py.check_signals()?;
             let Some(cb) = &callback else {
@@ -485,12 +486,43 @@ fn hook(
             info.set_item("agent_returns", report.agent_returns.clone())?;
             info.set_item("steps", report.steps)?;
             info.set_item("terminated", report.ending == learners::Ending::Terminated)?;
+            if (0..learner.num_agents()).any(|i| learner.diagnostics(i).is_some()) {
+                let all = PyDict::new(py);
+                for (i, name) in names.iter().enumerate() {
+                    if let Some(d) = learner.diagnostics(i) {
+                        all.set_item(name, diagnostics_dict(py, d)?)?;
+                    }
+                }
+                info.set_item("diagnostics", all)?;
+            }
             let r = cb.bind(py).call1((info,))?;
             // Only `False` itself stops the run (a callback returning None goes on).
             Ok(!r.is_instance_of::<PyBool>() || r.is_truthy()?)
         })
         .map_err(|e| anyhow::anyhow!(keep(&raised, e)))
     }
+}
+
+/// An agent's diagnostics of its last update as a dict (the columns of rounds.csv).
+fn diagnostics_dict<'py>(
+    py: Python<'py>,
+    d: &learners::Diagnostics,
+) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    out.set_item("update", d.update)?;
+    out.set_item("critic_losses", d.critic_losses.clone())?;
+    out.set_item("shared_loss", d.shared_loss)?;
+    out.set_item("q_means", d.q_means.clone())?;
+    out.set_item("q_mean", d.q_mean)?;
+    out.set_item("disagreement", d.disagreement)?;
+    out.set_item("y_mean", d.y_mean)?;
+    out.set_item("y_std", d.y_std)?;
+    out.set_item("yj_spread", d.yj_spread)?;
+    out.set_item("td_abs", d.td_abs)?;
+    out.set_item("critic_grad_norm", d.critic_grad_norm)?;
+    out.set_item("actor_grad_norm", d.actor_grad_norm)?;
+    out.set_item("smoothing_abs", d.smoothing_abs)?;
+    Ok(out)
 }
 
 /// A run's error as a Python exception: the one Python raised if it came from Python,
@@ -565,6 +597,7 @@ pub fn train_external<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let agents = agent_specs(py, specs)?;
     let names = names(py, &agents);
+    let names_of_external = names.clone();
     let obs_dims = agents.iter().map(|a| a.obs_dim).collect();
     let action_dims = agents.iter().map(|a| a.action_dim).collect();
     let raised: Raised = Arc::default();
@@ -589,7 +622,7 @@ pub fn train_external<'py>(
         c.environment = Some(environment);
         Some(c)
     };
-    let mut hook = hook(callback, raised.clone());
+    let mut hook = hook(callback, names_of_external.clone(), raised.clone());
     pcmarl::signals::clear();
     let result = py.detach(|| match &config {
         Some(c) => run::start_external(c, external, &out, progress, &mut hook),
@@ -603,10 +636,11 @@ pub fn train_external<'py>(
 
 /// Trains (or continues) a run on a particle environment, stepped in Rust.
 #[pyfunction]
-#[pyo3(signature = (keys, out, resume, progress, callback=None))]
+#[pyo3(signature = (keys, agent_names, out, resume, progress, callback=None))]
 pub fn train_particle<'py>(
     py: Python<'py>,
     keys: &Bound<'py, PyDict>,
+    agent_names: Vec<String>,
     out: std::path::PathBuf,
     resume: bool,
     progress: bool,
@@ -614,7 +648,7 @@ pub fn train_particle<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let config = if resume { None } else { Some(config_of(keys)?) };
     let raised: Raised = Arc::default();
-    let mut hook = hook(callback, raised.clone());
+    let mut hook = hook(callback, agent_names, raised.clone());
     pcmarl::signals::clear();
     let result = py.detach(|| match &config {
         Some(c) => run::start_with_hook(c, &out, progress, &mut hook),

@@ -79,7 +79,7 @@ impl Outcome {
 /// checkpoints) the [resolved](TrainConfig::resolved) config, so that a resumed run carries the
 /// same one.
 pub fn start(config: &TrainConfig, dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
-    start_with_hook(config, dir, show_progress, &mut |_| Ok(true))
+    start_with_hook(config, dir, show_progress, &mut |_, _| Ok(true))
 }
 
 /// [`start`] with `hook` after every episode.
@@ -141,9 +141,12 @@ pub struct External {
     pub spaces: String,
 }
 
-/// Called after every episode with its report; `Ok(false)` asks the run to stop (it
-/// checkpoints first, like a signal), an error ends it at once (the last checkpoint is kept).
-pub type EpisodeHook<'a> = &'a mut dyn FnMut(&EpisodeReport) -> anyhow::Result<bool>;
+/// Called after every episode with its report and the learner (whose
+/// [`learners::Learner::diagnostics`] are those of each agent's last update when the run's
+/// diagnostics are on); `Ok(false)` asks the run to stop (it checkpoints first, like a signal),
+/// an error ends it at once (the last checkpoint is kept).
+pub type EpisodeHook<'a> =
+    &'a mut dyn FnMut(&EpisodeReport, &learners::Learner<f32>) -> anyhow::Result<bool>;
 
 impl External {
     fn shape(&self, config: &TrainConfig) -> EnvShape {
@@ -293,7 +296,7 @@ pub fn threads_for(config: &TrainConfig) -> usize {
 /// before its first one) starts again from episode 0, which is exact: nothing was continued.
 /// A finished run is left as it is.
 pub fn resume(dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
-    resume_with_hook(dir, show_progress, &mut |_| Ok(true))
+    resume_with_hook(dir, show_progress, &mut |_, _| Ok(true))
 }
 
 /// [`resume`] with `hook` after every episode.
@@ -776,7 +779,7 @@ fn execute(
         }
         let finished = ep + 1;
         writer.poll()?;
-        let go_on = hook(&report)?;
+        let go_on = hook(&report, run.trainer.learner())?;
         let stop = signals::requested().or((!go_on).then_some(0));
         if finished % config.checkpoint_every == 0 || finished == config.episodes || stop.is_some()
         {
