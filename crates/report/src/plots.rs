@@ -1,5 +1,6 @@
-//! Figures as PNG and SVG: reward curves (paper Figures 5, 7, 8) and normalised task
-//! indicators (paper Figure 6).
+//! Figures as PNG and SVG: reward curves (paper Figures 5, 7, 8), normalised task
+//! indicators (paper Figure 6) and, for runs trained with diagnostics, the critics'
+//! disagreement, `Q_mean` and TD error over training (from each run's `rounds.csv`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -607,6 +608,125 @@ pub fn write_robust_figures(
     Ok(files)
 }
 
+/// The critic diagnostics a run's `rounds.csv` holds that the report draws (the columns of
+/// `pcmarl train --diagnostics`): the critics' disagreement, `Q_mean` and `|y − Q_mean|`.
+pub const DIAGNOSTICS: [&str; 3] = ["disagreement", "q_mean", "td_abs"];
+
+/// A run's `rounds.csv` as one curve per column of [`DIAGNOSTICS`]: at each logged episode,
+/// the mean over the agents with a value there (`None` where the run has no rounds.csv).
+pub fn diagnostics_of_run(dir: &Path) -> Option<Vec<Vec<(f64, f64)>>> {
+    let text = std::fs::read_to_string(dir.join("rounds.csv")).ok()?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next()?.split(',').collect();
+    let episode = header.iter().position(|c| *c == "episode")?;
+    let columns: Vec<Option<usize>> = DIAGNOSTICS
+        .iter()
+        .map(|d| header.iter().position(|c| c == d))
+        .collect();
+    let mut sums: Vec<BTreeMap<u64, (f64, f64, usize)>> = vec![BTreeMap::new(); DIAGNOSTICS.len()];
+    for line in lines {
+        let fields: Vec<&str> = line.split(',').collect();
+        let Some(ep) = fields.get(episode).and_then(|e| e.parse::<f64>().ok()) else {
+            continue;
+        };
+        for (k, col) in columns.iter().enumerate() {
+            let v = col
+                .and_then(|c| fields.get(c))
+                .and_then(|f| f.parse::<f64>().ok())
+                .filter(|v| v.is_finite());
+            if let Some(v) = v {
+                let e = sums[k].entry(ep.to_bits()).or_insert((ep, 0.0, 0));
+                e.1 += v;
+                e.2 += 1;
+            }
+        }
+    }
+    Some(
+        sums.into_iter()
+            .map(|m| m.into_values().map(|(x, s, n)| (x, s / n as f64)).collect())
+            .collect(),
+    )
+}
+
+/// The diagnostics curves of a group: per column of [`DIAGNOSTICS`], one curve per label
+/// across the seeds whose run directories have a rounds.csv (empty when none has).
+pub fn diagnostics_curves(group: &FigureGroup<'_>) -> Vec<(&'static str, Vec<Curve>)> {
+    let per_run: Vec<(&str, Vec<Vec<(f64, f64)>>)> = group
+        .runs
+        .iter()
+        .filter_map(|r| Some((r.config.label.as_str(), diagnostics_of_run(&r.dir)?)))
+        .collect();
+    if per_run.is_empty() {
+        return Vec::new();
+    }
+    DIAGNOSTICS
+        .iter()
+        .enumerate()
+        .map(|(k, &name)| {
+            let curves = group
+                .labels()
+                .into_iter()
+                .map(|label| {
+                    let per_seed: Vec<Vec<(f64, f64)>> = per_run
+                        .iter()
+                        .filter(|(l, _)| *l == label)
+                        .map(|(_, c)| c[k].clone())
+                        .collect();
+                    Curve {
+                        points: combine_seeds(&per_seed),
+                        label,
+                    }
+                })
+                .filter(|c| !c.points.is_empty())
+                .collect();
+            (name, curves)
+        })
+        .collect()
+}
+
+struct DiagnosticsFigure {
+    title: String,
+    panels: Vec<(&'static str, Vec<Curve>)>,
+}
+
+impl Figure for DiagnosticsFigure {
+    fn size(&self) -> (u32, u32) {
+        (420 * self.panels.len().max(1) as u32, 460)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let root = root
+            .titled(
+                &format!(
+                    "{}: critic diagnostics (mean over agents; rounds.csv)",
+                    self.title
+                ),
+                ("sans-serif", 18),
+            )
+            .map_err(|e| e.to_string())?;
+        let areas = root.split_evenly((1, self.panels.len().max(1)));
+        for (i, ((name, curves), area)) in self.panels.iter().zip(areas.iter()).enumerate() {
+            let ys = || {
+                curves
+                    .iter()
+                    .flat_map(|c| c.points.iter().flat_map(|p| [p.2, p.3]))
+            };
+            let lo = ys().fold(f64::INFINITY, f64::min);
+            let hi = ys().fold(f64::NEG_INFINITY, f64::max);
+            draw_panel(
+                area,
+                name,
+                "mean over agents",
+                curves,
+                padded(lo, hi),
+                i == 0,
+            )?;
+        }
+        Ok(())
+    }
+}
+
 /// Writes the reward-curve and indicator figures of every group; returns the files written.
 pub fn write_figures(
     runs: &[RunWindows],
@@ -629,6 +749,14 @@ pub fn write_figures(
             };
             files.extend(save(&fig, out_dir, &group.stem("indicators"))?);
         }
+        let panels = diagnostics_curves(&group);
+        if panels.iter().any(|(_, c)| !c.is_empty()) {
+            let fig = DiagnosticsFigure {
+                title: group.title(),
+                panels,
+            };
+            files.extend(save(&fig, out_dir, &group.stem("diagnostics"))?);
+        }
     }
     Ok(files)
 }
@@ -636,6 +764,25 @@ pub fn write_figures(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_runs_diagnostics_are_the_means_over_its_agents_per_episode() {
+        let dir = std::env::temp_dir().join(format!("report-rounds-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        assert_eq!(diagnostics_of_run(&dir), None);
+        std::fs::write(
+            dir.join("rounds.csv"),
+            "episode,agent,update,q_mean,disagreement,td_abs\n\
+             99,a,3,1.0,0.5,2\n99,b,3,3.0,,4\n199,a,7,2.0,0.25,1\n",
+        )
+        .unwrap();
+        let d = diagnostics_of_run(&dir).unwrap();
+        // DIAGNOSTICS order: disagreement, q_mean, td_abs; an empty cell is left out.
+        assert_eq!(d[0], vec![(99.0, 0.5), (199.0, 0.25)]);
+        assert_eq!(d[1], vec![(99.0, 2.0), (199.0, 2.0)]);
+        assert_eq!(d[2], vec![(99.0, 3.0), (199.0, 1.0)]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn seeds_combine_with_a_band() {

@@ -307,8 +307,10 @@ pub fn render_markdown(experiment: &str, input: &TableInput<'_>) -> String {
         let _ = writeln!(
             md,
             "\n## Figures\n\nReward curves (`fig_curves_*`, the paper's Figures 5, 7 and 8), task \
-             indicators normalised to [0, 1] (`fig_indicators_*`, the paper's Figure 6) and the \
-             robust statistics of stats.md (`fig_stats_*`); each also as SVG.\n"
+             indicators normalised to [0, 1] (`fig_indicators_*`, the paper's Figure 6), the \
+             critic diagnostics of runs trained with `diagnostics` (`fig_diagnostics_*`: the \
+             critics' disagreement, Q_mean and |y − Q_mean| from rounds.csv, mean over agents) \
+             and the robust statistics of stats.md (`fig_stats_*`); each also as SVG.\n"
         );
         for f in own {
             let _ = writeln!(md, "![{f}]({f})\n");
