@@ -612,9 +612,12 @@ pub fn write_robust_figures(
 /// `pcmarl train --diagnostics`): the critics' disagreement, `Q_mean` and `|y − Q_mean|`.
 pub const DIAGNOSTICS: [&str; 3] = ["disagreement", "q_mean", "td_abs"];
 
+/// One `(episode, value)` curve per column of [`DIAGNOSTICS`].
+pub type RunDiagnostics = Vec<Vec<(f64, f64)>>;
+
 /// A run's `rounds.csv` as one curve per column of [`DIAGNOSTICS`]: at each logged episode,
 /// the mean over the agents with a value there (`None` where the run has no rounds.csv).
-pub fn diagnostics_of_run(dir: &Path) -> Option<Vec<Vec<(f64, f64)>>> {
+pub fn diagnostics_of_run(dir: &Path) -> Option<RunDiagnostics> {
     let text = std::fs::read_to_string(dir.join("rounds.csv")).ok()?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next()?.split(',').collect();
@@ -651,7 +654,7 @@ pub fn diagnostics_of_run(dir: &Path) -> Option<Vec<Vec<(f64, f64)>>> {
 /// The diagnostics curves of a group: per column of [`DIAGNOSTICS`], one curve per label
 /// across the seeds whose run directories have a rounds.csv (empty when none has).
 pub fn diagnostics_curves(group: &FigureGroup<'_>) -> Vec<(&'static str, Vec<Curve>)> {
-    let per_run: Vec<(&str, Vec<Vec<(f64, f64)>>)> = group
+    let per_run: Vec<(&str, RunDiagnostics)> = group
         .runs
         .iter()
         .filter_map(|r| Some((r.config.label.as_str(), diagnostics_of_run(&r.dir)?)))
