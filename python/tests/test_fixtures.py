@@ -17,26 +17,30 @@ def listed(directory: str) -> list[str]:
         return [os.path.join(d, c["file"]) for c in json.load(f)["cases"]]
 
 
-#: Scenarios of the Rust MPE that have no Python module yet (mpe2's `collect_treasure_v1`,
-#: `simple_formation_v2`, `simple_line_v2`): their fixtures are replayed by the Rust tests only.
-NO_MODULE_YET = {"collect_treasure", "simple_formation", "simple_line"}
+#: The module of each scenario whose name is not `<scenario>_v3` (mpe2 1.2.0's three new
+#: scenarios and the speaker-listener).
+MODULES = {
+    "simple_speaker_listener": "simple_speaker_listener_v4",
+    "collect_treasure": "collect_treasure_v1",
+    "simple_formation": "simple_formation_v2",
+    "simple_line": "simple_line_v2",
+}
 
-
-def has_module(path: str) -> bool:
-    with open(path) as f:
-        return json.load(f)["scenario"] not in NO_MODULE_YET
-
-
-FILES = [f for f in listed("fixtures-mpe2") + listed("fixtures-openai") if has_module(f)]
+FILES = listed("fixtures-mpe2") + listed("fixtures-openai")
 
 
 def test_fixtures_are_there():
-    assert len(FILES) >= 60
+    assert len(FILES) >= 83
 
 
 def same_state(env, state, agents_only, what):
+    """Positions, velocities and comm states: of every entity, or of the agents only where the
+    fixture lists only them (as the Rust replay decides, by the fixture's length: landmarks
+    that move, such as collect_treasure's respawning treasures, are listed every step)."""
     pos, vel, comm = env._native.world()
-    n = len(env.possible_agents) if agents_only else len(pos)
+    n = len(state["p_pos"])
+    assert n in (len(env.possible_agents), len(pos)), what
+    assert agents_only or n == len(pos), what
     assert np.array_equal(np.array(pos[:n]), np.array(state["p_pos"], dtype=np.float64)), what
     assert np.array_equal(np.array(vel[:n]), np.array(state["p_vel"], dtype=np.float64)), what
     for got, want in zip(comm, state["c"]):
@@ -57,9 +61,7 @@ def test_fixture_replays(path):
     assert case["format"] == "mpe-fixture/1"
     assert case["episodes"] and all(e["steps"] for e in case["episodes"])
     flavour = case.get("flavour", "mpe2")
-    module = {
-        "simple_speaker_listener": "simple_speaker_listener_v4",
-    }.get(case["scenario"], case["scenario"] + "_v3")
+    module = MODULES.get(case["scenario"], case["scenario"] + "_v3")
     kwargs = dict(case.get("kwargs", {}))
     if flavour == "openai":
         kwargs.setdefault("max_cycles", None)
