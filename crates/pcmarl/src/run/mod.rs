@@ -91,38 +91,7 @@ pub fn start_with_hook(
 ) -> anyhow::Result<Outcome> {
     let config = &config.resolved();
     let (_, settings) = config.validate()?;
-    let created = !dir.exists();
-    std::fs::create_dir_all(dir)
-        .map_err(|e| anyhow::anyhow!("cannot create run directory {}: {e}", dir.display()))?;
-    let lock = match lock::RunLock::acquire(dir) {
-        Ok(l) => l,
-        Err(e) => {
-            if created {
-                let _ = std::fs::remove_dir(dir);
-            }
-            return Err(e);
-        }
-    };
-    let prepared = (|| {
-        refuse_unless_fresh(dir)?;
-        files::remove_stale_temporaries(dir)?;
-        let prepared = Prepared::particle(config, &settings, None)?;
-        lock.record()?;
-        files::write_atomic(&dir.join(CONFIG_FILE), config.to_toml().as_bytes())?;
-        Ok(prepared)
-    })();
-    let prepared = match prepared {
-        Ok(p) => p,
-        Err(e) => {
-            if created {
-                let _ = std::fs::remove_dir_all(dir);
-            } else {
-                let _ = std::fs::remove_file(lock.path());
-            }
-            drop(lock);
-            return Err(e);
-        }
-    };
+    let (prepared, lock) = open_fresh(config, dir, || Prepared::particle(config, &settings, None))?;
     execute(config, dir, prepared, lock, show_progress, hook)
 }
 
@@ -170,42 +139,14 @@ pub fn start_external(
 ) -> anyhow::Result<Outcome> {
     let config = &config.resolved();
     let settings = config.validate_external(&env.shape(config))?;
-    let created = !dir.exists();
-    std::fs::create_dir_all(dir)
-        .map_err(|e| anyhow::anyhow!("cannot create run directory {}: {e}", dir.display()))?;
-    let lock = match lock::RunLock::acquire(dir) {
-        Ok(l) => l,
-        Err(e) => {
-            if created {
-                let _ = std::fs::remove_dir(dir);
-            }
-            return Err(e);
-        }
-    };
-    let prepared = (|| {
-        refuse_unless_fresh(dir)?;
-        files::remove_stale_temporaries(dir)?;
+    let (prepared, lock) = open_fresh(config, dir, || {
         let mut prepared = Prepared::external(config, &settings, env, None)?;
         // One reset before anything is written, so that an environment whose observations
         // are missing, of the wrong size or not finite fails the start and leaves nothing
         // behind; training's first reset draws the same world again from the same seed.
         prepared.probe(config.seed)?;
-        lock.record()?;
-        files::write_atomic(&dir.join(CONFIG_FILE), config.to_toml().as_bytes())?;
         Ok(prepared)
-    })();
-    let prepared = match prepared {
-        Ok(p) => p,
-        Err(e) => {
-            if created {
-                let _ = std::fs::remove_dir_all(dir);
-            } else {
-                let _ = std::fs::remove_file(lock.path());
-            }
-            drop(lock);
-            return Err(e);
-        }
-    };
+    })?;
     execute(config, dir, prepared, lock, show_progress, hook)
 }
 
@@ -235,6 +176,48 @@ pub fn resume_external(
     }
     let prepared = Prepared::external(&config, &settings, env, ckpt)?;
     execute(&config, dir, prepared, lock, show_progress, hook)
+}
+
+/// Creates and locks the new run directory `dir`, builds the run with `build`, then records the
+/// lock's holder and the config. A start that fails leaves nothing behind: a directory it
+/// created is removed, and an existing (empty) one keeps no holder record.
+fn open_fresh(
+    config: &TrainConfig,
+    dir: &Path,
+    build: impl FnOnce() -> anyhow::Result<Prepared>,
+) -> anyhow::Result<(Prepared, lock::RunLock)> {
+    let created = !dir.exists();
+    std::fs::create_dir_all(dir)
+        .map_err(|e| anyhow::anyhow!("cannot create run directory {}: {e}", dir.display()))?;
+    let lock = match lock::RunLock::acquire(dir) {
+        Ok(l) => l,
+        Err(e) => {
+            if created {
+                let _ = std::fs::remove_dir(dir);
+            }
+            return Err(e);
+        }
+    };
+    let prepared = (|| {
+        refuse_unless_fresh(dir)?;
+        files::remove_stale_temporaries(dir)?;
+        let prepared = build()?;
+        lock.record()?;
+        files::write_atomic(&dir.join(CONFIG_FILE), config.to_toml().as_bytes())?;
+        Ok(prepared)
+    })();
+    match prepared {
+        Ok(p) => Ok((p, lock)),
+        Err(e) => {
+            if created {
+                let _ = std::fs::remove_dir_all(dir);
+            } else {
+                let _ = std::fs::remove_file(lock.path());
+            }
+            drop(lock);
+            Err(e)
+        }
+    }
 }
 
 /// Refuses to start a run in `dir` unless it is empty (a holder record or pcmarl's own
