@@ -326,8 +326,8 @@ class Policy:
     ``policy.act(observations)`` returns a dict of actions the environment takes: an ``int``
     for a ``Discrete`` action (the largest entry of the soft action), the soft action for a
     particle environment's Box, the tanh actor's output mapped onto ``[low, high]`` for a Box.
-    ``deterministic=False`` samples as in training (Gumbel-softmax samples, the Box actor
-    without its exploration noise).
+    ``deterministic=False`` acts as in training (Gumbel-softmax samples; the Box actor with
+    its Gaussian exploration noise).
     """
 
     def __init__(self, path: str | os.PathLike) -> None:
