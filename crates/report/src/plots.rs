@@ -405,26 +405,36 @@ impl Figure for IndicatorFigure {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let root = root
-            .titled(
-                &format!("{}: task indicators, normalised to [0, 1]", self.title),
-                ("sans-serif", 18),
-            )
-            .map_err(|e| e.to_string())?;
-        let areas = root.split_evenly((1, self.panels.len().max(1)));
-        for (i, ((ind, curves), area)) in self.panels.iter().zip(areas.iter()).enumerate() {
-            draw_panel(
-                area,
-                ind.column(),
-                "normalised window mean",
-                curves,
-                (-0.02, 1.02),
-                i == 0,
-            )?;
-        }
-        Ok(())
+        let panels: Vec<(&str, &[Curve], (f64, f64))> = self
+            .panels
+            .iter()
+            .map(|(ind, curves)| (ind.column(), curves.as_slice(), (-0.02, 1.02)))
+            .collect();
+        draw_panel_row(
+            root,
+            &format!("{}: task indicators, normalised to [0, 1]", self.title),
+            "normalised window mean",
+            &panels,
+        )
     }
+}
+
+/// A titled row of panels `(caption, curves, y range)`, the legend in the first.
+fn draw_panel_row<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    y_desc: &str,
+    panels: &[(&str, &[Curve], (f64, f64))],
+) -> Result<(), String> {
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let root = root
+        .titled(title, ("sans-serif", 18))
+        .map_err(|e| e.to_string())?;
+    let areas = root.split_evenly((1, panels.len().max(1)));
+    for (i, ((caption, curves, range), area)) in panels.iter().zip(areas.iter()).enumerate() {
+        draw_panel(area, caption, y_desc, curves, *range, i == 0)?;
+    }
+    Ok(())
 }
 
 /// One row of an interval figure: a name, the estimate, its 95% interval and a colour index.
@@ -698,35 +708,29 @@ impl Figure for DiagnosticsFigure {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let root = root
-            .titled(
-                &format!(
-                    "{}: critic diagnostics (mean over agents; rounds.csv)",
-                    self.title
-                ),
-                ("sans-serif", 18),
-            )
-            .map_err(|e| e.to_string())?;
-        let areas = root.split_evenly((1, self.panels.len().max(1)));
-        for (i, ((name, curves), area)) in self.panels.iter().zip(areas.iter()).enumerate() {
-            let ys = || {
-                curves
-                    .iter()
-                    .flat_map(|c| c.points.iter().flat_map(|p| [p.2, p.3]))
-            };
-            let lo = ys().fold(f64::INFINITY, f64::min);
-            let hi = ys().fold(f64::NEG_INFINITY, f64::max);
-            draw_panel(
-                area,
-                name,
-                "mean over agents",
-                curves,
-                padded(lo, hi),
-                i == 0,
-            )?;
-        }
-        Ok(())
+        let panels: Vec<(&str, &[Curve], (f64, f64))> = self
+            .panels
+            .iter()
+            .map(|(name, curves)| {
+                let ys = || {
+                    curves
+                        .iter()
+                        .flat_map(|c| c.points.iter().flat_map(|p| [p.2, p.3]))
+                };
+                let lo = ys().fold(f64::INFINITY, f64::min);
+                let hi = ys().fold(f64::NEG_INFINITY, f64::max);
+                (*name, curves.as_slice(), padded(lo, hi))
+            })
+            .collect();
+        draw_panel_row(
+            root,
+            &format!(
+                "{}: critic diagnostics (mean over agents; rounds.csv)",
+                self.title
+            ),
+            "mean over agents",
+            &panels,
+        )
     }
 }
 
