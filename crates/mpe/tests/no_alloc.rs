@@ -1,14 +1,25 @@
-//! The flat step path allocates nothing: counted with a global allocator in this test binary.
+//! The flat step path allocates nothing: counted with a global allocator in this test binary,
+//! on the test's own thread only (the test harness's other threads may allocate meanwhile, as
+//! they did once on a loaded machine).
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Whether this thread's allocations are counted (const-initialised: reading it allocates
+    /// nothing).
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        if COUNTED.with(Cell::get) {
+            ALLOCS.fetch_add(1, Ordering::SeqCst);
+        }
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -21,6 +32,7 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn step_flat_step_discrete_and_reset_flat_allocate_nothing() {
+    COUNTED.with(|c| c.set(true));
     for name in mpe::ScenarioKind::NAMES {
         for continuous in [true, false] {
             let flag = if continuous { "true" } else { "false" };
