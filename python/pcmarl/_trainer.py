@@ -26,8 +26,6 @@ from pcmarl import _native
 # simplex given to the world as forces), trained with the Gumbel-softmax actor as the papers do.
 _PARTICLE_PACKAGES = ("mpe2", "pettingzoo.mpe", "pcmarl.mpe")
 
-_RESERVED = {"environment": "the Trainer records the environment it is given itself"}
-
 
 @dataclass(frozen=True)
 class TrainResult:
@@ -81,7 +79,7 @@ def _agent_specs(env: Any) -> tuple[list[tuple], str]:
                 "Box observations (flattened); flatten a Dict/Tuple space first, e.g. with "
                 "gymnasium.spaces.flatten_space and a wrapper that applies gymnasium.spaces.flatten"
             )
-        obs_dim = int(np.prod(obs.shape)) if obs.shape else 1
+        obs_dim = math.prod(int(d) for d in obs.shape)  # exact: no int64 wrap for huge shapes
         if obs_dim < 1:
             raise ValueError(f"the observation space of {agent} is empty (shape {obs.shape})")
         act = env.action_space(agent)
@@ -214,9 +212,10 @@ class Trainer:
     """
 
     def __init__(self, env: Any, algorithm: str = "maddpg-3pc", **keys: Any) -> None:
-        for key, why in _RESERVED.items():
-            if key in keys:
-                raise TypeError(f"Trainer() got the key `{key}`: {why}")
+        if "environment" in keys:
+            raise TypeError(
+                "Trainer() got the key `environment`: the Trainer records the environment it is given itself"
+            )
         for key in ("scenario", "flavour", "scenario_args", "agents"):
             if key in keys:
                 raise TypeError(
@@ -284,9 +283,12 @@ class Trainer:
         trainer._out = out
         trainer.keys = {}
         trainer._particle = _particle_keys(env)
-        config = open(os.path.join(out, "config.toml"), encoding="utf-8").read() if os.path.isfile(os.path.join(out, "config.toml")) else ""
-        if trainer._particle is not None and "environment =" in config:
-            trainer._particle = None
+        config_path = os.path.join(out, "config.toml")
+        if trainer._particle is not None and os.path.isfile(config_path):
+            with open(config_path, encoding="utf-8") as f:
+                # A run on an own environment goes on through Python even on a pcmarl.mpe one.
+                if any(line.startswith("environment =") for line in f):
+                    trainer._particle = None
         if trainer._particle is None:
             trainer._specs, trainer._spaces = _agent_specs(env)
         result = trainer._run({}, out, True, progress, callback)

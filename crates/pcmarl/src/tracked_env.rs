@@ -30,6 +30,17 @@ impl EpisodeIndicators {
     pub fn min_dist_mean(&self) -> f64 {
         self.min_dist_sum / self.steps.max(1) as f64
     }
+
+    /// The values of episodes.csv's indicator columns, in the order of
+    /// [`crate::run::csv_log::INDICATORS`].
+    pub fn values(&self) -> Vec<f64> {
+        vec![
+            self.collisions as f64,
+            self.occupied_mean(),
+            self.captures as f64,
+            self.min_dist_mean(),
+        ]
+    }
 }
 
 /// An `mpe::Env` that records task indicators and stepping time.
@@ -141,13 +152,7 @@ impl<E: RunEnv + ?Sized> RunEnv for Box<E> {
 
 impl RunEnv for TrackedEnv {
     fn indicator_values(&self, _steps: usize) -> Vec<f64> {
-        let e = &self.episode;
-        vec![
-            e.collisions as f64,
-            e.occupied_mean(),
-            e.captures as f64,
-            e.min_dist_mean(),
-        ]
+        self.episode.values()
     }
 
     fn env_time(&self) -> Duration {

@@ -550,18 +550,19 @@ pub fn check_external(
 ) -> PyResult<String> {
     let mut config = config_of(keys)?;
     config.environment = Some(environment);
+    let config = config.resolved();
     let agents = agent_specs(py, specs)?;
+    let names = names(py, &agents);
     let shape = pcmarl::config::EnvShape {
-        adversary: config.adversary_of(&names(py, &agents)),
-        names: names(py, &agents),
+        adversary: config.adversary_of(&names),
+        names,
         obs_dims: agents.iter().map(|a| a.obs_dim).collect(),
         action_dims: agents.iter().map(|a| a.action_dim).collect(),
     };
     config
-        .resolved()
         .validate_external(&shape)
         .map_err(|e| PyValueError::new_err(e.to_string()))?;
-    Ok(config.resolved().to_toml())
+    Ok(config.to_toml())
 }
 
 /// Checks `keys` for a particle environment: the resolved config's TOML, or the error.

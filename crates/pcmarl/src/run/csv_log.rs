@@ -79,12 +79,7 @@ impl RowValues {
         RowValues {
             total,
             agents: agent_returns.to_vec(),
-            indicators: vec![
-                ind.collisions as f64,
-                ind.occupied_mean(),
-                ind.captures as f64,
-                ind.min_dist_mean(),
-            ],
+            indicators: ind.values(),
         }
     }
 
