@@ -408,6 +408,46 @@ impl<T: Real> Learner<T> {
         self.act_with(obs, actions, false);
     }
 
+    /// The training actions of [`Learner::act`], their draws taken from `rng` instead of the
+    /// learner's stream (which stays where it was): what a measurement beside training uses to
+    /// follow the training policy without changing the training run. Panics like
+    /// [`Learner::act`].
+    pub fn act_from(&mut self, rng: &mut Rng, obs: &[f32], actions: &mut [f32]) {
+        std::mem::swap(&mut self.rng, rng);
+        self.act_with(obs, actions, true);
+        std::mem::swap(&mut self.rng, rng);
+    }
+
+    /// Agent `i`'s online critics on one joint row: `q[j] = Q_j(x)` for each of its U critics,
+    /// with `x = [o_1 … o_N, a_1 … a_N]` for a centralized critic and `[o_i, a_i]` for a local
+    /// one (docs/algorithms.md, section 2), `obs` and `actions` concatenated in agent order as
+    /// [`Learner::act`] takes them. Allocates its work space; meant for measurements, not for
+    /// the update round.
+    ///
+    /// # Panics
+    /// If the buffer lengths are not the sums of the observation and action sizes, or `q` is
+    /// not U long.
+    pub fn q_values(&self, i: usize, obs: &[f32], actions: &[f32], q: &mut [f64]) {
+        assert!(obs.len() == self.obs_width && actions.len() == self.act_width);
+        let agent = &self.agents[i];
+        assert_eq!(q.len(), agent.critics.len(), "one value per critic");
+        let (own_obs, own_action) = (
+            &obs[self.obs_off[i]..self.obs_off[i] + self.obs_dims[i]],
+            &actions[self.act_off[i]..self.act_off[i] + self.act_dims[i]],
+        );
+        let input: Vec<T> = match agent.cfg.critic_input {
+            CriticInput::Centralized => obs.iter().chain(actions),
+            CriticInput::Local => own_obs.iter().chain(own_action),
+        }
+        .map(|&v| T::from_f32(v))
+        .collect();
+        for (j, q) in q.iter_mut().enumerate() {
+            let critic = agent.critics.online(j);
+            let mut work = critic.work(1);
+            *q = critic.forward_row(&input, &mut work)[0].to_f64();
+        }
+    }
+
     fn act_with(&mut self, obs: &[f32], actions: &mut [f32], sample: bool) {
         assert!(obs.len() == self.obs_width && actions.len() == self.act_width);
         let sigma_e = self.settings.exploration_noise as f32;

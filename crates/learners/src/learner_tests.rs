@@ -682,6 +682,66 @@ fn actions_are_probability_vectors() {
     }
 }
 
+/// `act_from` acts as `act` does with the given stream in place of the learner's, and leaves
+/// the learner's stream where it was.
+#[test]
+fn act_from_draws_from_the_given_stream_only() {
+    let s = small_settings(vec![AgentSettings::maddpg()], 4);
+    let mut l: Learner<f32> = Learner::new(&s, &OBS, &ACT).unwrap();
+    let obs: Vec<f32> = (0..9).map(|k| 0.1 * k as f32 - 0.4).collect();
+    let stream = Rng::new(99);
+    let mut with_stream = l.clone();
+    with_stream.rng = stream.clone();
+    let (mut a, mut b) = (vec![0.0f32; 7], vec![0.0f32; 7]);
+    let mut rng = stream.clone();
+    l.act_from(&mut rng, &obs, &mut a);
+    with_stream.act(&obs, &mut b);
+    assert_eq!(a, b, "the same draws as act with that stream");
+    assert_eq!(
+        rng.state(),
+        with_stream.rng.state(),
+        "the given stream advanced"
+    );
+    let mut fresh: Learner<f32> = Learner::new(&s, &OBS, &ACT).unwrap();
+    l.act(&obs, &mut a);
+    fresh.act(&obs, &mut b);
+    assert_eq!(a, b, "the learner's own stream did not move");
+}
+
+/// `q_values` reads a row as the update round does: over the rows of agent 0's minibatch,
+/// each critic's mean value is the diagnostics' `mean_b Q_j` of that update, for a
+/// centralized MADDPG-2PC critic and for a local DDPG one.
+#[test]
+fn q_values_read_a_row_as_the_update_round_does() {
+    for first in [AgentSettings::maddpg_pc(2), AgentSettings::ddpg()] {
+        let agents = vec![first, AgentSettings::maddpg(), AgentSettings::maddpg()];
+        let settings = small_settings(agents, 4);
+        let replay = random_replay(7, 3, &OBS, &ACT);
+        let mut learner: Learner<f64> = Learner::new(&settings, &OBS, &ACT).unwrap();
+        jitter(&mut learner);
+        learner.set_diagnostics(true);
+        let before = learner.clone();
+        let mut rng = before.rng.clone();
+        let idx: Vec<usize> = (0..settings.batch)
+            .map(|_| rng.below(replay.len()))
+            .collect();
+        learner.update_round(&replay).unwrap();
+        let d = learner.diagnostics(0).unwrap();
+        let u = before.critics(0).len();
+        let (mut sums, mut q) = (vec![0.0; u], vec![0.0; u]);
+        for &t in &idx {
+            before.q_values(0, replay.obs(t), replay.actions(t), &mut q);
+            for (s, v) in sums.iter_mut().zip(&q) {
+                *s += v;
+            }
+        }
+        assert!(u == 1 || sums[0] != sums[1], "distinct critics");
+        for j in 0..u {
+            close(sums[j] / idx.len() as f64, d.q_means[j], "mean_b Q_j");
+        }
+    }
+}
+
 #[test]
 fn bad_dimensions_and_replay_mismatch_are_errors() {
     let s = small_settings(vec![AgentSettings::maddpg()], 4);

@@ -483,6 +483,16 @@ pub struct TrainArgs {
     /// Episodes each evaluation plays.
     #[arg(long, value_parser = at_least_one())]
     pub eval_episodes: Option<usize>,
+    /// Episodes between measurements of the critics' values against Monte-Carlo returns into
+    /// DIR/values.csv (0: none).
+    #[arg(long)]
+    pub value_every: Option<usize>,
+    /// Fixed start states of each value measurement.
+    #[arg(long, value_parser = at_least_one())]
+    pub value_states: Option<usize>,
+    /// Steps of reward in each Monte-Carlo return.
+    #[arg(long, value_parser = at_least_one())]
+    pub value_horizon: Option<usize>,
     /// Report label (default: derived from the algorithm).
     #[arg(long)]
     pub label: Option<String>,
@@ -517,7 +527,7 @@ impl TrainArgs {
             scenario, flavour, algorithm, critics, phi, smoothing, sigma, noise_clip,
             clamp_noisy_actions, smooth_replay_actions, critic_loss, target_init, exploration_noise, lr, gamma, tau, batch, hidden, update_every, buffer,
             episodes, episode_len, seed, checkpoint_every, threads, tensorboard, diagnostics, diagnostics_every,
-            eval_every, eval_episodes, label, experiment;
+            eval_every, eval_episodes, value_every, value_states, value_horizon, label, experiment;
             agents, adversaries, good, noise_geometry);
         for kv in &self.args {
             let (k, v) = kv

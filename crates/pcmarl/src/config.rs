@@ -263,6 +263,19 @@ pub struct TrainConfig {
     /// Episodes each evaluation plays.
     #[serde(skip_serializing_if = "is_default_eval_episodes")]
     pub eval_episodes: usize,
+    /// Episodes between measurements of the critics' value estimates against Monte-Carlo
+    /// returns (0: none), each a row per agent of `values.csv` (see
+    /// [`crate::run::values`]).
+    #[serde(skip_serializing_if = "is_default_value_every")]
+    pub value_every: usize,
+    /// The fixed start states of each value measurement: episodes reset from seeds of their
+    /// own, the same at every measurement.
+    #[serde(skip_serializing_if = "is_default_value_states")]
+    pub value_states: usize,
+    /// Steps of reward summed into each Monte-Carlo return (beyond them the discounted tail,
+    /// at most `γ^H` of the rest, is dropped).
+    #[serde(skip_serializing_if = "is_default_value_horizon")]
+    pub value_horizon: usize,
     /// The environment of a run trained from Python on an environment of the user's own
     /// (`pcmarl.Trainer`), as `module.Class`; unset for the particle environments, which
     /// `scenario`, `flavour`, `agents` and `scenario_args` describe instead (and which such a
@@ -352,6 +365,9 @@ impl Default for TrainConfig {
             diagnostics_every: 100,
             eval_every: 0,
             eval_episodes: 10,
+            value_every: 0,
+            value_states: 10,
+            value_horizon: 150,
             environment: None,
             adversary_prefix: "adversary".into(),
         }
@@ -401,6 +417,18 @@ fn is_default_eval_every(v: &usize) -> bool {
 }
 fn is_default_eval_episodes(v: &usize) -> bool {
     *v == TrainConfig::default().eval_episodes
+}
+
+fn is_default_value_every(v: &usize) -> bool {
+    *v == TrainConfig::default().value_every
+}
+
+fn is_default_value_states(v: &usize) -> bool {
+    *v == TrainConfig::default().value_states
+}
+
+fn is_default_value_horizon(v: &usize) -> bool {
+    *v == TrainConfig::default().value_horizon
 }
 fn is_default_adversary_prefix(v: &str) -> bool {
     v == TrainConfig::default().adversary_prefix
@@ -627,6 +655,12 @@ impl TrainConfig {
                 "periodic evaluation plays the particle environments only; evaluate your own environment's policy with `trainer.policy` (`pcmarl.load_policy`)",
             ));
         }
+        if self.value_every != 0 {
+            return Err(ConfigError::new(
+                "value_every",
+                "value measurements play the particle environments only (they step copies of the environment past the episode's end)",
+            ));
+        }
         self.validate_for(shape)
     }
 
@@ -664,6 +698,8 @@ impl TrainConfig {
             ("checkpoint_every", self.checkpoint_every),
             ("diagnostics_every", self.diagnostics_every),
             ("eval_episodes", self.eval_episodes),
+            ("value_states", self.value_states),
+            ("value_horizon", self.value_horizon),
         ] {
             if v == 0 {
                 return Err(ConfigError::new(key, "0 is out of range; valid: 1 or more"));
@@ -749,7 +785,7 @@ impl TrainConfig {
 
     /// This config with the keys that do not change a run's results at their defaults:
     /// `threads` and the monitoring keys (`tensorboard`, `diagnostics`, `diagnostics_every`,
-    /// `eval_every`, `eval_episodes`). What a checkpoint records, so that its bytes do not
+    /// `eval_every`, `eval_episodes`, `value_every`, `value_states`, `value_horizon`). What a checkpoint records, so that its bytes do not
     /// depend on them.
     pub fn results_only(&self) -> TrainConfig {
         let d = TrainConfig::default();
@@ -760,6 +796,9 @@ impl TrainConfig {
             diagnostics_every: d.diagnostics_every,
             eval_every: d.eval_every,
             eval_episodes: d.eval_episodes,
+            value_every: d.value_every,
+            value_states: d.value_states,
+            value_horizon: d.value_horizon,
             ..self.clone()
         }
     }
@@ -924,6 +963,8 @@ mod tests {
             ("checkpoint_every", "0", "checkpoint_every"),
             ("diagnostics_every", "0", "diagnostics_every"),
             ("eval_episodes", "0", "eval_episodes"),
+            ("value_states", "0", "value_states"),
+            ("value_horizon", "0", "value_horizon"),
             ("scenario_args.N", "0", "scenario_args"),
             ("scenario_args.bogus", "1", "scenario_args.bogus"),
             ("agents", "0", "agents"),
@@ -1034,6 +1075,9 @@ mod tests {
             ("diagnostics_every", "7"),
             ("eval_every", "50"),
             ("eval_episodes", "3"),
+            ("value_every", "100"),
+            ("value_states", "4"),
+            ("value_horizon", "60"),
             ("threads", "2"),
         ] {
             b.set(key, value).unwrap();

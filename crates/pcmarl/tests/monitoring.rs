@@ -1,6 +1,7 @@
 //! Watching a run: TensorBoard event files, the critic ensembles' diagnostics (rounds.csv) and
-//! periodic evaluations leave training bit-identical, agree with episodes.csv and `pcmarl
-//! eval`, and survive a kill between checkpoints without a duplicate or a gap.
+//! periodic evaluations and value measurements (values.csv) leave training bit-identical, agree
+//! with episodes.csv and `pcmarl eval`, and survive a kill between checkpoints without a
+//! duplicate or a gap.
 
 mod common;
 
@@ -12,7 +13,8 @@ use std::time::Duration;
 use common::*;
 use pcmarl::run::tensorboard;
 
-/// Monitoring flags: diagnostics every 10 episodes, an evaluation of 3 episodes every 50.
+/// Monitoring flags: diagnostics every 10 episodes, an evaluation of 3 episodes every 50, a
+/// value measurement from 2 states with 30 steps of return every 50.
 const MONITOR: &[&str] = &[
     "--tensorboard",
     "--diagnostics-every",
@@ -21,6 +23,12 @@ const MONITOR: &[&str] = &[
     "50",
     "--eval-episodes",
     "3",
+    "--value-every",
+    "50",
+    "--value-states",
+    "2",
+    "--value-horizon",
+    "30",
 ];
 
 fn args(dir: &Path, episodes: usize, monitored: bool, checkpoint_every: usize) -> Vec<String> {
@@ -59,7 +67,13 @@ fn column(dir: &Path, file: &str, name: &str) -> BTreeMap<i64, f64> {
 /// rounds.csv's column `name` for agent `agent`, as (episode, value) in row order (empty
 /// cells left out).
 fn rounds_column(dir: &Path, agent: &str, name: &str) -> Vec<(i64, f64)> {
-    let text = String::from_utf8(read(dir, "rounds.csv")).unwrap();
+    agent_column(dir, "rounds.csv", agent, name)
+}
+
+/// A CSV's column `name` for agent `agent` (rows of one agent each, its name second), as
+/// (episode, value) in row order (empty cells left out).
+fn agent_column(dir: &Path, file: &str, agent: &str, name: &str) -> Vec<(i64, f64)> {
+    let text = String::from_utf8(read(dir, file)).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let k = header.iter().position(|h| *h == name).unwrap();
@@ -132,6 +146,28 @@ fn check_events(dir: &Path, episodes: i64) {
             assert_eq!(by_tag[&tag], logged, "{tag} against rounds.csv");
         }
     }
+    // The value measurements: each tag is values.csv's column; Q_mean's bias is the mean of
+    // the two critics' biases; 2 states × 25 steps each.
+    assert_eq!(steps("value/agent_0/bias"), every(50));
+    for agent in ["agent_0", "agent_2"] {
+        let col = |c: &str| agent_column(dir, "values.csv", agent, c);
+        for column in ["bias", "return_mean", "disagreement", "q1_error_std"] {
+            let logged: Vec<(i64, f32)> = col(column)
+                .into_iter()
+                .map(|(step, v)| (step, v as f32))
+                .collect();
+            let tag = format!("value/{agent}/{column}");
+            assert_eq!(by_tag[&tag], logged, "{tag} against values.csv");
+        }
+        let (bias, q0, q1) = (col("bias"), col("q0_bias"), col("q1_bias"));
+        assert_eq!(bias.len() as i64, episodes / 50);
+        for k in 0..bias.len() {
+            let mean = 0.5 * (q0[k].1 + q1[k].1);
+            assert!((bias[k].1 - mean).abs() <= 1e-9 * (1.0 + mean.abs()));
+        }
+        assert!(col("samples").iter().all(|&(_, n)| n == 50.0));
+        assert!(col("disagreement").iter().all(|&(_, d)| d > 0.0));
+    }
     // φ·L_PC + (1 − φ)·(L_0 + L_1) is the objective the update reported (φ = 0.5).
     let losses = |c: &str| rounds_column(dir, "agent_1", c);
     let (shared, l0, l1) = (
@@ -186,6 +222,7 @@ fn monitoring_leaves_training_bit_identical_and_evaluations_match_pcmarl_eval() 
         );
     }
     assert!(!plain.join("tb").exists() && !plain.join("evaluations.csv").exists());
+    assert!(!plain.join("values.csv").exists());
     assert!(!plain.join("rounds.csv").exists() && !diagnosed.join("tb").exists());
     assert!(read(&diagnosed, "rounds.csv") == read(&watched, "rounds.csv"));
     check_events(&watched, 150);
@@ -266,6 +303,7 @@ fn a_run_killed_between_checkpoints_logs_each_step_and_evaluation_once() {
         "checkpoint.safetensors",
         "evaluations.csv",
         "rounds.csv",
+        "values.csv",
     ] {
         assert!(
             read(&reference, f) == read(&killed, f),
@@ -280,6 +318,7 @@ fn a_run_killed_between_checkpoints_logs_each_step_and_evaluation_once() {
         "eval/task/min_dist",
         "agent/agent_0/td_abs",
         "agent/agent_2/critic1_loss",
+        "value/agent_1/q0_bias",
     ] {
         assert_eq!(a[tag], b[tag], "{tag}");
     }

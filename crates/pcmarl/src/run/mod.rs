@@ -21,6 +21,7 @@ pub mod lock;
 pub mod monitor;
 pub mod summary;
 pub mod tensorboard;
+pub mod values;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -1,6 +1,7 @@
 //! What a run shows of itself while it trains, besides episodes.csv: TensorBoard scalars
 //! (`tensorboard`), the critic ensembles' diagnostics (`diagnostics`, or `tensorboard`) and
-//! periodic evaluations of its deterministic policies (`eval_every`).
+//! periodic evaluations of its deterministic policies (`eval_every`) and measurements of the
+//! critics' values against Monte-Carlo returns (`value_every`, [`super::values`]).
 //!
 //! - **Scalars**, one event per episode at step = the episode's number in episodes.csv:
 //!   `return/all`, `return/<agent>`, `return/<team>` and `task/<indicator>` (the columns of
@@ -31,6 +32,8 @@
 //!   first episode with [`eval_seed`]`(seed, k)` and its later ones continue that stream: it
 //!   gives the numbers of `pcmarl eval DIR --deterministic --seed S` on the checkpoint of
 //!   that moment.
+//! - **Value measurements**, every `value_every` episodes: a row per agent of `values.csv`
+//!   ([`super::values`]), and as TensorBoard scalars `value/<agent>/<column>`.
 //!
 //! Nothing here steps the training environment or draws from the learner's random stream, and
 //! checkpoints do not record the monitoring keys, so episodes.csv and the checkpoint are the
@@ -45,6 +48,7 @@ use learners::{Diagnostics, Learner, MultiAgentEnv, Trainer};
 
 use super::csv_log::{self, CsvLog, RowValues, INDICATORS};
 use super::tensorboard::EventLog;
+use super::values::ValueProbe;
 use super::{summary, EVALUATIONS_FILE};
 use crate::config::TrainConfig;
 use crate::evaluate;
@@ -62,6 +66,7 @@ pub struct Monitor {
     events: Option<Events>,
     rounds: Option<Rounds>,
     evaluation: Option<Evaluation>,
+    values: Option<ValueProbe>,
     /// Episodes between diagnostics.
     every: usize,
     /// Agent names as tags and columns have them (`agent 0` → `agent_0`).
@@ -154,6 +159,7 @@ impl Monitor {
             events,
             rounds,
             evaluation,
+            values: ValueProbe::open(config, dir, agents, done, learner)?,
             every: config.diagnostics_every,
             names: agents.iter().map(|a| csv_log::column_safe(a)).collect(),
             adversary: adversary.to_vec(),
@@ -179,6 +185,12 @@ impl Monitor {
             eval.log
                 .append(&csv_log::row(episode, &means, &self.adversary))?;
             scalars.extend(self.tagged("eval/", &means));
+        }
+        if let Some(probe) = &mut self.values {
+            let tags = probe.after_episode(episode, trainer.learner_mut())?;
+            if self.events.is_some() {
+                scalars.extend(tags);
+            }
         }
         let names = &self.names;
         let diagnostics = finished.is_multiple_of(self.every);
@@ -212,6 +224,9 @@ impl Monitor {
         }
         if let Some(eval) = &mut self.evaluation {
             eval.log.sync()?;
+        }
+        if let Some(probe) = &mut self.values {
+            probe.sync()?;
         }
         Ok(())
     }
