@@ -43,10 +43,21 @@ pub fn column_safe(name: &str) -> String {
         .collect()
 }
 
+/// The name of an agent's team, as the team columns have it (`return_adversaries`,
+/// `return_good`).
+pub fn team_name(adversary: bool) -> &'static str {
+    if adversary {
+        "adversaries"
+    } else {
+        "good"
+    }
+}
+
 /// Each team's return (summed over its agents), adversaries first.
 pub fn team_returns(returns: &[f64], adversary: &[bool]) -> Vec<(String, f64)> {
     let mut teams = Vec::new();
-    for (name, want) in [("adversaries", true), ("good", false)] {
+    for want in [true, false] {
+        let name = team_name(want);
         if adversary.contains(&want) {
             let s: f64 = returns
                 .iter()

@@ -13,7 +13,8 @@
 //! - **Diagnostics** of the critic ensembles (`diagnostics = true`, or `tensorboard = true`),
 //!   every `diagnostics_every` episodes: a row of `rounds.csv` per agent, `episode` (the
 //!   training episode it followed, as in evaluations.csv), `agent` (its name as in the columns
-//!   of episodes.csv), `update` (the agent's critic update the values are of), then the
+//!   of episodes.csv), `team` (`adversaries` or `good`, as the team columns of episodes.csv),
+//!   `update` (the agent's critic update the values are of), then the
 //!   [`learners::Diagnostics`] of that agent's last update (docs/algorithms.md, section 9):
 //!   `shared_loss` (`L_PC`), `q_mean` (`mean_b Q_mean`), `disagreement` (`mean_b std_j Q_j`),
 //!   `y_mean`, `y_std`, `yj_spread` (`mean_b std_j y_j`), `td_abs` (`mean_b |y − Q_mean|`),
@@ -159,7 +160,7 @@ impl Monitor {
             events,
             rounds,
             evaluation,
-            values: ValueProbe::open(config, dir, agents, done, learner)?,
+            values: ValueProbe::open(config, dir, agents, adversary, done, learner)?,
             every: config.diagnostics_every,
             names: agents.iter().map(|a| csv_log::column_safe(a)).collect(),
             adversary: adversary.to_vec(),
@@ -192,10 +193,10 @@ impl Monitor {
                 scalars.extend(tags);
             }
         }
-        let names = &self.names;
+        let (names, adversary) = (&self.names, &self.adversary);
         let diagnostics = finished.is_multiple_of(self.every);
         if let Some(rounds) = self.rounds.as_mut().filter(|_| diagnostics) {
-            let tags = rounds.append(episode, trainer.learner(), names)?;
+            let tags = rounds.append(episode, trainer.learner(), names, adversary)?;
             if self.events.is_some() {
                 scalars.extend(tags);
             }
@@ -287,7 +288,12 @@ impl Events {
 
 /// The columns of rounds.csv for agents of up to `critics` critics.
 fn rounds_header(critics: usize) -> String {
-    let mut cols = vec!["episode".to_string(), "agent".into(), "update".into()];
+    let mut cols = vec![
+        "episode".to_string(),
+        "agent".into(),
+        "team".into(),
+        "update".into(),
+    ];
     cols.extend(diagnostic_values(&Diagnostics::default(), critics).map(|(name, _)| name));
     cols.join(",")
 }
@@ -327,13 +333,15 @@ impl Rounds {
         episode: usize,
         learner: &Learner<f32>,
         names: &[String],
+        adversary: &[bool],
     ) -> anyhow::Result<Vec<(String, f32)>> {
         let mut scalars = Vec::new();
         for (i, name) in names.iter().enumerate() {
             let Some(d) = learner.diagnostics(i).filter(|d| d.update > self.seen[i]) else {
                 continue;
             };
-            let mut row = format!("{episode},{name},{}", d.update);
+            let team = csv_log::team_name(adversary[i]);
+            let mut row = format!("{episode},{name},{team},{}", d.update);
             for (column, v) in diagnostic_values(d, self.critics) {
                 row.push(',');
                 if let Some(v) = v {

@@ -22,7 +22,7 @@
 //! `Q − G` includes the sampling noise of `G` itself, the same for every algorithm.
 //!
 //! One row of `values.csv` per measurement and agent: `episode` (the training episode it
-//! followed, as in evaluations.csv), `agent`, `samples` (states × `episode_len`), then over the
+//! followed, as in evaluations.csv), `agent`, `team` (`adversaries` or `good`), `samples` (states × `episode_len`), then over the
 //! samples `return_mean` and `return_std` of `G`, `q_mean` (the mean of `Q_mean = (1/U) Σ_j
 //! Q_j`), `bias` (mean `Q_mean − G`), `error_std` (its standard deviation), `abs_error` (mean
 //! `|Q_mean − G|`), `disagreement` (mean `std_j Q_j`, 0 for one critic), and per critic `j`
@@ -62,6 +62,8 @@ pub struct ValueProbe {
     critics: usize,
     /// Agent names as columns have them.
     names: Vec<String>,
+    /// Each agent's team name.
+    teams: Vec<&'static str>,
 }
 
 /// One agent's sums over the samples of a measurement.
@@ -104,6 +106,7 @@ impl ValueProbe {
         config: &TrainConfig,
         dir: &Path,
         agents: &[String],
+        adversary: &[bool],
         done: usize,
         learner: &Learner<f32>,
     ) -> anyhow::Result<Option<ValueProbe>> {
@@ -127,6 +130,7 @@ impl ValueProbe {
             seed: config.seed,
             critics,
             names: agents.iter().map(|a| csv_log::column_safe(a)).collect(),
+            teams: adversary.iter().map(|&a| csv_log::team_name(a)).collect(),
         }))
     }
 
@@ -143,8 +147,8 @@ impl ValueProbe {
         }
         let sums = self.measure(finished / self.every - 1, learner)?;
         let mut scalars = Vec::new();
-        for (name, s) in self.names.iter().zip(&sums) {
-            let mut row = format!("{episode},{name}");
+        for ((name, team), s) in self.names.iter().zip(&self.teams).zip(&sums) {
+            let mut row = format!("{episode},{name},{team}");
             for (column, v) in values(s, self.critics) {
                 row.push(',');
                 if let Some(v) = v {
@@ -233,7 +237,7 @@ impl Sums {
 
 /// The columns of values.csv for agents of up to `critics` critics.
 fn header(critics: usize) -> String {
-    let mut cols = vec!["episode".to_string(), "agent".into()];
+    let mut cols = vec!["episode".to_string(), "agent".into(), "team".into()];
     cols.extend(values(&Sums::default(), critics).map(|(name, _)| name));
     cols.join(",")
 }
@@ -299,6 +303,6 @@ mod tests {
         assert_eq!(get("q1_bias"), Some(1.5)); // (3 + 0) / 2
         assert_eq!(get("q1_error_std"), Some(1.5));
         assert_eq!(get("q2_bias"), None, "an agent with two critics");
-        assert_eq!(header(1).split(',').count(), 2 + 8 + 2);
+        assert_eq!(header(1).split(',').count(), 3 + 8 + 2);
     }
 }
