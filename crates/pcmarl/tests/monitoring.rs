@@ -251,6 +251,56 @@ fn monitoring_leaves_training_bit_identical_and_evaluations_match_pcmarl_eval() 
             "{col}"
         );
     }
+
+    // `pcmarl report` draws and tables the evaluations and the value measurements.
+    let alone = root.join("report-input");
+    std::fs::create_dir_all(&alone).unwrap();
+    std::fs::rename(&watched, alone.join("watched")).unwrap();
+    let report = root.join("report");
+    let (code, _, err) = pcmarl(&[
+        "report",
+        alone.to_str().unwrap(),
+        "--out",
+        report.to_str().unwrap(),
+        "--start-episode",
+        "100",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let watched = alone.join("watched");
+    let row_of = |file: &str, measure: &str| -> Vec<String> {
+        let text = String::from_utf8(read(&report, file)).unwrap();
+        let line = text
+            .lines()
+            .find(|l| l.split(',').nth(4) == Some(measure))
+            .unwrap_or_else(|| panic!("{measure} in {file}:\n{text}"));
+        line.split(',').map(String::from).collect()
+    };
+    let evals = column(&watched, "evaluations.csv", "return_all");
+    let row = row_of("periodic_evaluations.csv", "return_all");
+    let whole: f64 = row[6].parse().unwrap();
+    let mean = evals.values().sum::<f64>() / evals.len() as f64;
+    assert!(
+        (whole - mean).abs() <= 1e-9 * mean.abs(),
+        "{whole} vs {mean}"
+    );
+    let after: f64 = row[9].parse().unwrap();
+    assert_eq!(after, evals[&149], "the one evaluation from episode 100");
+    let biases: Vec<f64> = (0..3)
+        .map(|k| {
+            let col = agent_column(&watched, "values.csv", &format!("agent_{k}"), "bias");
+            col.iter().map(|p| p.1).sum::<f64>()
+        })
+        .collect();
+    let bias: f64 = row_of("periodic_values.csv", "bias")[6].parse().unwrap();
+    let expect = biases.iter().sum::<f64>() / 9.0; // 3 agents × 3 measurements
+    assert!(
+        (bias - expect).abs() <= 1e-9 * (1.0 + expect.abs()),
+        "{bias} vs {expect}"
+    );
+    for f in ["fig_values", "fig_eval", "fig_diagnostics"] {
+        let png = format!("{f}_runs_simple_spread.png");
+        assert!(report.join(&png).is_file(), "{png}");
+    }
     std::fs::remove_dir_all(&root).unwrap();
 }
 

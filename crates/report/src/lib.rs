@@ -45,6 +45,7 @@ pub mod indicators;
 pub mod metrics;
 mod output;
 pub mod paper;
+pub mod periodic;
 pub mod plots;
 pub mod robust;
 pub mod runs;
@@ -210,6 +211,24 @@ pub fn build_with(
             .map_err(|e| ReportError::io(&csv_path, std::io::Error::other(e.to_string())))?;
         output::write_file(&csv_path, csv.as_bytes())?;
         files.extend([md, csv_path]);
+    }
+    if let Some(windows) = &windows {
+        for table in [&periodic::VALUE_TABLE, &periodic::EVAL_TABLE] {
+            let rows = periodic::rows(table, windows, &options.params, options.resamples);
+            if rows.is_empty() {
+                continue;
+            }
+            let md = out_dir.join(format!("{}.md", table.stem));
+            output::write_file(
+                &md,
+                periodic::render_markdown(table, &rows, &options.params).as_bytes(),
+            )?;
+            let csv_path = out_dir.join(format!("{}.csv", table.stem));
+            let csv = periodic::render_csv(&rows)
+                .map_err(|e| ReportError::io(&csv_path, std::io::Error::other(e.to_string())))?;
+            output::write_file(&csv_path, csv.as_bytes())?;
+            files.extend([md, csv_path]);
+        }
     }
     if let Some(windows) = &windows {
         files.extend(plots::write_figures(

@@ -1,6 +1,8 @@
 //! Figures as PNG and SVG: reward curves (paper Figures 5, 7, 8), normalised task
 //! indicators (paper Figure 6) and, for runs trained with diagnostics, the critics'
-//! disagreement, `Q_mean` and TD error over training (from each run's `rounds.csv`).
+//! disagreement, `Q_mean` and TD error over training (from each run's `rounds.csv`), and for
+//! runs with value measurements the bias of the critics against Monte-Carlo returns
+//! (`values.csv`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -14,7 +16,7 @@ use plotters::style::{register_font, FontStyle};
 
 use crate::configs::compare_labels;
 use crate::error::ReportError;
-use crate::runs::Indicator;
+use crate::runs::{self, AgentCurves, Indicator};
 use crate::stats;
 use crate::windows::RunWindows;
 
@@ -618,91 +620,112 @@ pub fn write_robust_figures(
     Ok(files)
 }
 
-/// The critic diagnostics a run's `rounds.csv` holds that the report draws (the columns of
-/// `pcmarl train --diagnostics`): the critics' disagreement, `Q_mean` and `|y − Q_mean|`.
-pub const DIAGNOSTICS: [&str; 3] = ["disagreement", "q_mean", "td_abs"];
+/// A per-agent log of a run that the report draws, a panel per column: the mean over the
+/// agents the run's algorithm trains ([`runs::algorithm_team`]) at each logged episode, with a
+/// band over seeds.
+pub struct AgentLog {
+    /// The file in the run directory.
+    pub file: &'static str,
+    /// What the figure shows, for its title.
+    pub what: &'static str,
+    /// The figure kind in the file name (`fig_<kind>_…`).
+    pub kind: &'static str,
+    /// The columns drawn, each with its panel caption.
+    pub columns: &'static [(&'static str, &'static str)],
+}
 
-/// One `(episode, value)` curve per column of [`DIAGNOSTICS`].
-pub type RunDiagnostics = Vec<Vec<(f64, f64)>>;
+/// The critics' diagnostics of runs trained with `diagnostics` (`rounds.csv`): the critics'
+/// disagreement, `Q_mean` and `|y − Q_mean|`.
+pub const DIAGNOSTICS: AgentLog = AgentLog {
+    file: "rounds.csv",
+    what: "critic diagnostics",
+    kind: "diagnostics",
+    columns: &[
+        ("disagreement", "disagreement"),
+        ("q_mean", "q_mean"),
+        ("td_abs", "td_abs"),
+    ],
+};
 
-/// A run's `rounds.csv` as one curve per column of [`DIAGNOSTICS`]: at each logged episode,
-/// the mean over the agents with a value there (`None` where the run has no rounds.csv).
-pub fn diagnostics_of_run(dir: &Path) -> Option<RunDiagnostics> {
-    let text = std::fs::read_to_string(dir.join("rounds.csv")).ok()?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next()?.split(',').collect();
-    let episode = header.iter().position(|c| *c == "episode")?;
-    let columns: Vec<Option<usize>> = DIAGNOSTICS
-        .iter()
-        .map(|d| header.iter().position(|c| c == d))
-        .collect();
-    let mut sums: Vec<BTreeMap<u64, (f64, f64, usize)>> = vec![BTreeMap::new(); DIAGNOSTICS.len()];
-    for line in lines {
-        let fields: Vec<&str> = line.split(',').collect();
-        let Some(ep) = fields.get(episode).and_then(|e| e.parse::<f64>().ok()) else {
-            continue;
-        };
-        for (k, col) in columns.iter().enumerate() {
-            let v = col
-                .and_then(|c| fields.get(c))
-                .and_then(|f| f.parse::<f64>().ok())
-                .filter(|v| v.is_finite());
-            if let Some(v) = v {
-                let e = sums[k].entry(ep.to_bits()).or_insert((ep, 0.0, 0));
-                e.1 += v;
-                e.2 += 1;
-            }
+/// The value measurements of runs trained with `value_every` (`values.csv`): the bias of
+/// `Q_mean` and of a single critic against the Monte-Carlo return, the spread of the error,
+/// and the critics' disagreement at the measured states.
+pub const VALUES: AgentLog = AgentLog {
+    file: "values.csv",
+    what: "value estimates against Monte-Carlo returns",
+    kind: "values",
+    columns: &[
+        ("bias", "bias: Q_mean − G"),
+        ("q0_bias", "one critic: Q_1 − G"),
+        ("error_std", "std of Q_mean − G"),
+        ("disagreement", "disagreement: std_j Q_j"),
+    ],
+};
+
+/// The periodic evaluations of runs trained with `eval_every` (`evaluations.csv`, one row
+/// per evaluation): the returns of the deterministic policies.
+pub const EVALUATIONS: AgentLog = AgentLog {
+    file: "evaluations.csv",
+    what: "returns of the deterministic policies in the periodic evaluations",
+    kind: "eval",
+    columns: &[
+        ("return_all", "all-agent return"),
+        ("return_adversaries", "adversaries' return"),
+        ("return_good", "good agents' return"),
+    ],
+};
+
+impl AgentLog {
+    /// A run's curves of this log (`None` where it has none).
+    pub fn of_run(&self, dir: &Path) -> Option<AgentCurves> {
+        let columns: Vec<&str> = self.columns.iter().map(|c| c.0).collect();
+        runs::agent_means(dir, self.file, &columns, runs::algorithm_team(dir))
+    }
+
+    /// The curves of a group: per column, one curve per label across the seeds whose run
+    /// directories have the log (empty when none has).
+    pub fn curves(&self, group: &FigureGroup<'_>) -> Vec<(&'static str, Vec<Curve>)> {
+        let per_run: Vec<(&str, AgentCurves)> = group
+            .runs
+            .iter()
+            .filter_map(|r| Some((r.config.label.as_str(), self.of_run(&r.dir)?)))
+            .collect();
+        if per_run.is_empty() {
+            return Vec::new();
         }
+        self.columns
+            .iter()
+            .enumerate()
+            .map(|(k, &(_, caption))| {
+                let curves: Vec<Curve> = group
+                    .labels()
+                    .into_iter()
+                    .map(|label| {
+                        let per_seed: Vec<Vec<(f64, f64)>> = per_run
+                            .iter()
+                            .filter(|(l, _)| *l == label)
+                            .map(|(_, c)| c[k].clone())
+                            .collect();
+                        Curve {
+                            points: combine_seeds(&per_seed),
+                            label,
+                        }
+                    })
+                    .filter(|c| !c.points.is_empty())
+                    .collect();
+                (caption, curves)
+            })
+            .filter(|(_, curves)| !curves.is_empty())
+            .collect()
     }
-    Some(
-        sums.into_iter()
-            .map(|m| m.into_values().map(|(x, s, n)| (x, s / n as f64)).collect())
-            .collect(),
-    )
 }
 
-/// The diagnostics curves of a group: per column of [`DIAGNOSTICS`], one curve per label
-/// across the seeds whose run directories have a rounds.csv (empty when none has).
-pub fn diagnostics_curves(group: &FigureGroup<'_>) -> Vec<(&'static str, Vec<Curve>)> {
-    let per_run: Vec<(&str, RunDiagnostics)> = group
-        .runs
-        .iter()
-        .filter_map(|r| Some((r.config.label.as_str(), diagnostics_of_run(&r.dir)?)))
-        .collect();
-    if per_run.is_empty() {
-        return Vec::new();
-    }
-    DIAGNOSTICS
-        .iter()
-        .enumerate()
-        .map(|(k, &name)| {
-            let curves = group
-                .labels()
-                .into_iter()
-                .map(|label| {
-                    let per_seed: Vec<Vec<(f64, f64)>> = per_run
-                        .iter()
-                        .filter(|(l, _)| *l == label)
-                        .map(|(_, c)| c[k].clone())
-                        .collect();
-                    Curve {
-                        points: combine_seeds(&per_seed),
-                        label,
-                    }
-                })
-                .filter(|c| !c.points.is_empty())
-                .collect();
-            (name, curves)
-        })
-        .collect()
-}
-
-struct DiagnosticsFigure {
+struct AgentLogFigure {
     title: String,
     panels: Vec<(&'static str, Vec<Curve>)>,
 }
 
-impl Figure for DiagnosticsFigure {
+impl Figure for AgentLogFigure {
     fn size(&self) -> (u32, u32) {
         (420 * self.panels.len().max(1) as u32, 460)
     }
@@ -724,11 +747,8 @@ impl Figure for DiagnosticsFigure {
             .collect();
         draw_panel_row(
             root,
-            &format!(
-                "{}: critic diagnostics (mean over agents; rounds.csv)",
-                self.title
-            ),
-            "mean over agents",
+            &self.title,
+            "mean over the algorithm's agents",
             &panels,
         )
     }
@@ -756,13 +776,15 @@ pub fn write_figures(
             };
             files.extend(save(&fig, out_dir, &group.stem("indicators"))?);
         }
-        let panels = diagnostics_curves(&group);
-        if panels.iter().any(|(_, c)| !c.is_empty()) {
-            let fig = DiagnosticsFigure {
-                title: group.title(),
-                panels,
-            };
-            files.extend(save(&fig, out_dir, &group.stem("diagnostics"))?);
+        for log in [&DIAGNOSTICS, &VALUES, &EVALUATIONS] {
+            let panels = log.curves(&group);
+            if !panels.is_empty() {
+                let fig = AgentLogFigure {
+                    title: format!("{}: {} ({})", group.title(), log.what, log.file),
+                    panels,
+                };
+                files.extend(save(&fig, out_dir, &group.stem(log.kind))?);
+            }
         }
     }
     Ok(files)
@@ -773,21 +795,29 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_runs_diagnostics_are_the_means_over_its_agents_per_episode() {
+    fn a_runs_logs_are_the_means_over_the_algorithms_agents_per_episode() {
         let dir = std::env::temp_dir().join(format!("report-rounds-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        assert_eq!(diagnostics_of_run(&dir), None);
+        assert_eq!(DIAGNOSTICS.of_run(&dir), None);
         std::fs::write(
             dir.join("rounds.csv"),
-            "episode,agent,update,q_mean,disagreement,td_abs\n\
-             99,a,3,1.0,0.5,2\n99,b,3,3.0,,4\n199,a,7,2.0,0.25,1\n",
+            "episode,agent,team,update,q_mean,disagreement,td_abs\n\
+             99,a,good,3,1.0,0.5,2\n99,b,good,3,3.0,,4\n99,c,adversaries,3,9,9,9\n\
+             199,a,good,7,2.0,0.25,1\n",
         )
         .unwrap();
-        let d = diagnostics_of_run(&dir).unwrap();
-        // DIAGNOSTICS order: disagreement, q_mean, td_abs; an empty cell is left out.
+        // Every agent without a team in config.toml; an empty cell is left out.
+        let d = DIAGNOSTICS.of_run(&dir).unwrap();
+        assert_eq!(d[0], vec![(99.0, 4.75), (199.0, 0.25)]);
+        assert_eq!(d[1], vec![(99.0, 13.0 / 3.0), (199.0, 2.0)]);
+        // Physical deception: `adversaries` is given DDPG, the algorithm trains the good team.
+        std::fs::write(dir.join("config.toml"), "adversaries = \"ddpg\"\n").unwrap();
+        let d = DIAGNOSTICS.of_run(&dir).unwrap();
         assert_eq!(d[0], vec![(99.0, 0.5), (199.0, 0.25)]);
         assert_eq!(d[1], vec![(99.0, 2.0), (199.0, 2.0)]);
         assert_eq!(d[2], vec![(99.0, 3.0), (199.0, 1.0)]);
+        std::fs::write(dir.join("config.toml"), "good = \"ddpg\"\n").unwrap();
+        assert_eq!(DIAGNOSTICS.of_run(&dir).unwrap()[2], vec![(99.0, 9.0)]);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -297,7 +297,7 @@ pub fn render_markdown(experiment: &str, input: &TableInput<'_>) -> String {
         .iter()
         .filter(|f| f.ends_with(".png"))
         .filter(|f| {
-            ["curves", "indicators"]
+            ["curves", "indicators", "diagnostics", "values", "eval"]
                 .iter()
                 .any(|k| f.starts_with(&format!("fig_{k}_{stem}_")))
                 || **f == format!("fig_stats_{stem}.png")
@@ -309,8 +309,12 @@ pub fn render_markdown(experiment: &str, input: &TableInput<'_>) -> String {
             "\n## Figures\n\nReward curves (`fig_curves_*`, the paper's Figures 5, 7 and 8), task \
              indicators normalised to [0, 1] (`fig_indicators_*`, the paper's Figure 6), the \
              critic diagnostics of runs trained with `diagnostics` (`fig_diagnostics_*`: the \
-             critics' disagreement, Q_mean and |y − Q_mean| from rounds.csv, mean over agents) \
-             and the robust statistics of stats.md (`fig_stats_*`); each also as SVG.\n"
+             critics' disagreement, Q_mean and |y − Q_mean| from rounds.csv), the value \
+             estimates of runs trained with `value_every` (`fig_values_*`: the bias of Q_mean \
+             and of one critic against Monte-Carlo returns, its spread and the critics' \
+             disagreement, from values.csv; both the mean over the agents the algorithm \
+             trains), the returns of the periodic evaluations of runs trained with `eval_every` \
+             (`fig_eval_*`, evaluations.csv) and the robust statistics of stats.md (`fig_stats_*`); each also as SVG.\n"
         );
         for f in own {
             let _ = writeln!(md, "![{f}]({f})\n");
