@@ -328,12 +328,16 @@ class Policy:
     ``policy.act(observations)`` returns a dict of actions the environment takes: an ``int``
     for a ``Discrete`` action (the largest entry of the soft action), the soft action for a
     particle environment's Box, the tanh actor's output mapped onto ``[low, high]`` for a Box.
-    ``deterministic=False`` acts as in training (Gumbel-softmax samples; the Box actor with
-    its Gaussian exploration noise).
+    ``deterministic=False`` acts as in training (Gumbel-softmax samples, so a ``Discrete``
+    action is drawn from ``softmax(logits)``; the Box actor with its Gaussian exploration
+    noise). The samples come from a stream seeded with ``seed`` (the same seed, the same
+    actions), or without one from the random state the checkpoint saved.
     """
 
-    def __init__(self, path: str | os.PathLike) -> None:
-        self._native = _native.Policy(os.fspath(path))
+    def __init__(self, path: str | os.PathLike, seed: int | None = None) -> None:
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64):
+            raise ValueError(f"seed must be an integer from 0 to 2**64 - 1, got {seed!r}")
+        self._native = _native.Policy(os.fspath(path), seed)
         self.agents: list[str] = list(self._native.agents)
         self.episodes_trained: int = self._native.episodes_trained
         spaces_json = self._native.spaces
@@ -376,6 +380,7 @@ class Policy:
         return self.act(observations, deterministic)
 
 
-def load_policy(path: str | os.PathLike) -> Policy:
-    """The policy of the run directory (or checkpoint file) ``path``."""
-    return Policy(path)
+def load_policy(path: str | os.PathLike, seed: int | None = None) -> Policy:
+    """The policy of the run directory (or checkpoint file) ``path``; ``seed`` seeds its
+    sampled actions (``act(..., deterministic=False)``)."""
+    return Policy(path, seed)

@@ -122,6 +122,20 @@ def test_discrete_actions_reach_the_environment_as_indices(tmp_path: Path) -> No
     loaded = pcmarl.load_policy(tmp_path / "run")
     assert loaded.act(obs) == actions and loaded.episodes_trained == 70
 
+    # Sampled actions: Gumbel-max draws from softmax(logits), so each index comes up about as
+    # often as its probability; a seed fixes the draws.
+    sampled = [pcmarl.load_policy(tmp_path / "run", seed=s) for s in (5, 5, 6)]
+    draws = [[p.act(obs, deterministic=False) for _ in range(4000)] for p in sampled]
+    assert draws[0] == draws[1] and draws[0] != draws[2]
+    buffer = np.concatenate([np.asarray(obs[a], dtype=np.float32) for a in loaded.agents])
+    probabilities = loaded._native.act(buffer, True)
+    for k, agent in enumerate(loaded.agents):
+        counts = np.bincount([d[agent] for d in draws[0]], minlength=5) / 4000
+        p = probabilities[5 * k : 5 * k + 5]
+        assert np.isclose(p.sum(), 1.0, atol=1e-5) and np.abs(counts - p).max() < 0.03, (counts, p)
+    with pytest.raises(ValueError, match="seed must be an integer"):
+        pcmarl.load_policy(tmp_path / "run", seed=-1)
+
 
 class Reach(ParallelEnv):
     """Agents on a line, each walking to its own target with Discrete(3) actions (stay, left,

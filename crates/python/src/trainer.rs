@@ -672,6 +672,8 @@ pub fn request_stop(signal: i32) {
 #[pyclass(module = "pcmarl._native", name = "Policy")]
 pub struct PyPolicy {
     learner: learners::Learner<f32>,
+    /// The stream of sampled actions when a seed was given (else the checkpoint's own).
+    stream: Option<learners::Rng>,
     obs_width: usize,
     act_width: usize,
     #[pyo3(get)]
@@ -693,13 +695,15 @@ pub struct PyPolicy {
 #[pymethods]
 impl PyPolicy {
     #[new]
-    fn new(path: std::path::PathBuf) -> PyResult<Self> {
+    #[pyo3(signature = (path, seed=None))]
+    fn new(path: std::path::PathBuf, seed: Option<u64>) -> PyResult<Self> {
         let (meta, learner) = pcmarl::evaluate::load_networks(&path)
             .map_err(|e| PyValueError::new_err(format!("{e:#}")))?;
         Ok(PyPolicy {
             obs_width: meta.obs_dims.iter().sum(),
             act_width: meta.action_dims.iter().sum(),
             learner,
+            stream: seed.map(learners::Rng::new),
             agents: meta.agents,
             obs_dims: meta.obs_dims,
             action_dims: meta.action_dims,
@@ -711,7 +715,8 @@ impl PyPolicy {
 
     /// The actors' outputs for all agents' observations concatenated in agent order:
     /// `softmax(logits)` (deterministic) or a soft sample for simplex actors, `tanh` of the
-    /// output for Box actors.
+    /// output (deterministic) or with its Gaussian exploration for Box actors. Samples draw
+    /// from the stream seeded at construction, else from the checkpoint's learner stream.
     fn act<'py>(
         &mut self,
         py: Python<'py>,
@@ -729,10 +734,10 @@ impl PyPolicy {
             )));
         }
         let mut actions = vec![0.0f32; self.act_width];
-        if deterministic {
-            self.learner.act_deterministic(obs, &mut actions);
-        } else {
-            self.learner.act(obs, &mut actions);
+        match (deterministic, &mut self.stream) {
+            (true, _) => self.learner.act_deterministic(obs, &mut actions),
+            (false, Some(rng)) => self.learner.act_from(rng, obs, &mut actions),
+            (false, None) => self.learner.act(obs, &mut actions),
         }
         Ok(PyArray1::from_vec(py, actions))
     }
