@@ -213,7 +213,11 @@ pub fn build_with(
         files.extend([md, csv_path]);
     }
     if let Some(windows) = &windows {
-        for table in [&periodic::VALUE_TABLE, &periodic::EVAL_TABLE] {
+        for table in [
+            &periodic::VALUE_TABLE,
+            &periodic::DIAGNOSTICS_TABLE,
+            &periodic::EVAL_TABLE,
+        ] {
             let rows = periodic::rows(table, windows, &options.params, options.resamples);
             if rows.is_empty() {
                 continue;

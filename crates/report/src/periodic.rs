@@ -13,7 +13,7 @@ use std::fmt::Write as _;
 use crate::claims::format_estimate;
 use crate::configs::{interval_seed, ConfigKey, BASELINE};
 use crate::metrics::MetricsParams;
-use crate::plots::{AgentLog, EVALUATIONS, VALUES};
+use crate::plots::{AgentLog, DIAGNOSTICS, EVALUATIONS, VALUES};
 use crate::runs;
 use crate::stats::{self, Estimate};
 use crate::windows::RunWindows;
@@ -48,6 +48,24 @@ pub const VALUE_TABLE: LogTable = LogTable {
         ("error_std", "std of Q_mean − G"),
         ("disagreement", "mean std_j Q_j"),
         ("return_mean", "mean G"),
+    ],
+};
+
+/// The critic ensembles' diagnostics (`rounds.csv`).
+pub const DIAGNOSTICS_TABLE: LogTable = LogTable {
+    log: &DIAGNOSTICS,
+    stem: "periodic_diagnostics",
+    title: "The critic ensembles' diagnostics",
+    intro: "Runs trained with `diagnostics` (rounds.csv): each agent's values of its last update \
+            round at every `diagnostics_every` episodes, over the round's minibatch \
+            (docs/algorithms.md, section 9).",
+    measures: &[
+        ("q_mean", "mean_b Q_mean"),
+        ("disagreement", "mean_b std_j Q_j"),
+        ("td_abs", "mean_b |y − Q_mean|"),
+        ("y_std", "std_b y"),
+        ("yj_spread", "mean_b std_j y_j"),
+        ("smoothing_abs", "mean |e| of the smoothing noise"),
     ],
 };
 

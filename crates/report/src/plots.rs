@@ -635,7 +635,7 @@ pub struct AgentLog {
 }
 
 /// The critics' diagnostics of runs trained with `diagnostics` (`rounds.csv`): the critics'
-/// disagreement, `Q_mean` and `|y − Q_mean|`.
+/// disagreement, `Q_mean`, `|y − Q_mean|` and the spread of the targets `y` over the batch.
 pub const DIAGNOSTICS: AgentLog = AgentLog {
     file: "rounds.csv",
     what: "critic diagnostics",
@@ -644,6 +644,7 @@ pub const DIAGNOSTICS: AgentLog = AgentLog {
         ("disagreement", "disagreement"),
         ("q_mean", "q_mean"),
         ("td_abs", "td_abs"),
+        ("y_std", "y_std"),
     ],
 };
 

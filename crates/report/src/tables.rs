@@ -309,7 +309,7 @@ pub fn render_markdown(experiment: &str, input: &TableInput<'_>) -> String {
             "\n## Figures\n\nReward curves (`fig_curves_*`, the paper's Figures 5, 7 and 8), task \
              indicators normalised to [0, 1] (`fig_indicators_*`, the paper's Figure 6), the \
              critic diagnostics of runs trained with `diagnostics` (`fig_diagnostics_*`: the \
-             critics' disagreement, Q_mean and |y − Q_mean| from rounds.csv), the value \
+             critics' disagreement, Q_mean, |y − Q_mean| and the spread of y from rounds.csv), the value \
              estimates of runs trained with `value_every` (`fig_values_*`: the bias of Q_mean \
              and of one critic against Monte-Carlo returns, its spread and the critics' \
              disagreement, from values.csv; both the mean over the agents the algorithm \
