@@ -8,8 +8,8 @@ Switching from mpe2::
 Modules, under both generations of mpe2's names: mpe2 1.2.0's collect_treasure_v1, simple_v3,
 simple_adversary_v3, simple_crypto_v3, simple_formation_v2, simple_line_v2, simple_push_v3, simple_reference_v3, simple_speaker_listener_v4,
 simple_spread_v4, simple_tag_v4, simple_world_comm_v3 (:data:`mpe_environments`, as
-``mpe2.all_modules.mpe_environments``), and mpe2 1.1.1's simple_spread_v3 and simple_tag_v3
-(:data:`mpe_environments_1_1`). Each is also registered with PettingZoo's registry as
+``mpe2.all_modules.mpe_environments``), and mpe2 1.1.1's simple_spread_v3, simple_tag_v3,
+simple_formation_v1 and simple_line_v1 (:data:`mpe_environments_1_1`). Each is also registered with PettingZoo's registry as
 ``pcmarl/NAME`` (``pettingzoo.make("parallel", "pcmarl/simple_spread_v4")``). Batches: :class:`VecEnv`.
 
 In every module, ``parallel_env(...)`` returns a :class:`pettingzoo.ParallelEnv`, ``env(...)`` the
@@ -26,7 +26,9 @@ from pcmarl.mpe import (
     collect_treasure_v1,
     simple_adversary_v3,
     simple_crypto_v3,
+    simple_formation_v1,
     simple_formation_v2,
+    simple_line_v1,
     simple_line_v2,
     simple_push_v3,
     simple_reference_v3,
@@ -53,7 +55,9 @@ __all__ = [
     "register_environments",
     "simple_adversary_v3",
     "simple_crypto_v3",
+    "simple_formation_v1",
     "simple_formation_v2",
+    "simple_line_v1",
     "simple_line_v2",
     "simple_push_v3",
     "simple_reference_v3",

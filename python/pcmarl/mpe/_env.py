@@ -60,6 +60,10 @@ _COUNT_ARGS = (
 )
 
 
+#: Modules that end an episode at its time limit before checking success (mpe2 1.1.1's order).
+_LIMIT_FIRST = frozenset({"simple_formation_v1", "simple_line_v1"})
+
+
 class ResetNeeded(ValueError, AttributeError):
     """``step()`` before the first ``reset()``. A ``ValueError``, as this package's other errors of
     order (stepping an ended episode), and an ``AttributeError``, the type mpe2 raises there."""
@@ -234,6 +238,9 @@ class _Common(EzPickle):
                 f"unknown render_mode {render_mode!r}; valid: None, 'human', 'rgb_array'"
             )
         self.metadata = dict(_Common.metadata, name=name)
+        # mpe2 1.1.1's simple_formation_v1 and simple_line_v1 check the time limit before the
+        # success condition (1.2.0 checks success first).
+        self._limit_first = name in _LIMIT_FIRST
         self._native = _native.Env(scenario, flavour, native_args(scenario, flavour, kwargs))
         self.scenario_name = scenario
         self.flavour = flavour
@@ -250,6 +257,10 @@ class _Common(EzPickle):
         self.height = 700
         # mpe2's environments, and their pickled or deep-copied rebuilds, must be reset first.
         self._has_reset = False
+
+    def _at_limit(self) -> bool:
+        """Whether the last step reached ``max_cycles``."""
+        return self.max_cycles is not None and self._native.steps >= self.max_cycles
 
     def _start_episode(self, seed: Any) -> None:
         self._native.reset(checked_seed(seed))
@@ -339,6 +350,9 @@ class MPEParallelEnv(_Common, ParallelEnv):
         out = self._native.step(actions)
         if self._native.done:
             self.agents = []
+            obs, rewards, terminations, truncations, infos = out
+            if self._limit_first and any(terminations.values()) and self._at_limit():
+                out = (obs, rewards, dict.fromkeys(terminations, False), dict.fromkeys(truncations, True), infos)
         if self.render_mode == "human":
             self.render()
         return out
@@ -404,6 +418,8 @@ class MPEAECEnv(_Common, AECEnv):
         self.agent_selection = self._agent_selector.next()
         if next_idx == 0:
             terminated, truncated = self._native.step_pending()
+            if self._limit_first and terminated and self._at_limit():
+                terminated, truncated = False, True
             for a, r in zip(self.possible_agents, self._native.last_rewards()):
                 self.rewards[a] = r
             self.steps += 1

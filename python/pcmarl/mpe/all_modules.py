@@ -1,9 +1,9 @@
 """Every module of :mod:`pcmarl.mpe` by its mpe2 name, as ``mpe2.all_modules``.
 
 :data:`mpe_environments` holds mpe2 1.2.0's twelve names (``mpe/simple_spread_v4``, …); :data:`mpe_environments_1_1` the names mpe2 1.1.1 had and 1.2.0
-dropped (``mpe/simple_spread_v3``, ``mpe/simple_tag_v3``; 1.1.1's ``simple_formation_v1`` and
-``simple_line_v1`` end an episode whose success comes on its last step as a truncation, which the
-Rust MPE does not reproduce, so they are not offered). Both generations are registered with
+dropped (``mpe/simple_spread_v3``, ``mpe/simple_tag_v3``, ``mpe/simple_formation_v1`` and
+``mpe/simple_line_v1``; the last two end an episode whose success comes on its last cycle as a
+truncation, as 1.1.1 does). Both generations are registered with
 PettingZoo's registry as ``pcmarl/NAME`` by :func:`register_environments` (called on import).
 """
 
@@ -18,7 +18,9 @@ from pcmarl.mpe import (
     collect_treasure_v1,
     simple_adversary_v3,
     simple_crypto_v3,
+    simple_formation_v1,
     simple_formation_v2,
+    simple_line_v1,
     simple_line_v2,
     simple_push_v3,
     simple_reference_v3,
@@ -53,6 +55,8 @@ mpe_environments: dict[str, ModuleType] = {
 mpe_environments_1_1: dict[str, ModuleType] = {
     "mpe/simple_spread_v3": simple_spread_v3,
     "mpe/simple_tag_v3": simple_tag_v3,
+    "mpe/simple_formation_v1": simple_formation_v1,
+    "mpe/simple_line_v1": simple_line_v1,
 }
 
 
