@@ -375,6 +375,82 @@ fn parse_number(column: &str, text: &str) -> Result<f64, String> {
     Ok(v)
 }
 
+/// The team a run's algorithm trains, from its `config.toml`: `Some(true)` the adversaries
+/// (the good agents are given another algorithm by `good`, as in predator–prey), `Some(false)`
+/// the good agents (`adversaries` set, as in physical deception), `None` every agent (neither
+/// or both set, or no readable config).
+pub fn algorithm_team(dir: &Path) -> Option<bool> {
+    let table: toml::Table = fs::read_to_string(dir.join("config.toml"))
+        .ok()?
+        .parse()
+        .ok()?;
+    let set = |key: &str| {
+        table
+            .get(key)
+            .and_then(|v| v.as_str())
+            .is_some_and(|s| !s.is_empty())
+    };
+    match (set("adversaries"), set("good")) {
+        (false, true) => Some(true),
+        (true, false) => Some(false),
+        _ => None,
+    }
+}
+
+/// One `(episode, value)` curve per asked column of a per-agent log.
+pub type AgentCurves = Vec<Vec<(f64, f64)>>;
+
+/// A run's per-agent log `file` (`rounds.csv`, `values.csv`: a row per logged episode and
+/// agent, with `episode` and `team` columns) as one curve per name in `columns`: at each logged
+/// episode, the mean over the agents of `team` (`Some(true)`: the adversaries; `None`: every
+/// agent) with a finite value there. `None` where the file does not exist or has no `episode`
+/// column; a log without a `team` column counts every agent.
+pub fn agent_means(
+    dir: &Path,
+    file: &str,
+    columns: &[&str],
+    team: Option<bool>,
+) -> Option<AgentCurves> {
+    let text = fs::read_to_string(dir.join(file)).ok()?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next()?.split(',').collect();
+    let at = |name: &str| header.iter().position(|c| *c == name);
+    let episode = at("episode")?;
+    let team_column = at("team");
+    let columns: Vec<Option<usize>> = columns.iter().map(|c| at(c)).collect();
+    let mut sums: Vec<std::collections::BTreeMap<u64, (f64, f64, usize)>> =
+        vec![Default::default(); columns.len()];
+    for line in lines {
+        let fields: Vec<&str> = line.split(',').collect();
+        let Some(ep) = fields.get(episode).and_then(|e| e.parse::<f64>().ok()) else {
+            continue;
+        };
+        let of_team = match (team, team_column.and_then(|c| fields.get(c))) {
+            (Some(adversaries), Some(name)) => (*name == "adversaries") == adversaries,
+            _ => true,
+        };
+        if !of_team {
+            continue;
+        }
+        for (k, col) in columns.iter().enumerate() {
+            let v = col
+                .and_then(|c| fields.get(c))
+                .and_then(|f| f.parse::<f64>().ok())
+                .filter(|v| v.is_finite());
+            if let Some(v) = v {
+                let e = sums[k].entry(ep.to_bits()).or_insert((ep, 0.0, 0));
+                e.1 += v;
+                e.2 += 1;
+            }
+        }
+    }
+    Some(
+        sums.into_iter()
+            .map(|m| m.into_values().map(|(x, s, n)| (x, s / n as f64)).collect())
+            .collect(),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -496,80 +572,4 @@ mod tests {
 
         assert_eq!(parse_episodes("".as_bytes()).unwrap_err().0, 1);
     }
-}
-
-/// The team a run's algorithm trains, from its `config.toml`: `Some(true)` the adversaries
-/// (the good agents are given another algorithm by `good`, as in predator–prey), `Some(false)`
-/// the good agents (`adversaries` set, as in physical deception), `None` every agent (neither
-/// or both set, or no readable config).
-pub fn algorithm_team(dir: &Path) -> Option<bool> {
-    let table: toml::Table = fs::read_to_string(dir.join("config.toml"))
-        .ok()?
-        .parse()
-        .ok()?;
-    let set = |key: &str| {
-        table
-            .get(key)
-            .and_then(|v| v.as_str())
-            .is_some_and(|s| !s.is_empty())
-    };
-    match (set("adversaries"), set("good")) {
-        (false, true) => Some(true),
-        (true, false) => Some(false),
-        _ => None,
-    }
-}
-
-/// One `(episode, value)` curve per asked column of a per-agent log.
-pub type AgentCurves = Vec<Vec<(f64, f64)>>;
-
-/// A run's per-agent log `file` (`rounds.csv`, `values.csv`: a row per logged episode and
-/// agent, with `episode` and `team` columns) as one curve per name in `columns`: at each logged
-/// episode, the mean over the agents of `team` (`Some(true)`: the adversaries; `None`: every
-/// agent) with a finite value there. `None` where the file does not exist or has no `episode`
-/// column; a log without a `team` column counts every agent.
-pub fn agent_means(
-    dir: &Path,
-    file: &str,
-    columns: &[&str],
-    team: Option<bool>,
-) -> Option<AgentCurves> {
-    let text = fs::read_to_string(dir.join(file)).ok()?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next()?.split(',').collect();
-    let at = |name: &str| header.iter().position(|c| *c == name);
-    let episode = at("episode")?;
-    let team_column = at("team");
-    let columns: Vec<Option<usize>> = columns.iter().map(|c| at(c)).collect();
-    let mut sums: Vec<std::collections::BTreeMap<u64, (f64, f64, usize)>> =
-        vec![Default::default(); columns.len()];
-    for line in lines {
-        let fields: Vec<&str> = line.split(',').collect();
-        let Some(ep) = fields.get(episode).and_then(|e| e.parse::<f64>().ok()) else {
-            continue;
-        };
-        let of_team = match (team, team_column.and_then(|c| fields.get(c))) {
-            (Some(adversaries), Some(name)) => (*name == "adversaries") == adversaries,
-            _ => true,
-        };
-        if !of_team {
-            continue;
-        }
-        for (k, col) in columns.iter().enumerate() {
-            let v = col
-                .and_then(|c| fields.get(c))
-                .and_then(|f| f.parse::<f64>().ok())
-                .filter(|v| v.is_finite());
-            if let Some(v) = v {
-                let e = sums[k].entry(ep.to_bits()).or_insert((ep, 0.0, 0));
-                e.1 += v;
-                e.2 += 1;
-            }
-        }
-    }
-    Some(
-        sums.into_iter()
-            .map(|m| m.into_values().map(|(x, s, n)| (x, s / n as f64)).collect())
-            .collect(),
-    )
 }
