@@ -4,11 +4,11 @@ use std::path::{Path, PathBuf};
 
 use learners::ActionKind;
 use learners::Learner;
-use serde::Serialize;
 
 use crate::checkpoint;
 use crate::config::TrainConfig;
 use crate::run::csv_log::RowValues;
+use crate::tracked_env::EpisodeIndicators;
 
 /// A trained policy and the environment it was trained in.
 pub struct Policy {
@@ -122,20 +122,14 @@ pub fn external_action_kinds(spaces: &str, agents: usize) -> anyhow::Result<Vec<
 }
 
 /// One evaluation episode.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug)]
 pub struct EvalEpisode {
     /// All-agent summed return.
     pub return_all: f64,
     /// Per-agent returns.
     pub returns: Vec<f64>,
-    /// Overlapping agent pairs summed over steps.
-    pub collisions: u64,
-    /// Mean occupied landmarks per step.
-    pub occupied_landmarks: f64,
-    /// Captures summed over steps.
-    pub captures: u64,
-    /// Mean target distance per step.
-    pub min_dist: f64,
+    /// The task indicators, accumulated as a training episode's are.
+    pub indicators: EpisodeIndicators,
 }
 
 impl EvalEpisode {
@@ -144,12 +138,7 @@ impl EvalEpisode {
         RowValues {
             total: self.return_all,
             agents: self.returns.clone(),
-            indicators: vec![
-                self.collisions as f64,
-                self.occupied_landmarks,
-                self.captures as f64,
-                self.min_dist,
-            ],
+            indicators: self.indicators.values(),
         }
     }
 }
@@ -193,10 +182,7 @@ pub fn play(
         let mut ep = EvalEpisode {
             return_all: 0.0,
             returns: vec![0.0; n],
-            collisions: 0,
-            occupied_landmarks: 0.0,
-            captures: 0,
-            min_dist: 0.0,
+            indicators: EpisodeIndicators::default(),
         };
         for _ in 0..episode_len {
             if deterministic {
@@ -209,15 +195,8 @@ pub fn play(
             for (r, x) in ep.returns.iter_mut().zip(&rewards) {
                 *r += x;
             }
-            let ind = env.indicators();
-            ep.collisions += ind.collisions as u64;
-            ep.captures += ind.captures as u64;
-            ep.occupied_landmarks += ind.occupied_landmarks as f64;
-            ep.min_dist += ind.min_dist;
+            ep.indicators.add(&env.indicators());
         }
-        let len = episode_len as f64;
-        ep.occupied_landmarks /= len;
-        ep.min_dist /= len;
         ep.return_all = ep.returns.iter().sum();
         out.push(ep);
     }

@@ -21,6 +21,15 @@ pub struct EpisodeIndicators {
 }
 
 impl EpisodeIndicators {
+    /// Adds a step whose state has the indicators `ind`.
+    pub fn add(&mut self, ind: &mpe::Indicators) {
+        self.collisions += ind.collisions as u64;
+        self.captures += ind.captures as u64;
+        self.occupied_sum += ind.occupied_landmarks as u64;
+        self.min_dist_sum += ind.min_dist;
+        self.steps += 1;
+    }
+
     /// Mean occupied landmarks per step.
     pub fn occupied_mean(&self) -> f64 {
         self.occupied_sum as f64 / self.steps.max(1) as f64
@@ -100,12 +109,7 @@ impl MultiAgentEnv for TrackedEnv {
         let ind = self.env.indicators();
         self.time += t.elapsed();
         let ending = r?;
-        let e = &mut self.episode;
-        e.collisions += ind.collisions as u64;
-        e.captures += ind.captures as u64;
-        e.occupied_sum += ind.occupied_landmarks as u64;
-        e.min_dist_sum += ind.min_dist;
-        e.steps += 1;
+        self.episode.add(&ind);
         Ok(ending)
     }
 }

@@ -38,7 +38,10 @@ pub fn eval(args: &EvalArgs, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
         }
         csv.push_str(&format!(
             ",{},{},{},{}\n",
-            e.collisions, e.occupied_landmarks, e.captures, e.min_dist
+            e.indicators.collisions,
+            e.indicators.occupied_mean(),
+            e.indicators.captures,
+            e.indicators.min_dist_mean()
         ));
     }
     let col = |f: &dyn Fn(&evaluate::EvalEpisode) -> f64| {
@@ -46,13 +49,22 @@ pub fn eval(args: &EvalArgs, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
     };
     let stats = [
         ("return_all (all-agent summed)", col(&|e| e.return_all)),
-        ("collisions (per episode)", col(&|e| e.collisions as f64)),
+        (
+            "collisions (per episode)",
+            col(&|e| e.indicators.collisions as f64),
+        ),
         (
             "occupied_landmarks (mean per step)",
-            col(&|e| e.occupied_landmarks),
+            col(&|e| e.indicators.occupied_mean()),
         ),
-        ("captures (per episode)", col(&|e| e.captures as f64)),
-        ("min_dist (mean per step)", col(&|e| e.min_dist)),
+        (
+            "captures (per episode)",
+            col(&|e| e.indicators.captures as f64),
+        ),
+        (
+            "min_dist (mean per step)",
+            col(&|e| e.indicators.min_dist_mean()),
+        ),
     ];
     let mut json = serde_json::Map::new();
     for (name, (m, s)) in &stats {
