@@ -360,7 +360,7 @@ pub fn random_episode_frames(
 
 /// Options of `pcmarl train`; every flag overrides the config file's key of the same name
 /// (`--noise-clip` sets `noise_clip`).
-#[derive(clap::Args, Debug, Default)]
+#[derive(clap::Args, Debug, Default, PartialEq)]
 pub struct TrainArgs {
     /// TOML config file (keys as below; unknown keys are errors).
     #[arg(long)]
@@ -582,7 +582,7 @@ impl TrainArgs {
             quiet: self.quiet,
             ..Default::default()
         };
-        if format!("{self:?}") != format!("{probe:?}") {
+        if *self != probe {
             anyhow::bail!("--resume continues a run with the config recorded in its directory; remove the other options (or start a new run with --out)");
         }
         Ok(())
