@@ -112,7 +112,7 @@ impl EnvConfig {
         if self.flavour == Flavour::Mpe2 && self.scenario.has_local_ratio() {
             keys.push("local_ratio");
         }
-        if self.scenario.has_terminate_on_success() {
+        if self.flavour == Flavour::Mpe2 && self.scenario.has_terminate_on_success() {
             keys.push("terminate_on_success");
         }
         keys.extend(default_only_keys(self.scenario).iter().map(|(k, _, _)| *k));
@@ -284,7 +284,8 @@ pub struct StepResult {
     /// Rewards (float64).
     pub rewards: Vec<f64>,
     /// Terminations: true for everybody when the scenario's success condition holds
-    /// (simple_formation and simple_line with `terminate_on_success`; never otherwise).
+    /// (simple_formation, simple_line, simple_spread and simple_tag with
+    /// `terminate_on_success`; never otherwise).
     pub terminations: Vec<bool>,
     /// Truncations: true for everybody once `max_cycles` steps have run.
     pub truncations: Vec<bool>,

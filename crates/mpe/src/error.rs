@@ -110,7 +110,7 @@ pub enum Error {
         max_cycles: usize,
     },
     /// `step` after the scenario's success condition ended the episode (`terminate_on_success`).
-    #[error("the episode has ended: every agent reached its target at step {steps} (terminate_on_success); call reset() before step()")]
+    #[error("the episode has ended: the scenario's success condition held at step {steps} (terminate_on_success); call reset() before step()")]
     Terminated {
         /// Steps taken in the episode.
         steps: usize,

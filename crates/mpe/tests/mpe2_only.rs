@@ -124,6 +124,14 @@ fn arguments_are_taken_at_every_value_mpe2_allows_or_refused_by_name() {
         assert!(err(name, Flavour::Mpe2, &[("knn_mode", "compact")]).contains("takes no argument"));
     }
     assert!(err("simple_formation_v1", Flavour::Mpe2, &[]).contains("unknown scenario"));
+    // simple_spread and simple_tag take it in the mpe2 flavour only (the openai code has none).
+    for name in ["simple_spread", "simple_tag"] {
+        env(name, &[("terminate_on_success", "true")]);
+        assert!(
+            err(name, Flavour::OpenAi, &[("terminate_on_success", "true")])
+                .contains("terminate_on_success")
+        );
+    }
 }
 
 /// Steps every agent toward its target position with continuous actions until the episode ends.
@@ -171,7 +179,7 @@ fn success_terminates_before_the_time_limit_and_on_it() {
         e.step(&[Action::Continuous(vec![0.0; 5])])
             .unwrap_err()
             .to_string(),
-        format!("the episode has ended: every agent reached its target at step {} (terminate_on_success); call reset() before step()", run.len())
+        format!("the episode has ended: the scenario's success condition held at step {} (terminate_on_success); call reset() before step()", run.len())
     );
     // With max_cycles at that very step, mpe2 1.2 reports a termination, not a truncation.
     let n = run.len().to_string();

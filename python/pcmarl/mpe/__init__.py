@@ -17,9 +17,10 @@ AEC environment (wrapped in PettingZoo's ``OrderEnforcingWrapper``, as mpe2 wrap
 ``raw_env(...)`` the AEC environment unwrapped, all with the arguments and defaults of the mpe2
 version whose name they carry, plus ``flavour``. ``continuous_actions=None`` is the flavour's default (mpe2: ``Discrete`` actions,
 openai: action vectors). ``flavour="openai"`` reproduces the original openai code of the MADDPG
-papers. mpe2's ``benchmark_data``, ``curriculum``, ``terminate_on_success``,
-``num_*_neighbors``, ``radius`` and ``knn_mode`` options are accepted at their defaults only
-(others raise ``ValueError``).
+papers. ``terminate_on_success`` works where mpe2 has it (simple_formation, simple_line,
+simple_spread, simple_tag); mpe2's ``benchmark_data``, ``curriculum``, ``num_*_neighbors``,
+``radius`` and ``knn_mode`` options are accepted at their defaults only (others raise
+``ValueError``).
 """
 
 from pcmarl.mpe import (

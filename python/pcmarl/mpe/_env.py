@@ -61,7 +61,7 @@ _COUNT_ARGS = (
 
 
 #: Modules that end an episode at its time limit before checking success (mpe2 1.1.1's order).
-_LIMIT_FIRST = frozenset({"simple_formation_v1", "simple_line_v1"})
+_LIMIT_FIRST = frozenset({"simple_formation_v1", "simple_line_v1", "simple_spread_v3", "simple_tag_v3"})
 
 
 class ResetNeeded(ValueError, AttributeError):
@@ -480,14 +480,15 @@ def build(module: str, args: dict[str, Any], parallel: bool, wrap: bool = True):
     render_mode = kwargs.pop("render_mode")
     dynamic_rescaling = kwargs.pop("dynamic_rescaling")
     # mpe2's options: at their defaults they are left out; away from them they go to the Rust
-    # scenario where it implements them (`terminate_on_success` of simple_formation and
-    # simple_line) and are refused otherwise.
+    # scenario where it implements them (`terminate_on_success` of simple_formation,
+    # simple_line, simple_spread and simple_tag) and are refused otherwise.
     native = set(_native.scenario_args(scenario, "mpe2"))
     extra = {}
     for key in [k for k in kwargs if k in _UNSUPPORTED_DEFAULTS]:
         value = kwargs.pop(key)
         if key == "terminate_on_success" and key in native and isinstance(value, (bool, np.bool_)):
-            kwargs[key] = bool(value)
+            if value:  # False is every scenario's default, in both flavours
+                kwargs[key] = True
         else:
             extra[key] = value
     return make_env(

@@ -107,11 +107,15 @@ impl ScenarioKind {
         )
     }
 
-    /// Whether it takes `terminate_on_success` (mpe2's simple_formation and simple_line).
+    /// Whether it takes `terminate_on_success` (mpe2's simple_formation, simple_line,
+    /// simple_spread and simple_tag; the openai code has no such argument).
     pub fn has_terminate_on_success(self) -> bool {
         matches!(
             self,
-            ScenarioKind::SimpleFormation | ScenarioKind::SimpleLine
+            ScenarioKind::SimpleFormation
+                | ScenarioKind::SimpleLine
+                | ScenarioKind::SimpleSpread
+                | ScenarioKind::SimpleTag
         )
     }
 
@@ -364,12 +368,18 @@ pub(crate) fn build(kind: ScenarioKind, flavour: Flavour, p: &Params) -> Box<dyn
         ScenarioKind::SimpleSpeakerListener => {
             Box::new(speaker_listener::SpeakerListener::new(flavour))
         }
-        ScenarioKind::SimpleSpread => Box::new(spread::Spread::new(flavour, p.n, p.local_ratio)),
+        ScenarioKind::SimpleSpread => Box::new(spread::Spread::new(
+            flavour,
+            p.n,
+            p.local_ratio,
+            p.terminate_on_success,
+        )),
         ScenarioKind::SimpleTag => Box::new(tag::Tag::new(
             flavour,
             p.num_good,
             p.num_adversaries,
             p.num_obstacles,
+            p.terminate_on_success,
         )),
         ScenarioKind::SimpleWorldComm => Box::new(world_comm::WorldComm::new(flavour, p)),
     }

@@ -24,6 +24,8 @@
 //! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
 //! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
 //!   the openai flavour always takes action vectors.
+//! - `terminate_on_success=false` (mpe2 only): end the episode (every agent terminated) once
+//!   every landmark has an agent within 0.1 of it.
 
 use super::{
     agent_collisions, landmarks, occupied, scatter, set_color, Indicators, ObsWriter, Scenario,
@@ -37,14 +39,24 @@ pub(crate) struct Spread {
     flavour: Flavour,
     n: usize,
     local_ratio: f64,
+    terminate_on_success: bool,
 }
 
+/// mpe2's `CAPTURE_RADIUS`: a landmark is covered by an agent whose centre is nearer than this.
+const CAPTURE_RADIUS: f64 = 0.1;
+
 impl Spread {
-    pub(crate) fn new(flavour: Flavour, n: usize, local_ratio: f64) -> Self {
+    pub(crate) fn new(
+        flavour: Flavour,
+        n: usize,
+        local_ratio: f64,
+        terminate_on_success: bool,
+    ) -> Self {
         Spread {
             flavour,
             n,
             local_ratio,
+            terminate_on_success,
         }
     }
 
@@ -139,6 +151,11 @@ impl Scenario for Spread {
                 out[..n].fill(shared);
             }
         }
+    }
+
+    fn is_terminal(&self, world: &World) -> bool {
+        self.terminate_on_success
+            && (self.n..2 * self.n).all(|l| (0..self.n).any(|a| world.dist(a, l) < CAPTURE_RADIUS))
     }
 
     fn indicators(&self, world: &World) -> Indicators {

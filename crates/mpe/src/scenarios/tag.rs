@@ -29,6 +29,8 @@
 //! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
 //! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
 //!   the openai flavour always takes action vectors.
+//! - `terminate_on_success=false` (mpe2 only): end the episode (every agent terminated) once
+//!   every good agent touches an adversary.
 
 use super::{bound, clear_dynamics, landmarks, place, set_color, Indicators, ObsWriter, Scenario};
 use crate::rng::Rng;
@@ -41,6 +43,7 @@ pub(crate) struct Tag {
     num_good: usize,
     num_adv: usize,
     num_obstacles: usize,
+    terminate_on_success: bool,
 }
 
 impl Tag {
@@ -49,12 +52,14 @@ impl Tag {
         num_good: usize,
         num_adv: usize,
         num_obstacles: usize,
+        terminate_on_success: bool,
     ) -> Self {
         Tag {
             flavour,
             num_good,
             num_adv,
             num_obstacles,
+            terminate_on_success,
         }
     }
 
@@ -150,6 +155,13 @@ impl Scenario for Tag {
             rew -= bound(world.pos[g][1].abs());
             *r = rew;
         }
+    }
+
+    /// With `terminate_on_success` (mpe2 only): every good agent touches an adversary.
+    fn is_terminal(&self, world: &World) -> bool {
+        self.terminate_on_success
+            && (self.num_adv..self.n_agents())
+                .all(|g| (0..self.num_adv).any(|a| world.overlaps(g, a)))
     }
 
     fn indicators(&self, world: &World) -> Indicators {
