@@ -126,6 +126,27 @@ pub fn row(episode: usize, values: &RowValues, adversary: &[bool]) -> String {
     row
 }
 
+/// A row of a per-agent log (rounds.csv, values.csv): `leading` (the cells before the values,
+/// joined by commas), then each value (an empty cell for `None`), ended by a newline. Each value
+/// present is also pushed onto `scalars` as the TensorBoard tag `<tag_prefix>/<column>`.
+pub fn agent_row(
+    leading: &str,
+    values: impl Iterator<Item = (String, Option<f64>)>,
+    tag_prefix: &str,
+    scalars: &mut Vec<(String, f32)>,
+) -> String {
+    let mut row = leading.to_string();
+    for (column, v) in values {
+        row.push(',');
+        if let Some(v) = v {
+            row.push_str(&v.to_string());
+            scalars.push((format!("{tag_prefix}/{column}"), v as f32));
+        }
+    }
+    row.push('\n');
+    row
+}
+
 /// The number of complete rows below the header, or `None` where the file does not exist.
 pub fn complete_rows(path: &Path) -> anyhow::Result<Option<usize>> {
     match std::fs::read_to_string(path) {

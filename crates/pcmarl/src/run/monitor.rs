@@ -341,15 +341,12 @@ impl Rounds {
                 continue;
             };
             let team = csv_log::team_name(adversary[i]);
-            let mut row = format!("{episode},{name},{team},{}", d.update);
-            for (column, v) in diagnostic_values(d, self.critics) {
-                row.push(',');
-                if let Some(v) = v {
-                    row.push_str(&v.to_string());
-                    scalars.push((format!("agent/{name}/{column}"), v as f32));
-                }
-            }
-            row.push('\n');
+            let row = csv_log::agent_row(
+                &format!("{episode},{name},{team},{}", d.update),
+                diagnostic_values(d, self.critics),
+                &format!("agent/{name}"),
+                &mut scalars,
+            );
             self.log.append(&row)?;
         }
         self.see(learner);

@@ -148,15 +148,12 @@ impl ValueProbe {
         let sums = self.measure(finished / self.every - 1, learner)?;
         let mut scalars = Vec::new();
         for ((name, team), s) in self.names.iter().zip(&self.teams).zip(&sums) {
-            let mut row = format!("{episode},{name},{team}");
-            for (column, v) in values(s, self.critics) {
-                row.push(',');
-                if let Some(v) = v {
-                    row.push_str(&v.to_string());
-                    scalars.push((format!("value/{name}/{column}"), v as f32));
-                }
-            }
-            row.push('\n');
+            let row = csv_log::agent_row(
+                &format!("{episode},{name},{team}"),
+                values(s, self.critics),
+                &format!("value/{name}"),
+                &mut scalars,
+            );
             self.log.append(&row)?;
         }
         Ok(scalars)
