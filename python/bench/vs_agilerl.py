@@ -1,6 +1,6 @@
 """pcmarl.Trainer beside AgileRL's MADDPG on mpe2's own simple_spread, in one run (a benchmark).
 
-    python python/bench/agilerl.py --agilerl-python VENV/bin/python [--episodes 2000] [--repeats 2]
+    python python/bench/vs_agilerl.py --agilerl-python VENV/bin/python [--episodes 2000] [--repeats 2]
 
 AgileRL brings torch, jax and dozens of packages, so it lives in an environment of its own
 (`python -m venv VENV && VENV/bin/pip install agilerl`); this script runs in one that has
@@ -8,7 +8,8 @@ pcmarl and starts AgileRL's part with `--agilerl-python`, alternating the two `-
 times so that the shared machine's drift falls on both alike.
 
 Both train MADDPG on `mpe2.simple_spread_v3.parallel_env(N=3, max_cycles=25,
-continuous_actions=True)` — the same environment, stepped in Python — with the paper's
+continuous_actions=True)` — the same environment, stepped in Python (AgileRL pins mpe2 1.2,
+whose `simple_spread_v4` is the same environment bit for bit) — with the paper's
 hyper-parameters: learning rates 0.01 (actor and critic), γ 0.95, τ 0.01, batch 1024, an update
 every 100 environment steps, learning from the 25,600th transition (pcmarl's `batch ·
 episode_len`; AgileRL's `learning_delay`), one environment, one thread (`threads=1`;
@@ -59,7 +60,11 @@ def run_agilerl(episodes: int) -> dict:
     from agilerl.components.data import MultiAgentTransition
     from agilerl.components.replay_buffer import ReplayBuffer
     from agilerl.utils.utils import make_multi_agent_vect_envs
-    from mpe2 import simple_spread_v3
+
+    try:
+        from mpe2 import simple_spread_v3
+    except ImportError:  # mpe2 1.2 (agilerl's own pin) renamed it; the same environment
+        from mpe2 import simple_spread_v4 as simple_spread_v3
 
     torch.set_num_threads(1)
     torch.manual_seed(1)
