@@ -48,6 +48,13 @@ class Env:
     def observe(self, i: int) -> npt.NDArray[np.float32]: ...
     def observations(self) -> dict[str, npt.NDArray[np.float32]]: ...
     def last_rewards(self) -> list[float]: ...
+    def benchmark_data(self) -> list[Any]:
+        """Every agent's mpe2 ``benchmark_data`` on the current state (agent order)."""
+    @property
+    def curriculum_stage(self) -> int | None:
+        """The curriculum stage (simple_spread, simple_tag), ``None`` without a curriculum."""
+    def set_curriculum_stage(self, stage: int) -> None:
+        """Sets the curriculum stage, clamped to the scenario's stages."""
     def set_action(self, i: int, action: Any) -> None:
         """Checks agent ``i``'s action and keeps it for ``step_pending``."""
     def step_pending(self) -> tuple[bool, bool]:

@@ -164,13 +164,15 @@ def _particle_keys(env: Any) -> dict[str, Any] | None:
     from pcmarl.mpe._env import MPEParallelEnv
 
     base = env
-    if type(base) is not MPEParallelEnv or not base.continuous_actions:
+    if not isinstance(base, MPEParallelEnv) or not base.continuous_actions:
         return None
     kwargs = dict(getattr(base, "_ezpickle_kwargs", {}))
-    if kwargs.get("terminate_on_success"):
+    if kwargs.get("terminate_on_success") or kwargs.get("curriculum"):
+        # Episodes that end early, or whose stage a callback may change, are stepped from Python.
         return None
-    args = {k: v for k, v in kwargs.items() if k not in ("max_cycles", "continuous_actions") and v is not None}
-    args.pop("terminate_on_success", None)
+    # `benchmark_data` fills only the infos, which the Rust loop does not read.
+    dropped = ("max_cycles", "continuous_actions", "terminate_on_success", "curriculum", "benchmark_data")
+    args = {k: v for k, v in kwargs.items() if k not in dropped and v is not None}
     if base.flavour == "openai" and args.get("local_ratio") == 0.5:
         del args["local_ratio"]
     return {"scenario": base.scenario_name, "flavour": base.flavour, "scenario_args": args,

@@ -123,7 +123,7 @@ def test_bad_constructor_arguments():
     with pytest.raises(ValueError, match="max_cycles"):
         simple_spread_v3.parallel_env(max_cycles=0)
     with pytest.raises(ValueError, match="not supported"):
-        simple_spread_v3.parallel_env(curriculum=True)
+        simple_spread_v3.parallel_env(num_agent_neighbors=2)
     with pytest.raises(ValueError, match="unknown flavour `gym`"):
         simple_spread_v3.parallel_env(flavour="gym")
     with pytest.raises(ValueError, match="always takes action vectors"):

@@ -4,33 +4,37 @@
 use std::collections::HashMap;
 
 use crate::rng::Rng;
-use crate::scenarios::{self, Goals, Indicators, Params, Scenario, ScenarioKind};
+use crate::scenarios::{self, Benchmark, Goals, Indicators, Params, Scenario, ScenarioKind};
 use crate::world::World;
 use crate::{Error, Flavour, Space};
 
-/// mpe2 arguments accepted at their default only: name, default, and what is not reproduced.
+/// mpe2 arguments accepted at their default only: name, default, and why.
 const DEFAULT_ONLY: [(&str, &str, &str); 5] = [
     (
         "num_agent_neighbors",
         "None",
-        "mpe2 1.2's nearest-neighbour partial observability",
+        "mpe2 1.2's nearest-neighbour partial observability is not reproduced",
     ),
     (
         "num_landmark_neighbors",
         "None",
-        "mpe2 1.2's nearest-neighbour partial observability",
+        "mpe2 1.2's nearest-neighbour partial observability is not reproduced",
     ),
     (
         "radius",
         "None",
-        "mpe2 1.2's sensing-radius partial observability",
+        "mpe2 1.2's sensing-radius partial observability is not reproduced",
     ),
     (
         "knn_mode",
         "compact",
-        "mpe2 1.2's masked observation layout",
+        "mpe2 1.2's masked observation layout is not reproduced",
     ),
-    ("benchmark_data", "False", "mpe2's per-agent benchmark data"),
+    (
+        "benchmark_data",
+        "False",
+        "the benchmark data is `Env::benchmark_data` in Rust and an option of the Python modules",
+    ),
 ];
 
 /// The [`DEFAULT_ONLY`] arguments a scenario takes (only the three mpe2-only scenarios list them).
@@ -96,6 +100,7 @@ impl EnvConfig {
                 num_treasures: count("num_treasures"),
                 local_ratio: 0.5,
                 terminate_on_success: false,
+                curriculum: false,
             },
             max_cycles: match flavour {
                 Flavour::Mpe2 => Some(25),
@@ -114,6 +119,14 @@ impl EnvConfig {
         }
         if self.flavour == Flavour::Mpe2 && self.scenario.has_terminate_on_success() {
             keys.push("terminate_on_success");
+        }
+        if self.flavour == Flavour::Mpe2
+            && matches!(
+                self.scenario,
+                ScenarioKind::SimpleSpread | ScenarioKind::SimpleTag
+            )
+        {
+            keys.push("curriculum");
         }
         keys.extend(default_only_keys(self.scenario).iter().map(|(k, _, _)| *k));
         keys.push("max_cycles");
@@ -168,17 +181,17 @@ impl EnvConfig {
                         Some(count()?)
                     }
             }
-            "continuous_actions" | "terminate_on_success" => {
+            "continuous_actions" | "terminate_on_success" | "curriculum" => {
                 let flag = parse_bool(value)
                     .ok_or_else(|| bad(format!("`{}` is not true or false", value.trim())))?;
-                if key == "continuous_actions" {
-                    self.continuous_actions = flag;
-                } else {
-                    self.params.terminate_on_success = flag;
+                match key {
+                    "continuous_actions" => self.continuous_actions = flag,
+                    "terminate_on_success" => self.params.terminate_on_success = flag,
+                    _ => self.params.curriculum = flag,
                 }
             }
             _ => {
-                let &(_, default, missing) = DEFAULT_ONLY
+                let &(_, default, why) = DEFAULT_ONLY
                     .iter()
                     .find(|(k, _, _)| *k == key)
                     .expect("key checked against valid_keys");
@@ -190,7 +203,7 @@ impl EnvConfig {
                 };
                 if !is_default {
                     return Err(bad(format!(
-                        "`{v}` is not supported: only mpe2's default {default} is ({missing} is not reproduced)"
+                        "`{v}` is not supported: only mpe2's default {default} is ({why})"
                     )));
                 }
             }
@@ -606,6 +619,36 @@ impl Env {
     /// Task indicators of the current state.
     pub fn indicators(&self) -> Indicators {
         self.scenario.indicators(&self.world)
+    }
+
+    /// Agent `i`'s benchmark data on the current state: what mpe2's `benchmark_data=True` puts
+    /// into `infos[agent]["benchmark_data"]` after every step (mpe2's definitions in either
+    /// flavour; [`Benchmark::Empty`] where the scenario has none).
+    pub fn benchmark_data(&self, i: usize) -> Benchmark {
+        self.scenario.benchmark_data(&self.world, i)
+    }
+
+    /// The curriculum stage (mpe2's `curriculum_stage`) of a scenario that has one
+    /// (simple_spread: 0, where it starts, or 1; simple_tag: 0, 1 or 2); `None` for the others.
+    pub fn curriculum_stage(&self) -> Option<usize> {
+        (self.scenario.curriculum_stages() > 0).then(|| self.scenario.curriculum_stage())
+    }
+
+    /// Sets the curriculum stage, clamped to the valid stages as mpe2's `set_curriculum_stage`
+    /// clamps it (`advance_curriculum` is `set_curriculum_stage(stage + 1)`). It holds until set
+    /// again, across resets, and matters only with `curriculum=true`: simple_spread's rewards
+    /// follow it from the next step, simple_tag's prey speed from the next reset.
+    pub fn set_curriculum_stage(&mut self, stage: i64) -> Result<(), Error> {
+        let stages = self.scenario.curriculum_stages();
+        if stages == 0 {
+            return Err(Error::NoCurriculum {
+                scenario: self.config.scenario.name().to_string(),
+            });
+        }
+        let last = stages as i64 - 1;
+        self.scenario
+            .set_curriculum_stage(stage.clamp(0, last) as usize);
+        Ok(())
     }
 
     fn check_running(&self) -> Result<(), Error> {

@@ -115,6 +115,12 @@ pub enum Error {
         /// Steps taken in the episode.
         steps: usize,
     },
+    /// A curriculum stage set on a scenario without a curriculum.
+    #[error("{scenario} has no curriculum (mpe2 stages simple_spread and simple_tag only)")]
+    NoCurriculum {
+        /// The scenario.
+        scenario: String,
+    },
     /// A world state that does not fit this environment.
     #[error("world state does not fit this environment: {0}")]
     BadState(String),

@@ -511,6 +511,9 @@ impl TrainConfig {
         if cfg.params.terminate_on_success {
             return Err(ConfigError::new("scenario_args.terminate_on_success", "must be false: the trainer runs every episode for `episode_len` steps and cannot end one early"));
         }
+        if cfg.params.curriculum {
+            return Err(ConfigError::new("scenario_args.curriculum", "must be false: the trainer never advances a curriculum, so every episode would stay at stage 0 (the easiest); stage it from Python with the module's advance_curriculum()"));
+        }
         cfg.max_cycles = None;
         cfg.continuous_actions = true;
         cfg.validate()
@@ -982,6 +985,21 @@ mod tests {
                 assert!(e.message.contains("buffer"), "{e}");
                 assert!(!e.message.contains("batch_size"), "{e}");
             }
+        }
+    }
+
+    #[test]
+    fn options_that_end_or_stage_episodes_are_refused() {
+        for key in [
+            "scenario_args.terminate_on_success",
+            "scenario_args.curriculum",
+        ] {
+            let mut c = TrainConfig::default();
+            c.set("flavour", "\"mpe2\"").unwrap();
+            c.set(key, "true").unwrap();
+            let e = c.validate().unwrap_err();
+            assert_eq!(e.key, key, "{e}");
+            assert!(e.message.starts_with("must be false"), "{e}");
         }
     }
 

@@ -14,14 +14,14 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 mod trainer;
 
 use mpe::render::{cam_range, RenderOptions};
-use mpe::{Env, EnvConfig, Error, Flavour, Goals, Space, WorldState};
+use mpe::{Benchmark, BenchmarkValue, Env, EnvConfig, Error, Flavour, Goals, Space, WorldState};
 use numpy::{
     PyArray1, PyArray2, PyArray3, PyArrayDyn, PyArrayMethods, PyReadonlyArray1,
     PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyMemoryError, PyOverflowError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyString};
+use pyo3::types::{PyDict, PyString, PyTuple};
 
 /// Runs `f`, turning a panic into a Python `RuntimeError` (it never reaches the interpreter).
 fn guard<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
@@ -441,6 +441,44 @@ impl PyEnv {
     /// The rewards of the last step (float64, agent order).
     fn last_rewards(&self) -> Vec<f64> {
         self.rewards.clone()
+    }
+
+    /// Every agent's benchmark data on the current state (agent order), as mpe2's
+    /// `scenario.benchmark_data` returns it: numpy float64 scalars and arrays, ints, `None`,
+    /// tuples of them, or `{}` where the scenario has none.
+    fn benchmark_data<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyAny>>> {
+        guard(|| {
+            let float64 = py.import("numpy")?.getattr("float64")?;
+            let value = |v: BenchmarkValue| -> PyResult<Bound<'py, PyAny>> {
+                Ok(match v {
+                    BenchmarkValue::Float(x) => float64.call1((x,))?,
+                    BenchmarkValue::Int(k) => k.into_pyobject(py)?.into_any(),
+                    BenchmarkValue::Null => py.None().into_bound(py),
+                    BenchmarkValue::Array(a) => PyArray1::from_vec(py, a).into_any(),
+                })
+            };
+            (0..self.env.num_agents())
+                .map(|i| match self.env.benchmark_data(i) {
+                    Benchmark::Empty => Ok(PyDict::new(py).into_any()),
+                    Benchmark::Value(v) => value(v),
+                    Benchmark::Tuple(vs) => {
+                        let items = vs.into_iter().map(&value).collect::<PyResult<Vec<_>>>()?;
+                        Ok(PyTuple::new(py, items)?.into_any())
+                    }
+                })
+                .collect()
+        })
+    }
+
+    /// The curriculum stage (simple_spread), `None` for a scenario without one.
+    #[getter]
+    fn curriculum_stage(&self) -> Option<usize> {
+        self.env.curriculum_stage()
+    }
+
+    /// Sets the curriculum stage, clamped to 0 and 1 as mpe2 clamps it.
+    fn set_curriculum_stage(&mut self, stage: i64) -> PyResult<()> {
+        guard(|| self.env.set_curriculum_stage(stage).map_err(py_err))
     }
 
     /// Checks agent `i`'s action and keeps it for the next [`PyEnv::step_pending`] (the AEC path).

@@ -18,9 +18,11 @@ AEC environment (wrapped in PettingZoo's ``OrderEnforcingWrapper``, as mpe2 wrap
 version whose name they carry, plus ``flavour``. ``continuous_actions=None`` is the flavour's default (mpe2: ``Discrete`` actions,
 openai: action vectors). ``flavour="openai"`` reproduces the original openai code of the MADDPG
 papers. ``terminate_on_success`` works where mpe2 has it (simple_formation, simple_line,
-simple_spread, simple_tag); mpe2's ``benchmark_data``, ``curriculum``, ``num_*_neighbors``,
-``radius`` and ``knn_mode`` options are accepted at their defaults only (others raise
-``ValueError``).
+simple_spread, simple_tag), and so do ``curriculum`` (simple_spread, simple_tag: the stage
+methods ``advance_curriculum()``, ``set_curriculum_stage(n)`` and ``curriculum_stage`` on
+``env.unwrapped``) and ``benchmark_data`` (every scenario, mpe2 flavour: each step's
+``infos[agent]["benchmark_data"]``). mpe2's ``num_*_neighbors``, ``radius`` and ``knn_mode``
+options are accepted at their defaults only (others raise ``ValueError``).
 """
 
 from pcmarl.mpe import (

@@ -35,8 +35,10 @@ __all__ = [
 
 FLAVOURS = ("mpe2", "openai")
 
-# mpe2 arguments that select features this package does not implement (1.1.1's, and 1.2.0's
-# partial observability `radius` / `knn_mode`); they are accepted at their defaults only.
+# mpe2's options beside the scenario's own arguments. `build` gives those it implements to the
+# environment (`terminate_on_success`, `curriculum`, `benchmark_data`); the rest (1.1.1's
+# neighbour counts and 1.2.0's partial observability `radius` / `knn_mode`) are accepted at their
+# defaults only.
 _UNSUPPORTED_DEFAULTS = {
     "benchmark_data": False,
     "curriculum": False,
@@ -140,7 +142,7 @@ def native_args(
                 if value < 1:
                     raise ValueError(f"bad value for `max_cycles`: {value} is out of range; valid: 1 or more")
                 out.append((key, str(int(value))))
-        elif key == "terminate_on_success":
+        elif key in ("terminate_on_success", "curriculum"):
             out.append((key, "true" if value else "false"))
         elif key == "continuous_actions":
             if value is None:
@@ -238,6 +240,10 @@ class _Common(EzPickle):
                 f"unknown render_mode {render_mode!r}; valid: None, 'human', 'rgb_array'"
             )
         self.metadata = dict(_Common.metadata, name=name)
+        kwargs = dict(kwargs)
+        #: mpe2's ``benchmark_data``: after every step, ``infos[agent]["benchmark_data"]`` holds
+        #: the scenario's benchmark data of the new state (mpe2 flavour; see ``build``).
+        self.benchmark_data = bool(kwargs.pop("benchmark_data", False))
         # mpe2 1.1.1's simple_formation_v1 and simple_line_v1 check the time limit before the
         # success condition (1.2.0 checks success first).
         self._limit_first = name in _LIMIT_FIRST
@@ -286,6 +292,11 @@ class _Common(EzPickle):
     def state(self) -> np.ndarray:
         """All agents' observations concatenated (float32), as mpe2's ``state()``."""
         return self._native.state()
+
+    def _benchmark_infos(self) -> dict[str, dict]:
+        """Every agent's info after a step with ``benchmark_data=True``, as mpe2 fills it."""
+        data = self._native.benchmark_data()
+        return {a: {"benchmark_data": d} for a, d in zip(self.possible_agents, data)}
 
     def render(self) -> np.ndarray | None:
         """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: draws into a window, returns None.
@@ -348,6 +359,8 @@ class MPEParallelEnv(_Common, ParallelEnv):
         """Steps every agent; see the class docstring."""
         self._check_reset()
         out = self._native.step(actions)
+        if self.benchmark_data:
+            out = (*out[:4], self._benchmark_infos())
         if self._native.done:
             self.agents = []
             obs, rewards, terminations, truncations, infos = out
@@ -422,6 +435,8 @@ class MPEAECEnv(_Common, AECEnv):
                 terminated, truncated = False, True
             for a, r in zip(self.possible_agents, self._native.last_rewards()):
                 self.rewards[a] = r
+            if self.benchmark_data:
+                self.infos = self._benchmark_infos()
             self.steps += 1
             if truncated:
                 for a in self.agents:
@@ -435,6 +450,39 @@ class MPEAECEnv(_Common, AECEnv):
         self._accumulate_rewards()
         if self.render_mode == "human":
             self.render()
+
+
+class _Curriculum:
+    """The curriculum methods of mpe2's simple_spread and simple_tag environments. With
+    ``curriculum=True``, simple_spread's stage 0 drops the collision penalty (from the next step);
+    simple_tag's stages 0 and 1 slow the prey to 50 % and 75 % (from the next reset). The stage is
+    kept across resets; without ``curriculum=True`` it changes nothing."""
+
+    @property
+    def curriculum_stage(self) -> int:
+        """Current curriculum stage (0-indexed). Only meaningful when curriculum=True."""
+        return self._native.curriculum_stage
+
+    def advance_curriculum(self) -> None:
+        """Advance to the next curriculum stage. No-op if already at the final stage."""
+        self._native.set_curriculum_stage(self._native.curriculum_stage + 1)
+
+    def set_curriculum_stage(self, stage: int) -> None:
+        """Jump to a specific curriculum stage (0-indexed, clamped to valid range)."""
+        if isinstance(stage, bool) or not isinstance(stage, (int, np.integer)):
+            raise TypeError(f"stage must be an int, got {type(stage).__name__}")
+        # The native side clamps to the scenario's stages; an int of any size is fine here.
+        self._native.set_curriculum_stage(max(0, min(int(stage), 2**31)))
+
+
+class _StagedParallelEnv(_Curriculum, MPEParallelEnv):
+    """simple_spread's and simple_tag's parallel environment: :class:`MPEParallelEnv` with the
+    curriculum methods."""
+
+
+class _StagedAECEnv(_Curriculum, MPEAECEnv):
+    """simple_spread's and simple_tag's AEC environment: :class:`MPEAECEnv` with the curriculum
+    methods."""
 
 
 class _OrderEnforcing(wrappers.OrderEnforcingWrapper):
@@ -460,11 +508,12 @@ def make_env(
 ):
     """Builds the parallel or (wrapped, like mpe2's ``env()``) AEC environment of a module."""
     check_unsupported(extra)
+    staged = scenario in ("simple_spread", "simple_tag")  # mpe2's scenarios with a curriculum
     if parallel:
-        return MPEParallelEnv(
-            scenario, name, flavour, render_mode, dynamic_rescaling, **kwargs
-        )
-    env = MPEAECEnv(scenario, name, flavour, render_mode, dynamic_rescaling, **kwargs)
+        cls = _StagedParallelEnv if staged else MPEParallelEnv
+        return cls(scenario, name, flavour, render_mode, dynamic_rescaling, **kwargs)
+    cls = _StagedAECEnv if staged else MPEAECEnv
+    env = cls(scenario, name, flavour, render_mode, dynamic_rescaling, **kwargs)
     if wrap:
         env = _OrderEnforcing(env)
     return env
@@ -481,13 +530,23 @@ def build(module: str, args: dict[str, Any], parallel: bool, wrap: bool = True):
     dynamic_rescaling = kwargs.pop("dynamic_rescaling")
     # mpe2's options: at their defaults they are left out; away from them they go to the Rust
     # scenario where it implements them (`terminate_on_success` of simple_formation,
-    # simple_line, simple_spread and simple_tag) and are refused otherwise.
+    # simple_line, simple_spread and simple_tag; `curriculum` of simple_spread and simple_tag), to the
+    # environment (`benchmark_data`, mpe2 flavour), and are refused otherwise.
     native = set(_native.scenario_args(scenario, "mpe2"))
     extra = {}
     for key in [k for k in kwargs if k in _UNSUPPORTED_DEFAULTS]:
         value = kwargs.pop(key)
-        if key == "terminate_on_success" and key in native and isinstance(value, (bool, np.bool_)):
+        flag = isinstance(value, (bool, np.bool_))
+        if key in ("terminate_on_success", "curriculum") and key in native and flag:
             if value:  # False is every scenario's default, in both flavours
+                kwargs[key] = True
+        elif key == "benchmark_data" and flag:
+            if value:
+                if flavour != "mpe2":
+                    raise ValueError(
+                        "benchmark_data=True needs flavour='mpe2' (it gives mpe2's benchmark "
+                        "data; the original code's differ in places)"
+                    )
                 kwargs[key] = True
         else:
             extra[key] = value

@@ -154,6 +154,11 @@ class VecEnv(GymVectorEnv):
             raise ValueError("num_envs must be at least 1")
         if threads < 1:
             raise ValueError("threads must be at least 1")
+        if scenario_args.get("curriculum"):
+            raise ValueError(
+                "VecEnv has no curriculum stages (a batch would stay at stage 0, the easiest); "
+                "use the module's parallel_env(curriculum=True), which has advance_curriculum()"
+            )
         self._env = _native.VecEnv(
             base,
             int(num_envs),

@@ -26,7 +26,10 @@
 //! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
 //!   the openai flavour always takes action vectors.
 
-use super::{landmarks, scatter, set_color, Goals, Indicators, ObsWriter, Scenario};
+use super::{
+    landmarks, scatter, set_color, sq_dist, Benchmark, BenchmarkValue, Goals, Indicators,
+    ObsWriter, Scenario,
+};
 use crate::rng::Rng;
 use crate::world::{Entity, World};
 use crate::Flavour;
@@ -147,6 +150,22 @@ impl Scenario for Adversary {
             min_dist: nearest,
             ..Default::default()
         }
+    }
+
+    /// The adversary's squared distance to the goal; a good agent's squared distances to every
+    /// landmark, then to the goal.
+    fn benchmark_data(&self, world: &World, i: usize) -> Benchmark {
+        let goal = self.goal_entity();
+        if i == 0 {
+            return Benchmark::Value(BenchmarkValue::Float(sq_dist(world, i, goal)));
+        }
+        let landmarks = self.n + 1..=2 * self.n;
+        Benchmark::Tuple(
+            landmarks
+                .chain([goal])
+                .map(|l| BenchmarkValue::Float(sq_dist(world, i, l)))
+                .collect(),
+        )
     }
 
     fn goals(&self) -> Goals {

@@ -59,7 +59,10 @@
 //! - `max_cycles=25`: episode length (truncation).
 //! - `continuous_actions=false`: action vectors if true, discrete indices if false.
 
-use super::{clear_dynamics, landmarks_named, set_color, Goals, Indicators, ObsWriter, Scenario};
+use super::{
+    clear_dynamics, landmarks_named, set_color, Benchmark, BenchmarkValue, Goals, Indicators,
+    ObsWriter, Scenario,
+};
 use crate::rng::Rng;
 use crate::world::{norm, Entity, World};
 
@@ -361,6 +364,19 @@ impl Scenario for CollectTreasure {
             });
             out[i] = 0.0 - 0.1 * dist + self.global;
         }
+    }
+
+    /// A collector's held type (`None` when it holds nothing), a deposit's count of the
+    /// collectors holding its type; then the number of treasures on the field.
+    fn benchmark_data(&self, _world: &World, i: usize) -> Benchmark {
+        let first = if i < self.num_collectors {
+            self.holding[i].map_or(BenchmarkValue::Null, |t| BenchmarkValue::Int(t as i64))
+        } else {
+            let d = i - self.num_collectors;
+            BenchmarkValue::Int(self.holding.iter().filter(|&&h| h == Some(d)).count() as i64)
+        };
+        let alive = self.alive.iter().filter(|&&a| a).count() as i64;
+        Benchmark::Tuple(vec![first, BenchmarkValue::Int(alive)])
     }
 
     fn indicators(&self, world: &World) -> Indicators {

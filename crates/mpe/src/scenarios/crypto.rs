@@ -25,7 +25,10 @@
 //! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
 //!   the openai flavour always takes action vectors.
 
-use super::{landmarks, scatter, set_color, Goals, Indicators, ObsWriter, Scenario};
+use super::{
+    landmarks, scatter, set_color, Benchmark, BenchmarkValue, Goals, Indicators, ObsWriter,
+    Scenario,
+};
 use crate::rng::Rng;
 use crate::world::{Entity, World};
 use crate::Flavour;
@@ -149,6 +152,14 @@ impl Scenario for Crypto {
         }
         out[BOB] = adv_rew + good_rew;
         out[ALICE] = adv_rew + good_rew;
+    }
+
+    /// The agent's communication state and the goal colour.
+    fn benchmark_data(&self, world: &World, i: usize) -> Benchmark {
+        Benchmark::Tuple(vec![
+            BenchmarkValue::Array(world.comm_of(i).to_vec()),
+            BenchmarkValue::Array(self.goal_color(world).to_vec()),
+        ])
     }
 
     fn indicators(&self, _world: &World) -> Indicators {

@@ -203,6 +203,36 @@ pub struct Params {
     pub local_ratio: f64,
     /// End the episode once every agent is on its target (formation, line).
     pub terminate_on_success: bool,
+    /// mpe2's `curriculum` (spread: stage 0 drops the collision penalty; tag: the prey move at
+    /// 50 % and 75 % of their speed at stages 0 and 1), staged by
+    /// [`Env::set_curriculum_stage`](crate::Env::set_curriculum_stage).
+    pub curriculum: bool,
+}
+
+/// One value in what mpe2's `benchmark_data` returns, as mpe2 computes it: `Float` a numpy
+/// float64, `Int` a Python int, `Null` `None`, `Array` a float64 array.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BenchmarkValue {
+    /// A float64 (distances, squared distances, rewards).
+    Float(f64),
+    /// A count.
+    Int(i64),
+    /// `None` (collect_treasure: a collector that holds nothing).
+    Null,
+    /// A vector (crypto: a communication state, a colour).
+    Array(Vec<f64>),
+}
+
+/// One agent's `scenario.benchmark_data(agent, world)` of mpe2 (the original MPE's benchmark
+/// functions), on the state after a step; see each scenario's `benchmark_data` for what it holds.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Benchmark {
+    /// The scenario has none (mpe2 returns `{}`): simple, push, reference, formation, line.
+    Empty,
+    /// One value.
+    Value(BenchmarkValue),
+    /// A tuple of values.
+    Tuple(Vec<BenchmarkValue>),
 }
 
 /// Hidden per-episode state that some scenarios draw at reset or change while stepping (indices
@@ -268,6 +298,24 @@ pub(crate) fn chase_indicators(world: &World, num_adv: usize, n: usize) -> Indic
     }
 }
 
+/// `‖p_a − p_b‖²` summed as mpe2's `np.sum(np.square(p_a − p_b))`.
+pub(crate) fn sq_dist(world: &World, a: usize, b: usize) -> f64 {
+    let (pa, pb) = (world.pos[a], world.pos[b]);
+    let (dx, dy) = (pa[0] - pb[0], pa[1] - pb[1]);
+    dx * dx + dy * dy
+}
+
+/// Benchmark data of a predator–prey world (tag, world_comm): an adversary's count of the good
+/// agents it touches; 0 for a good agent.
+pub(crate) fn chase_benchmark(world: &World, num_adv: usize, n: usize, i: usize) -> Benchmark {
+    let touched = if i < num_adv {
+        (num_adv..n).filter(|&g| world.overlaps(g, i)).count() as i64
+    } else {
+        0
+    };
+    Benchmark::Value(BenchmarkValue::Int(touched))
+}
+
 /// Per-step task indicators, computed on the state after the step; see each field for its scenarios.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Indicators {
@@ -318,6 +366,20 @@ pub(crate) trait Scenario: CloneScenario + Send + Sync + std::fmt::Debug {
     }
     /// Task indicators of the current state.
     fn indicators(&self, world: &World) -> Indicators;
+    /// Agent `i`'s mpe2 `benchmark_data` on the current state (none by default).
+    fn benchmark_data(&self, _world: &World, _i: usize) -> Benchmark {
+        Benchmark::Empty
+    }
+    /// The number of curriculum stages (mpe2's `len(CURRICULUM_STAGES)`; 0: no curriculum).
+    fn curriculum_stages(&self) -> usize {
+        0
+    }
+    /// The curriculum stage, in `0..curriculum_stages()`.
+    fn curriculum_stage(&self) -> usize {
+        0
+    }
+    /// Sets the curriculum stage (the caller clamps it to `0..curriculum_stages()`).
+    fn set_curriculum_stage(&mut self, _stage: usize) {}
     /// The hidden state drawn at reset (none by default).
     fn goals(&self) -> Goals {
         Goals::default()
@@ -373,14 +435,9 @@ pub(crate) fn build(kind: ScenarioKind, flavour: Flavour, p: &Params) -> Box<dyn
             p.n,
             p.local_ratio,
             p.terminate_on_success,
+            p.curriculum,
         )),
-        ScenarioKind::SimpleTag => Box::new(tag::Tag::new(
-            flavour,
-            p.num_good,
-            p.num_adversaries,
-            p.num_obstacles,
-            p.terminate_on_success,
-        )),
+        ScenarioKind::SimpleTag => Box::new(tag::Tag::new(flavour, p)),
         ScenarioKind::SimpleWorldComm => Box::new(world_comm::WorldComm::new(flavour, p)),
     }
 }

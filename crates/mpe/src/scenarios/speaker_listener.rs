@@ -21,7 +21,10 @@
 //! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
 //!   the openai flavour always takes action vectors.
 
-use super::{landmarks, scatter, set_color, Goals, Indicators, ObsWriter, Scenario};
+use super::{
+    landmarks, scatter, set_color, sq_dist, Benchmark, BenchmarkValue, Goals, Indicators,
+    ObsWriter, Scenario,
+};
 use crate::rng::Rng;
 use crate::world::{Entity, World};
 use crate::Flavour;
@@ -102,6 +105,15 @@ impl Scenario for SpeakerListener {
             Flavour::OpenAi => 0.0 + r + r,
         };
         out[..2].fill(r);
+    }
+
+    /// mpe2's reward: minus the listener's squared distance to the goal, for both agents.
+    fn benchmark_data(&self, world: &World, _i: usize) -> Benchmark {
+        Benchmark::Value(BenchmarkValue::Float(-sq_dist(
+            world,
+            LISTENER,
+            2 + self.goal,
+        )))
     }
 
     fn indicators(&self, world: &World) -> Indicators {

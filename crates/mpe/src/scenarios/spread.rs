@@ -26,9 +26,19 @@
 //!   the openai flavour always takes action vectors.
 //! - `terminate_on_success=false` (mpe2 only): end the episode (every agent terminated) once
 //!   every landmark has an agent within 0.1 of it.
+//! - `curriculum=false` (mpe2 only): mpe2's two-stage curriculum. At stage 0 (where an
+//!   environment starts) `local_i` is 0, no collision penalty; from stage 1 on the reward is the
+//!   one above. The stage is set by [`Env::set_curriculum_stage`](crate::Env::set_curriculum_stage)
+//!   (mpe2's `advance_curriculum` / `set_curriculum_stage`) and kept across resets; without
+//!   `curriculum` it changes nothing.
+//!
+//! Benchmark data (mpe2's `benchmark_data`), the same tuple for every agent but the collisions:
+//! `(g − collisions_i, collisions_i, −g, occupied)`, where `collisions_i` counts the other agents
+//! overlapping agent i and `occupied` the landmarks with an agent within 0.1.
 
 use super::{
-    agent_collisions, landmarks, occupied, scatter, set_color, Indicators, ObsWriter, Scenario,
+    agent_collisions, landmarks, occupied, scatter, set_color, Benchmark, BenchmarkValue,
+    Indicators, ObsWriter, Scenario,
 };
 use crate::rng::Rng;
 use crate::world::{Entity, World};
@@ -40,6 +50,9 @@ pub(crate) struct Spread {
     n: usize,
     local_ratio: f64,
     terminate_on_success: bool,
+    curriculum: bool,
+    /// The curriculum stage (mpe2's `curriculum_stage`): 0 or 1.
+    stage: usize,
 }
 
 /// mpe2's `CAPTURE_RADIUS`: a landmark is covered by an agent whose centre is nearer than this.
@@ -51,13 +64,28 @@ impl Spread {
         n: usize,
         local_ratio: f64,
         terminate_on_success: bool,
+        curriculum: bool,
     ) -> Self {
         Spread {
             flavour,
             n,
             local_ratio,
             terminate_on_success,
+            curriculum,
+            stage: 0,
         }
+    }
+
+    /// Whether the collision penalty counts: always, except at stage 0 of a curriculum.
+    fn collision_penalty(&self) -> bool {
+        !self.curriculum || self.stage >= 1
+    }
+
+    /// Other agents overlapping agent `i` (mpe2's local collision count).
+    fn collisions_of(&self, world: &World, i: usize) -> u32 {
+        (0..self.n)
+            .filter(|&j| j != i && world.overlaps(j, i))
+            .count() as u32
     }
 
     /// `−Σ_l min_j ‖p_j − p_l‖`, accumulated from 0 in landmark order.
@@ -127,9 +155,11 @@ impl Scenario for Spread {
                 let g = self.coverage(world);
                 for (i, r) in out.iter_mut().enumerate().take(n) {
                     let mut local = 0.0;
-                    for j in 0..n {
-                        if j != i && world.overlaps(j, i) {
-                            local -= 1.0;
+                    if self.collision_penalty() {
+                        for j in 0..n {
+                            if j != i && world.overlaps(j, i) {
+                                local -= 1.0;
+                            }
                         }
                     }
                     *r = g * (1.0 - self.local_ratio) + local * self.local_ratio;
@@ -165,5 +195,40 @@ impl Scenario for Spread {
             captures: 0,
             min_dist: -self.coverage(world),
         }
+    }
+
+    fn benchmark_data(&self, world: &World, i: usize) -> Benchmark {
+        // mpe2 sums `rew -= d` and `min_dists += d` over landmarks, then `rew -= 1` per collision.
+        let (mut rew, mut min_dists, mut occupied) = (0.0, 0.0, 0);
+        for l in self.n..2 * self.n {
+            let d = (0..self.n)
+                .map(|a| world.dist(a, l))
+                .fold(f64::INFINITY, f64::min);
+            min_dists += d;
+            rew -= d;
+            occupied += (d < CAPTURE_RADIUS) as i64;
+        }
+        let collisions = self.collisions_of(world, i);
+        for _ in 0..collisions {
+            rew -= 1.0;
+        }
+        Benchmark::Tuple(vec![
+            BenchmarkValue::Float(rew),
+            BenchmarkValue::Int(collisions.into()),
+            BenchmarkValue::Float(min_dists),
+            BenchmarkValue::Int(occupied),
+        ])
+    }
+
+    fn curriculum_stages(&self) -> usize {
+        2
+    }
+
+    fn curriculum_stage(&self) -> usize {
+        self.stage
+    }
+
+    fn set_curriculum_stage(&mut self, stage: usize) {
+        self.stage = stage;
     }
 }

@@ -31,8 +31,17 @@
 //!   the openai flavour always takes action vectors.
 //! - `terminate_on_success=false` (mpe2 only): end the episode (every agent terminated) once
 //!   every good agent touches an adversary.
+//! - `curriculum=false` (mpe2 only): mpe2's three-stage curriculum. At each reset the prey get
+//!   `1.3·f` maximum speed and `4·f` acceleration, `f` = 0.5, 0.75, 1 at stages 0, 1, 2 (set by
+//!   [`Env::set_curriculum_stage`](crate::Env::set_curriculum_stage), kept across resets).
+//!
+//! Benchmark data (mpe2's `benchmark_data`): an adversary's count of the prey it touches; 0 for
+//! the prey.
 
-use super::{bound, clear_dynamics, landmarks, place, set_color, Indicators, ObsWriter, Scenario};
+use super::{
+    bound, clear_dynamics, landmarks, place, set_color, Benchmark, Indicators, ObsWriter, Params,
+    Scenario,
+};
 use crate::rng::Rng;
 use crate::world::{Entity, World};
 use crate::Flavour;
@@ -44,22 +53,27 @@ pub(crate) struct Tag {
     num_adv: usize,
     num_obstacles: usize,
     terminate_on_success: bool,
+    curriculum: bool,
+    /// The curriculum stage (mpe2's `curriculum_stage`), an index into [`PREY_SPEED_FACTORS`].
+    stage: usize,
 }
 
+/// The prey's speed factor at each curriculum stage (mpe2's `CURRICULUM_STAGES`).
+const PREY_SPEED_FACTORS: [f64; 3] = [0.5, 0.75, 1.0];
+/// The prey's maximum speed and acceleration at full difficulty (and without a curriculum).
+const PREY_MAX_SPEED: f64 = 1.3;
+const PREY_ACCEL: f64 = 4.0;
+
 impl Tag {
-    pub(crate) fn new(
-        flavour: Flavour,
-        num_good: usize,
-        num_adv: usize,
-        num_obstacles: usize,
-        terminate_on_success: bool,
-    ) -> Self {
+    pub(crate) fn new(flavour: Flavour, p: &Params) -> Self {
         Tag {
             flavour,
-            num_good,
-            num_adv,
-            num_obstacles,
-            terminate_on_success,
+            num_good: p.num_good,
+            num_adv: p.num_adversaries,
+            num_obstacles: p.num_obstacles,
+            terminate_on_success: p.terminate_on_success,
+            curriculum: p.curriculum,
+            stage: 0,
         }
     }
 
@@ -82,8 +96,8 @@ impl Scenario for Tag {
                 a.silent = true;
                 a.adversary = adv;
                 a.size = if adv { 0.075 } else { 0.05 };
-                a.accel = Some(if adv { 3.0 } else { 4.0 });
-                a.max_speed = Some(if adv { 1.0 } else { 1.3 });
+                a.accel = Some(if adv { 3.0 } else { PREY_ACCEL });
+                a.max_speed = Some(if adv { 1.0 } else { PREY_MAX_SPEED });
                 a
             })
             .collect();
@@ -106,6 +120,14 @@ impl Scenario for Tag {
         place(world, rng, 0..n, -1.0, 1.0);
         place(world, rng, n..n + self.num_obstacles, -0.9, 0.9);
         clear_dynamics(world);
+        if self.curriculum {
+            // The stage's prey speed takes effect at the reset, as in mpe2.
+            let f = PREY_SPEED_FACTORS[self.stage];
+            for prey in &mut world.entities[self.num_adv..n] {
+                prey.max_speed = Some(PREY_MAX_SPEED * f);
+                prey.accel = Some(PREY_ACCEL * f);
+            }
+        }
     }
 
     fn obs_dim(&self, _world: &World, i: usize) -> usize {
@@ -166,5 +188,21 @@ impl Scenario for Tag {
 
     fn indicators(&self, world: &World) -> Indicators {
         super::chase_indicators(world, self.num_adv, self.n_agents())
+    }
+
+    fn benchmark_data(&self, world: &World, i: usize) -> Benchmark {
+        super::chase_benchmark(world, self.num_adv, self.n_agents(), i)
+    }
+
+    fn curriculum_stages(&self) -> usize {
+        PREY_SPEED_FACTORS.len()
+    }
+
+    fn curriculum_stage(&self) -> usize {
+        self.stage
+    }
+
+    fn set_curriculum_stage(&mut self, stage: usize) {
+        self.stage = stage;
     }
 }

@@ -45,7 +45,8 @@
 //!   the openai flavour always takes action vectors.
 
 use super::{
-    bound, clear_dynamics, landmarks, place, set_color, Indicators, ObsWriter, Params, Scenario,
+    bound, clear_dynamics, landmarks, place, set_color, Benchmark, Indicators, ObsWriter, Params,
+    Scenario,
 };
 use crate::rng::Rng;
 use crate::world::{Entity, World};
@@ -253,5 +254,9 @@ impl Scenario for WorldComm {
 
     fn indicators(&self, world: &World) -> Indicators {
         super::chase_indicators(world, self.num_adv, self.n_agents())
+    }
+
+    fn benchmark_data(&self, world: &World, i: usize) -> Benchmark {
+        super::chase_benchmark(world, self.num_adv, self.n_agents(), i)
     }
 }
