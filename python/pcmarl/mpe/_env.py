@@ -35,11 +35,11 @@ __all__ = [
 
 FLAVOURS = ("mpe2", "openai")
 
-# mpe2's options beside the scenario's own arguments. `build` gives those it implements to the
-# environment (`terminate_on_success`, `curriculum`, `benchmark_data`); the rest (1.1.1's
-# neighbour counts and 1.2.0's partial observability `radius` / `knn_mode`) are accepted at their
-# defaults only.
-_UNSUPPORTED_DEFAULTS = {
+# mpe2's options beside the scenario's own arguments, with their defaults. `build` gives those
+# it implements to the environment (`terminate_on_success`, `curriculum`, `benchmark_data`); the
+# rest (1.1.1's neighbour counts and 1.2.0's partial observability `radius` / `knn_mode`) are
+# accepted at their defaults only.
+_MPE2_OPTIONS = {
     "benchmark_data": False,
     "curriculum": False,
     "terminate_on_success": False,
@@ -94,7 +94,7 @@ def checked_seed(seed: Any, num_envs: int = 1) -> int | None:
 def check_unsupported(extra: dict[str, Any]) -> None:
     """Refuse mpe2 options this package does not implement (at their defaults they are fine)."""
     for key, value in extra.items():
-        default = _UNSUPPORTED_DEFAULTS[key]
+        default = _MPE2_OPTIONS[key]
         if value != default or type(value) is not type(default):
             raise ValueError(
                 f"{key}={value!r} is not supported by pcmarl.mpe (only the default "
@@ -534,7 +534,7 @@ def build(module: str, args: dict[str, Any], parallel: bool, wrap: bool = True):
     # environment (`benchmark_data`, mpe2 flavour), and are refused otherwise.
     native = set(_native.scenario_args(scenario, "mpe2"))
     extra = {}
-    for key in [k for k in kwargs if k in _UNSUPPORTED_DEFAULTS]:
+    for key in [k for k in kwargs if k in _MPE2_OPTIONS]:
         value = kwargs.pop(key)
         flag = isinstance(value, (bool, np.bool_))
         if key in ("terminate_on_success", "curriculum") and key in native and flag:
