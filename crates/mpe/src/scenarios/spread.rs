@@ -154,14 +154,12 @@ impl Scenario for Spread {
             Flavour::Mpe2 => {
                 let g = self.coverage(world);
                 for (i, r) in out.iter_mut().enumerate().take(n) {
-                    let mut local = 0.0;
-                    if self.collision_penalty() {
-                        for j in 0..n {
-                            if j != i && world.overlaps(j, i) {
-                                local -= 1.0;
-                            }
-                        }
-                    }
+                    // −1 per other agent overlapping agent i (exact: a small integer).
+                    let local = if self.collision_penalty() {
+                        -f64::from(self.collisions_of(world, i))
+                    } else {
+                        0.0
+                    };
                     *r = g * (1.0 - self.local_ratio) + local * self.local_ratio;
                 }
             }
