@@ -150,6 +150,45 @@ ORDER = [
 # uniform case each (their second seed drives the biased policies)
 MPE2_ONLY = ["collect_treasure", "simple_formation", "simple_line"]
 
+# mpe2 1.2's partial observability (num_agent_neighbors, num_landmark_neighbors,
+# radius, knn_mode), recorded from mpe2 1.2.0 with --only po-: 25 steps each, in
+# the modules of 1.2 (simple_spread and simple_tag renamed to _v4 there).
+MODULES_1_2 = {"simple_spread": "simple_spread_v4", "simple_tag": "simple_tag_v4"}
+PO_CASES = {
+    "simple_spread": [
+        ("compact", {"num_agent_neighbors": 1, "num_landmark_neighbors": 2, "radius": 1.2}),
+        ("masked", {"num_agent_neighbors": 1, "num_landmark_neighbors": 2, "radius": 1.2}),
+        ("radius", {"radius": 1.0}),
+        ("wide", {"num_agent_neighbors": 4, "num_landmark_neighbors": 5}),
+    ],
+    "simple_tag": [
+        ("compact", {"num_agent_neighbors": 2, "num_landmark_neighbors": 1, "radius": 1.2}),
+        ("masked", {"num_agent_neighbors": 2, "num_landmark_neighbors": 1, "radius": 1.2}),
+        ("radius", {"radius": 1.0}),
+    ],
+    "simple_adversary": [
+        ("compact", {"num_agent_neighbors": 1, "num_landmark_neighbors": 1, "radius": 1.2}),
+        ("masked", {"num_agent_neighbors": 1, "num_landmark_neighbors": 1, "radius": 1.2}),
+        ("radius", {"radius": 1.0}),
+    ],
+    "simple_push": [
+        ("compact", {"num_agent_neighbors": 1, "num_landmark_neighbors": 1, "radius": 1.0}),
+        ("masked", {"num_landmark_neighbors": 1, "radius": 1.0}),
+    ],
+    "simple_world_comm": [
+        ("compact", {"num_agent_neighbors": 3, "num_landmark_neighbors": 3, "radius": 1.2}),
+        ("masked", {"num_agent_neighbors": 3, "num_landmark_neighbors": 3, "radius": 1.2}),
+        ("agents", {"num_agent_neighbors": 2}),
+        ("radius", {"radius": 1.0}),
+    ],
+    "collect_treasure": [
+        ("compact", {"num_agent_neighbors": 3, "num_landmark_neighbors": 2, "radius": 1.0}),
+        ("masked", {"num_agent_neighbors": 3, "num_landmark_neighbors": 2, "radius": 1.0}),
+        ("masked-radius", {"radius": 0.8}),
+        ("wide", {"num_agent_neighbors": 9}),
+    ],
+}
+
 # collect_treasure's observations are long (86 and 84 values): its cases run
 # 25 steps per episode whatever --steps says, to keep the files small.
 SHORT_STEPS = {"collect_treasure": 25}
@@ -162,11 +201,11 @@ def build_plan(seeds, steps, lean=False):
     plan = []
 
     def add(scn, mode, seed, extra=None, policy="uniform", tag="", episodes=1, ep_steps=None,
-            success_at_limit=False):
+            success_at_limit=False, module=None, name_extra=True):
         kw = dict(SCENARIOS[scn][1])
         kw.update(extra or {})
         parts = [scn]
-        for k, v in (extra or {}).items():
+        for k, v in (extra or {}).items() if name_extra else ():
             parts.append(f"{k}{v}")
         parts += [mode, policy] if policy != "uniform" else [mode]
         if tag:
@@ -175,7 +214,8 @@ def build_plan(seeds, steps, lean=False):
         plan.append(dict(case_id="__".join(parts), scenario=scn, kwargs=kw, mode=mode,
                          seed=seed, policy=policy, episodes=episodes,
                          steps=ep_steps or SHORT_STEPS.get(scn, steps),
-                         success_at_limit=success_at_limit))
+                         success_at_limit=success_at_limit,
+                         module=module or SCENARIOS[scn][0]))
 
     for scn in ORDER:
         add(scn, "cont", s0)
@@ -222,6 +262,13 @@ def build_plan(seeds, steps, lean=False):
         add(scn, "cont", s2, {"terminate_on_success": True}, policy="to_targets",
             tag="at_limit", success_at_limit=True)
         add(scn, "cont", s2, tag="ep2x25", episodes=2, ep_steps=25)
+    # partial observability (mpe2 1.2): every layout and filter, continuous and discrete
+    for scn, cases in PO_CASES.items():
+        for k, (name, extra) in enumerate(cases):
+            mode, seed = ("cont", s0) if k % 2 == 0 else ("disc", s1)
+            layout = {"knn_mode": "masked" if name.startswith("masked") else "compact"}
+            add(scn, mode, seed, dict(extra, **layout), tag=f"po-{name}", ep_steps=25,
+                module=MODULES_1_2.get(scn), name_extra=False)
     return plan
 
 
@@ -496,7 +543,7 @@ def run_case(case, obs_every=1):
 
     EnvLogger.suppress_output()  # float64 actions trigger a (harmless) clip warning
     scn = case["scenario"]
-    module = importlib.import_module("mpe2." + SCENARIOS[scn][0])
+    module = importlib.import_module("mpe2." + case["module"])
     kwargs = dict(case["kwargs"])
     if case["episodes"] == 1:
         kwargs["max_cycles"] = case["steps"]
@@ -511,7 +558,7 @@ def run_case(case, obs_every=1):
         "format": FORMAT,
         "case_id": case["case_id"],
         "scenario": scn,
-        "env_module": SCENARIOS[scn][0],
+        "env_module": case["module"],
         "kwargs": kwargs,
         "action_mode": "continuous" if kwargs["continuous_actions"] else "discrete",
         "policy": case["policy"],

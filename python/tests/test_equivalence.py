@@ -91,6 +91,11 @@ VARIANTS = [
     ("simple_reference_v3", dict(local_ratio=0.0, max_cycles=30)),
     ("simple_world_comm_v3", dict(num_good=3, num_adversaries=2, num_obstacles=2, num_food=3, num_forests=1)),
     ("simple_push_v3", dict(max_cycles=7)),
+    # mpe2 1.1.1's partial observability: the nearest agents and landmarks, zero-padded
+    ("simple_spread_v3", dict(num_agent_neighbors=1, num_landmark_neighbors=2)),
+    ("simple_spread_v3", dict(N=4, num_agent_neighbors=5)),
+    ("simple_tag_v3", dict(num_agent_neighbors=2, num_landmark_neighbors=1)),
+    ("simple_adversary_v3", dict(N=3, num_agent_neighbors=1, num_landmark_neighbors=2)),
 ]
 
 

@@ -122,8 +122,12 @@ def test_bad_constructor_arguments():
         simple_spread_v3.parallel_env(N=2.5)
     with pytest.raises(ValueError, match="max_cycles"):
         simple_spread_v3.parallel_env(max_cycles=0)
-    with pytest.raises(ValueError, match="not supported"):
-        simple_spread_v3.parallel_env(num_agent_neighbors=2)
+    with pytest.raises(ValueError, match="num_agent_neighbors`: 0; valid: a positive integer"):
+        simple_spread_v3.parallel_env(num_agent_neighbors=0)
+    with pytest.raises(TypeError, match="num_landmark_neighbors must be an int or None"):
+        simple_spread_v3.parallel_env(num_landmark_neighbors=True)
+    with pytest.raises(ValueError, match="needs flavour='mpe2'"):
+        simple_spread_v3.parallel_env(num_agent_neighbors=2, flavour="openai")
     with pytest.raises(ValueError, match="unknown flavour `gym`"):
         simple_spread_v3.parallel_env(flavour="gym")
     with pytest.raises(ValueError, match="always takes action vectors"):

@@ -31,6 +31,7 @@ env = module.parallel_env(**kwargs)
 obs, _ = env.reset(seed=seed)
 rng = np.random.default_rng(seed)
 out = {"keys": sorted(am.mpe_environments), "obs": [], "rew": [], "actions": []}
+out["dims"] = {a: env.observation_space(a).shape[0] for a in env.possible_agents}
 out["obs"].append({a: o.tolist() for a, o in obs.items()})
 for _ in range(steps):
     if not env.agents:
@@ -69,11 +70,26 @@ def theirs(name: str, kwargs: dict, seed: int, steps: int) -> dict:
         ("simple_formation_v2", {}),
         ("simple_formation_v2", {"N": 3, "terminate_on_success": True, "max_cycles": 40}),
         ("simple_line_v2", {"N": 2, "terminate_on_success": True}),
+        # partial observability: caps, radius, both layouts, in every scenario that has it
+        ("simple_spread_v4", {"num_agent_neighbors": 1, "radius": 0.9, "knn_mode": "masked"}),
+        ("simple_spread_v4", {"N": 5, "num_landmark_neighbors": 2, "radius": 1.1}),
+        ("simple_tag_v4", {"num_agent_neighbors": 2, "radius": 1.0}),
+        ("simple_tag_v4", {"num_good": 2, "radius": 0.8, "knn_mode": "masked"}),
+        ("simple_push_v3", {"num_landmark_neighbors": 1, "radius": 0.7}),
+        ("simple_push_v3", {"num_agent_neighbors": 1, "radius": 0.7, "knn_mode": "masked"}),
+        ("simple_world_comm_v3", {"num_agent_neighbors": 2, "num_landmark_neighbors": 4}),
+        ("simple_world_comm_v3", {"radius": 0.9}),
+        ("simple_world_comm_v3", {"num_landmark_neighbors": 2, "knn_mode": "masked"}),
+        ("simple_adversary_v3", {"N": 3, "num_agent_neighbors": 2, "radius": 1.0}),
+        ("simple_adversary_v3", {"radius": 1.0, "knn_mode": "masked"}),
+        ("collect_treasure_v1", {"num_agent_neighbors": 2, "num_landmark_neighbors": 3, "radius": 1.2}),
+        ("collect_treasure_v1", {"num_landmark_neighbors": 2, "knn_mode": "masked"}),
     ],
 )
 def test_the_1_2_modules_equal_mpe2_1_2(name, kwargs):
     ref = theirs(name, kwargs, seed=3, steps=30)
     env = getattr(ours, name).parallel_env(**kwargs)
+    assert {a: env.observation_space(a).shape[0] for a in env.possible_agents} == ref["dims"]
     obs, _ = env.reset(seed=3)
     for t, want in enumerate(ref["obs"]):
         if t > 0:
@@ -90,13 +106,22 @@ def test_the_1_2_names_are_there():
     assert ours_keys == set(ref["keys"])
 
 
-def test_options_of_1_2_are_refused_away_from_their_defaults():
-    with pytest.raises(ValueError, match="radius=0.5 is not supported"):
-        ours.simple_spread_v4.parallel_env(radius=0.5)
-    with pytest.raises(ValueError, match="knn_mode='masked' is not supported"):
-        ours.simple_tag_v4.parallel_env(knn_mode="masked")
+def test_partial_observability_is_checked_as_mpe2_checks_it():
+    for kwargs, error, match in [
+        ({"radius": 0}, ValueError, "bad value for `radius`: 0; valid: a positive finite number"),
+        ({"radius": float("nan")}, ValueError, "bad value for `radius`: nan"),
+        ({"radius": "1"}, TypeError, "radius must be a number or None, got str"),
+        ({"knn_mode": "knn"}, ValueError, "bad value for `knn_mode`: 'knn'"),
+        ({"num_agent_neighbors": 1.5}, TypeError, "num_agent_neighbors must be an int"),
+        ({"num_landmark_neighbors": -2}, ValueError, "valid: a positive integer or None"),
+    ]:
+        with pytest.raises(error, match=match):
+            ours.simple_spread_v4.parallel_env(**kwargs)
     with pytest.raises(TypeError):
         ours.simple_spread_v3.parallel_env(radius=None)  # 1.1.1's module has 1.1.1's arguments
+    # The observation spaces follow the slots: 4 + 2·2 landmarks + 4·1 other agent.
+    env = ours.simple_spread_v4.parallel_env(num_agent_neighbors=1, num_landmark_neighbors=2)
+    assert env.observation_space("agent_0").shape == (12,)
 
 
 def test_every_module_is_registered_with_pettingzoo():

@@ -4,48 +4,23 @@
 use std::collections::HashMap;
 
 use crate::rng::Rng;
-use crate::scenarios::{self, Benchmark, Goals, Indicators, Params, Scenario, ScenarioKind};
+use crate::scenarios::{
+    self, Benchmark, Goals, Indicators, Layout, Params, Scenario, ScenarioKind, Sensing,
+};
 use crate::world::World;
 use crate::{Error, Flavour, Space};
 
-/// mpe2 arguments accepted at their default only: name, default, and why.
-const DEFAULT_ONLY: [(&str, &str, &str); 5] = [
-    (
-        "num_agent_neighbors",
-        "None",
-        "mpe2 1.2's nearest-neighbour partial observability is not reproduced",
-    ),
-    (
-        "num_landmark_neighbors",
-        "None",
-        "mpe2 1.2's nearest-neighbour partial observability is not reproduced",
-    ),
-    (
-        "radius",
-        "None",
-        "mpe2 1.2's sensing-radius partial observability is not reproduced",
-    ),
-    (
-        "knn_mode",
-        "compact",
-        "mpe2 1.2's masked observation layout is not reproduced",
-    ),
-    (
-        "benchmark_data",
-        "False",
-        "the benchmark data is `Env::benchmark_data` in Rust and an option of the Python modules",
-    ),
+/// mpe2 1.2's partial-observability arguments (see [`Sensing`]).
+const SENSING_KEYS: [&str; 4] = [
+    "num_agent_neighbors",
+    "num_landmark_neighbors",
+    "radius",
+    "knn_mode",
 ];
 
-/// The [`DEFAULT_ONLY`] arguments a scenario takes (only the three mpe2-only scenarios list them).
-fn default_only_keys(
-    scenario: ScenarioKind,
-) -> &'static [(&'static str, &'static str, &'static str)] {
-    match scenario {
-        ScenarioKind::CollectTreasure => &DEFAULT_ONLY,
-        ScenarioKind::SimpleFormation | ScenarioKind::SimpleLine => &DEFAULT_ONLY[4..],
-        _ => &[],
-    }
+/// `None`, as mpe2's default of an optional argument.
+fn is_none(value: &str) -> bool {
+    matches!(value.trim(), "None" | "none" | "null")
 }
 
 /// `true`/`True`/`1` or `false`/`False`/`0`.
@@ -101,6 +76,7 @@ impl EnvConfig {
                 local_ratio: 0.5,
                 terminate_on_success: false,
                 curriculum: false,
+                sensing: Sensing::default(),
             },
             max_cycles: match flavour {
                 Flavour::Mpe2 => Some(25),
@@ -128,7 +104,13 @@ impl EnvConfig {
         {
             keys.push("curriculum");
         }
-        keys.extend(default_only_keys(self.scenario).iter().map(|(k, _, _)| *k));
+        if self.flavour == Flavour::Mpe2 && self.scenario.has_sensing() {
+            keys.extend(SENSING_KEYS);
+        }
+        if self.flavour == Flavour::Mpe2 && !self.scenario.has_openai() {
+            // mpe2's argument, at its default only: in Rust the data is `Env::benchmark_data`.
+            keys.push("benchmark_data");
+        }
         keys.push("max_cycles");
         if self.flavour == Flavour::Mpe2 {
             keys.push("continuous_actions");
@@ -190,23 +172,57 @@ impl EnvConfig {
                     _ => self.params.curriculum = flag,
                 }
             }
-            _ => {
-                let &(_, default, why) = DEFAULT_ONLY
-                    .iter()
-                    .find(|(k, _, _)| *k == key)
-                    .expect("key checked against valid_keys");
-                let v = value.trim();
-                let is_default = match default {
-                    "False" => parse_bool(v) == Some(false),
-                    "None" => matches!(v, "None" | "none" | "null"),
-                    _ => v == default,
+            "num_agent_neighbors" | "num_landmark_neighbors" => {
+                let cap = if is_none(value) {
+                    None
+                } else {
+                    match value.trim().parse::<usize>() {
+                        Ok(k) if k > 0 => Some(k),
+                        _ => {
+                            return Err(bad(format!(
+                                "`{}` is not a positive integer or None",
+                                value.trim()
+                            )))
+                        }
+                    }
                 };
-                if !is_default {
+                match key {
+                    "num_agent_neighbors" => self.params.sensing.agent_neighbors = cap,
+                    _ => self.params.sensing.landmark_neighbors = cap,
+                }
+            }
+            "radius" => {
+                self.params.sensing.radius = if is_none(value) {
+                    None
+                } else {
+                    match value.trim().parse::<f64>() {
+                        Ok(r) if r.is_finite() && r > 0.0 => Some(r),
+                        _ => {
+                            return Err(bad(format!(
+                                "`{}` is not a positive finite number or None",
+                                value.trim()
+                            )))
+                        }
+                    }
+                }
+            }
+            "knn_mode" => {
+                self.params.sensing.layout = match value.trim() {
+                    "compact" => Layout::Compact,
+                    "masked" => Layout::Masked,
+                    v => return Err(bad(format!("`{v}` is not a mode; valid: compact, masked"))),
+                }
+            }
+            "benchmark_data" => {
+                if parse_bool(value) != Some(false) {
                     return Err(bad(format!(
-                        "`{v}` is not supported: only mpe2's default {default} is ({why})"
+                        "`{}` is not supported: only mpe2's default False is (the benchmark \
+                         data is `Env::benchmark_data` in Rust and an option of the Python modules)",
+                        value.trim()
                     )));
                 }
             }
+            other => unreachable!("argument {other} checked against valid_keys without a parser"),
         }
         Ok(())
     }

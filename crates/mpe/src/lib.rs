@@ -38,7 +38,9 @@ pub mod world;
 
 pub use env::{Action, Env, EnvConfig, StepResult, StepStatus, WorldState};
 pub use error::Error;
-pub use scenarios::{Benchmark, BenchmarkValue, Goals, Indicators, Params, ScenarioKind};
+pub use scenarios::{
+    Benchmark, BenchmarkValue, Goals, Indicators, Layout, Params, ScenarioKind, Sensing,
+};
 
 /// Which MPE implementation to reproduce.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]

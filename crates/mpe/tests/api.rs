@@ -177,7 +177,7 @@ fn unknown_scenario_flavour_and_argument_are_named_with_the_valid_ones() {
     let e = Env::from_args("simple_spread", Flavour::Mpe2, &[("num_good", "2")]).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "simple_spread (mpe2) takes no argument `num_good`; valid arguments: N, local_ratio, terminate_on_success, curriculum, max_cycles, continuous_actions"
+        "simple_spread (mpe2) takes no argument `num_good`; valid arguments: N, local_ratio, terminate_on_success, curriculum, num_agent_neighbors, num_landmark_neighbors, radius, knn_mode, max_cycles, continuous_actions"
     );
     let e =
         Env::from_args("simple_spread", Flavour::OpenAi, &[("local_ratio", "0.5")]).unwrap_err();

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 /// Cases of the vendored mpe2 set (every one passes but the one a test breaks).
-const MPE2_CASES: usize = 68;
+const MPE2_CASES: usize = 88;
 
 fn replay_all(dir: &str, min_cases: usize) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"))

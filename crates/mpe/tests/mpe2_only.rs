@@ -83,7 +83,7 @@ fn arguments_are_taken_at_every_value_mpe2_allows_or_refused_by_name() {
         e,
         "collect_treasure (mpe2) takes no argument `N`; valid arguments: num_collectors, num_deposits, num_treasures, num_agent_neighbors, num_landmark_neighbors, radius, knn_mode, benchmark_data, max_cycles, continuous_actions"
     );
-    // Partial observability and benchmark data: their defaults only.
+    // Partial observability: every value mpe2 allows; benchmark data: its default only.
     let defaults = [
         ("num_agent_neighbors", "None"),
         ("num_landmark_neighbors", "null"),
@@ -92,17 +92,49 @@ fn arguments_are_taken_at_every_value_mpe2_allows_or_refused_by_name() {
         ("benchmark_data", "False"),
     ];
     env("collect_treasure", &defaults);
-    let e = err(
+    env(
         "collect_treasure",
-        Flavour::Mpe2,
-        &[("num_agent_neighbors", "3")],
+        &[
+            ("num_agent_neighbors", "3"),
+            ("num_landmark_neighbors", "9"),
+            ("radius", "0.5"),
+            ("knn_mode", "masked"),
+        ],
     );
-    assert_eq!(e, "bad value for `num_agent_neighbors`: `3` is not supported: only mpe2's default None is (mpe2 1.2's nearest-neighbour partial observability is not reproduced)");
-    assert!(err("collect_treasure", Flavour::Mpe2, &[("radius", "0.5")]).contains("`radius`"));
-    assert!(
-        err("collect_treasure", Flavour::Mpe2, &[("knn_mode", "masked")])
-            .contains("`knn_mode`: `masked` is not supported: only mpe2's default compact is")
-    );
+    for (key, value, why) in [
+        (
+            "num_agent_neighbors",
+            "0",
+            "`0` is not a positive integer or None",
+        ),
+        (
+            "num_landmark_neighbors",
+            "-1",
+            "`-1` is not a positive integer or None",
+        ),
+        ("radius", "0", "`0` is not a positive finite number or None"),
+        (
+            "radius",
+            "inf",
+            "`inf` is not a positive finite number or None",
+        ),
+        (
+            "radius",
+            "NaN",
+            "`NaN` is not a positive finite number or None",
+        ),
+        (
+            "knn_mode",
+            "knn",
+            "`knn` is not a mode; valid: compact, masked",
+        ),
+    ] {
+        let e = err("collect_treasure", Flavour::Mpe2, &[(key, value)]);
+        assert_eq!(e, format!("bad value for `{key}`: {why}"));
+    }
+    for name in ["simple_spread", "simple_tag", "simple_world_comm"] {
+        assert!(err(name, Flavour::OpenAi, &[("radius", "0.5")]).contains("takes no argument"));
+    }
     assert!(
         err("simple_line", Flavour::Mpe2, &[("benchmark_data", "true")])
             .contains("`benchmark_data`: `true` is not supported")

@@ -33,32 +33,51 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn step_flat_step_discrete_and_reset_flat_allocate_nothing() {
     COUNTED.with(|c| c.set(true));
-    for name in mpe::ScenarioKind::NAMES {
-        for continuous in [true, false] {
-            let flag = if continuous { "true" } else { "false" };
-            let mut env =
-                mpe::Env::from_args(name, mpe::Flavour::Mpe2, &[("continuous_actions", flag)])
-                    .unwrap();
-            let mut obs = vec![0.0f32; env.total_obs_dim()];
-            let mut rew = vec![0.0f64; env.num_agents()];
-            let actions = vec![0.3f32; env.total_action_dim()];
-            let indices = vec![1usize; env.num_agents()];
-            let before = ALLOCS.load(Ordering::SeqCst);
-            for _ in 0..4 {
-                env.reset_flat(Some(1), &mut obs).unwrap();
-                for _ in 0..25 {
-                    if continuous {
-                        env.step_flat(&actions, &mut obs, &mut rew).unwrap();
-                    } else {
-                        env.step_discrete(&indices, &mut obs, &mut rew).unwrap();
-                    }
+    // Full observability, and partial observability in both layouts where a scenario has it.
+    let sensing: [&[(&str, &str)]; 3] = [
+        &[],
+        &[("num_agent_neighbors", "2"), ("radius", "1.0")],
+        &[
+            ("num_landmark_neighbors", "1"),
+            ("radius", "0.8"),
+            ("knn_mode", "masked"),
+        ],
+    ];
+    let cases = mpe::ScenarioKind::ALL.into_iter().flat_map(|kind| {
+        let options = if kind.has_sensing() {
+            &sensing[..]
+        } else {
+            &sensing[..1]
+        };
+        options
+            .iter()
+            .flat_map(move |o| [(kind, *o, true), (kind, *o, false)])
+    });
+    for (kind, options, continuous) in cases {
+        let name = kind.name();
+        let flag = if continuous { "true" } else { "false" };
+        let mut args = vec![("continuous_actions", flag)];
+        args.extend_from_slice(options);
+        let mut env = mpe::Env::from_args(name, mpe::Flavour::Mpe2, &args).unwrap();
+        let mut obs = vec![0.0f32; env.total_obs_dim()];
+        let mut rew = vec![0.0f64; env.num_agents()];
+        let actions = vec![0.3f32; env.total_action_dim()];
+        let indices = vec![1usize; env.num_agents()];
+        let before = ALLOCS.load(Ordering::SeqCst);
+        for _ in 0..4 {
+            env.reset_flat(Some(1), &mut obs).unwrap();
+            for _ in 0..25 {
+                if continuous {
+                    env.step_flat(&actions, &mut obs, &mut rew).unwrap();
+                } else {
+                    env.step_discrete(&indices, &mut obs, &mut rew).unwrap();
                 }
             }
-            assert_eq!(
-                ALLOCS.load(Ordering::SeqCst),
-                before,
-                "{name} allocated in the step path"
-            );
         }
+        assert_eq!(
+            ALLOCS.load(Ordering::SeqCst),
+            before,
+            "{name} {options:?} allocated in the step path"
+        );
     }
 }

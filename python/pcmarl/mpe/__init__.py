@@ -21,8 +21,9 @@ papers. ``terminate_on_success`` works where mpe2 has it (simple_formation, simp
 simple_spread, simple_tag), and so do ``curriculum`` (simple_spread, simple_tag: the stage
 methods ``advance_curriculum()``, ``set_curriculum_stage(n)`` and ``curriculum_stage`` on
 ``env.unwrapped``) and ``benchmark_data`` (every scenario, mpe2 flavour: each step's
-``infos[agent]["benchmark_data"]``). mpe2's ``num_*_neighbors``, ``radius`` and ``knn_mode``
-options are accepted at their defaults only (others raise ``ValueError``).
+``infos[agent]["benchmark_data"]``), and the partial observability of each version
+(``num_agent_neighbors``, ``num_landmark_neighbors``; in 1.2's modules also ``radius`` and
+``knn_mode``), checked as mpe2 checks it.
 """
 
 from pcmarl.mpe import (

@@ -9,6 +9,7 @@ them with mpe2's constructor arguments.
 from __future__ import annotations
 
 import functools
+import numbers
 import inspect
 from typing import Any, Callable
 
@@ -35,10 +36,10 @@ __all__ = [
 
 FLAVOURS = ("mpe2", "openai")
 
-# mpe2's options beside the scenario's own arguments, with their defaults. `build` gives those
-# it implements to the environment (`terminate_on_success`, `curriculum`, `benchmark_data`); the
-# rest (1.1.1's neighbour counts and 1.2.0's partial observability `radius` / `knn_mode`) are
-# accepted at their defaults only.
+# mpe2's options beside the scenario's own arguments, with their defaults. `build` gives them to
+# the environment away from their defaults (`terminate_on_success`, `curriculum`,
+# `benchmark_data`, and the partial observability of `_SENSING`) and refuses values of the wrong
+# kind.
 _MPE2_OPTIONS = {
     "benchmark_data": False,
     "curriculum": False,
@@ -48,6 +49,9 @@ _MPE2_OPTIONS = {
     "radius": None,
     "knn_mode": "compact",
 }
+
+# mpe2 1.2's partial observability (1.1.1 had the two neighbour counts).
+_SENSING = ("num_agent_neighbors", "num_landmark_neighbors", "radius", "knn_mode")
 
 _COUNT_ARGS = (
     "N",
@@ -144,6 +148,8 @@ def native_args(
                 out.append((key, str(int(value))))
         elif key in ("terminate_on_success", "curriculum"):
             out.append((key, "true" if value else "false"))
+        elif key in _SENSING:
+            out.append((key, _sensing_text(key, value)))
         elif key == "continuous_actions":
             if value is None:
                 continue
@@ -161,6 +167,27 @@ def native_args(
             # Every argument a module passes is handled above: one that is not would be lost.
             raise TypeError(f"{scenario}: argument `{key}` is not understood by pcmarl.mpe")
     return out
+
+
+def _sensing_text(key: str, value: Any) -> str:
+    """A partial-observability argument as text, checked as mpe2 1.2 checks it."""
+    if key == "knn_mode":
+        if value not in ("compact", "masked"):
+            raise ValueError(f"bad value for `knn_mode`: {value!r}; valid: 'compact', 'masked'")
+        return value
+    if value is None:
+        return "None"
+    if key == "radius":
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise TypeError(f"radius must be a number or None, got {type(value).__name__}")
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"bad value for `radius`: {value!r}; valid: a positive finite number or None")
+        return repr(float(value))
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{key} must be an int or None, got {type(value).__name__}")
+    if value < 1:
+        raise ValueError(f"bad value for `{key}`: {value}; valid: a positive integer or None")
+    return str(int(value))
 
 
 def _spaces(native: _native.Env) -> tuple[dict, dict, spaces.Box]:
@@ -540,6 +567,15 @@ def build(module: str, args: dict[str, Any], parallel: bool, wrap: bool = True):
         if key in ("terminate_on_success", "curriculum") and key in native and flag:
             if value:  # False is every scenario's default, in both flavours
                 kwargs[key] = True
+        elif key in _SENSING and key in native and value == _MPE2_OPTIONS[key]:
+            continue  # full observability, every scenario's default
+        elif key in _SENSING and key in native:
+            if flavour != "mpe2":
+                raise ValueError(
+                    f"{key}={value!r} needs flavour='mpe2' (partial observability is mpe2 1.2's; "
+                    "the original code observes everything)"
+                )
+            kwargs[key] = value
         elif key == "benchmark_data" and flag:
             if value:
                 if flavour != "mpe2":

@@ -20,15 +20,21 @@
 //! - good agent (2 + 4N; 10 by default): `[goal_rel_position (2), landmark_rel_positions (2N),
 //!   other_agent_rel_positions (2N)]`.
 //!
+//! With partial observability the landmark and other-agent slots are those seen; a good agent
+//! always sees the goal.
+//!
 //! Constructor arguments:
 //! - `N=2`: good agents and landmarks (there is always exactly one adversary).
 //! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
 //! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
 //!   the openai flavour always takes action vectors.
+//! - `num_agent_neighbors=None`, `num_landmark_neighbors=None`, `radius=None`,
+//!   `knn_mode=compact` (mpe2 only): partial observability
+//!   ([docs/environment.md §4.1](../../../docs/environment.md#41-partial-observability)).
 
 use super::{
     landmarks, scatter, set_color, sq_dist, Benchmark, BenchmarkValue, Goals, Indicators,
-    ObsWriter, Scenario,
+    ObsWriter, Scenario, Sensing,
 };
 use crate::rng::Rng;
 use crate::world::{Entity, World};
@@ -39,15 +45,27 @@ pub(crate) struct Adversary {
     flavour: Flavour,
     n: usize,
     goal: usize,
+    sensing: Sensing,
 }
 
 impl Adversary {
-    pub(crate) fn new(flavour: Flavour, n: usize) -> Self {
+    pub(crate) fn new(flavour: Flavour, n: usize, sensing: Sensing) -> Self {
         Adversary {
             flavour,
             n,
             goal: 0,
+            sensing,
         }
+    }
+
+    /// The landmarks.
+    fn landmarks(&self) -> std::ops::Range<usize> {
+        self.n + 1..2 * self.n + 1
+    }
+
+    /// The agents other than `i`, in world order.
+    fn others(&self, i: usize) -> impl Iterator<Item = usize> + Clone {
+        (0..self.n + 1).filter(move |&j| j != i)
     }
 
     /// Entity index of the goal landmark.
@@ -101,25 +119,23 @@ impl Scenario for Adversary {
     }
 
     fn obs_dim(&self, _world: &World, i: usize) -> usize {
-        if i == 0 {
-            4 * self.n
-        } else {
-            2 + 4 * self.n
-        }
+        let landmarks = self.sensing.landmarks(self.landmarks()).slot_count();
+        let others = self.sensing.agents(self.others(i)).slot_count();
+        let goal = if i == 0 { 0 } else { 2 };
+        goal + 2 * landmarks + 2 * others
     }
 
     fn observe(&self, world: &World, i: usize, out: &mut [f64]) {
-        let na = self.n + 1;
         let mut w = ObsWriter::new(out);
         if i > 0 {
+            // The goal is the good agents' private information: seen at any distance.
             w.push2(world.rel(i, self.goal_entity()));
         }
-        for l in na..na + self.n {
-            w.push2(world.rel(i, l));
-        }
-        for j in (0..na).filter(|&j| j != i) {
-            w.push2(world.rel(i, j));
-        }
+        let all = |_| true;
+        let landmarks = self.sensing.landmarks(self.landmarks());
+        landmarks.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
+        let others = self.sensing.agents(self.others(i));
+        others.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
     }
 
     fn rewards(&self, world: &World, out: &mut [f64]) {

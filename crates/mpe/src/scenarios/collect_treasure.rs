@@ -53,15 +53,19 @@
 //! - `num_deposits=2`: D, also the number of treasure types (at most 6, mpe2's palette).
 //! - `num_treasures=6`: L.
 //! - `num_agent_neighbors=None`, `num_landmark_neighbors=None`, `radius=None`,
-//!   `knn_mode=compact`: mpe2 1.2's partial observability; only these defaults (full
-//!   observability, nearest-first) are supported.
+//!   `knn_mode=compact`: partial observability
+//!   ([docs/environment.md §4.1](../../../docs/environment.md#41-partial-observability)). The
+//!   compact layout is nearest-first even without a cap (mpe2 caps it at the group's size: the
+//!   default above); in the masked layout each other agent and each treasure keeps its own slot,
+//!   zeros where not seen (a picked-up treasure is never seen).
 //! - `benchmark_data=false`: only false (mpe2's per-agent benchmark tuples are not reproduced).
 //! - `max_cycles=25`: episode length (truncation).
 //! - `continuous_actions=false`: action vectors if true, discrete indices if false.
 
+use super::sensing::Group;
 use super::{
     clear_dynamics, landmarks_named, set_color, Benchmark, BenchmarkValue, Goals, Indicators,
-    ObsWriter, Scenario,
+    Layout, ObsWriter, Scenario, Sensing,
 };
 use crate::rng::Rng;
 use crate::world::{norm, Entity, World};
@@ -107,6 +111,7 @@ pub(crate) struct CollectTreasure {
     respawn: Rng,
     /// The global reward of the last step: pickups and deliveries (mpe2's cached rewards).
     global: f64,
+    sensing: Sensing,
 }
 
 /// `c · k` per component (mpe2 scales colour arrays).
@@ -115,8 +120,14 @@ fn scaled(c: [f64; 3], k: f64) -> [f64; 3] {
 }
 
 impl CollectTreasure {
-    pub(crate) fn new(num_collectors: usize, num_deposits: usize, num_treasures: usize) -> Self {
+    pub(crate) fn new(
+        num_collectors: usize,
+        num_deposits: usize,
+        num_treasures: usize,
+        sensing: Sensing,
+    ) -> Self {
         CollectTreasure {
+            sensing,
             num_collectors,
             num_deposits,
             num_treasures,
@@ -171,29 +182,30 @@ impl CollectTreasure {
         }
     }
 
-    /// Calls `f` with each of `candidates` in order of distance from entity `from`, nearest first,
-    /// equal distances in the order given (what a stable `argsort` of the distances gives).
-    /// Allocates nothing: each pass finds the nearest candidate after the last one visited.
-    fn nearest_first(
-        world: &World,
-        from: usize,
-        candidates: impl Iterator<Item = usize> + Clone,
-        mut f: impl FnMut(usize),
+    /// The groups agent `i` observes: the other agents and the treasures. In the compact layout
+    /// both are nearest-first even at full observability (mpe2 caps them at the group's size).
+    fn groups(
+        &self,
+        i: usize,
+    ) -> (
+        Group<impl Iterator<Item = usize> + Clone>,
+        Group<std::ops::Range<usize>>,
     ) {
-        let mut last: Option<(f64, usize)> = None;
-        loop {
-            let mut best: Option<(f64, usize, usize)> = None;
-            for (k, j) in candidates.clone().enumerate() {
-                let d = world.dist(j, from);
-                let after_last = last.is_none_or(|(ld, lk)| d > ld || (d == ld && k > lk));
-                if after_last && best.is_none_or(|(bd, _, _)| d < bd) {
-                    best = Some((d, k, j));
-                }
-            }
-            let Some((d, k, j)) = best else { break };
-            f(j);
-            last = Some((d, k));
+        let others = (0..self.n_agents()).filter(move |&j| j != i);
+        let treasures = self.treasure(0)..self.treasure(self.num_treasures);
+        let mut agents = self.sensing.agents(others);
+        let mut treasure = self.sensing.landmarks(treasures);
+        if self.sensing.layout == Layout::Compact {
+            agents = agents.with_cap(Some(
+                self.sensing.agent_neighbors.unwrap_or(self.n_agents() - 1),
+            ));
+            treasure = treasure.with_cap(Some(
+                self.sensing
+                    .landmark_neighbors
+                    .unwrap_or(self.num_treasures),
+            ));
         }
+        (agents, treasure)
     }
 
     /// Writes `[onehot(t) for t in 0..D]`, all zeros for `None`.
@@ -265,7 +277,8 @@ impl Scenario for CollectTreasure {
     fn obs_dim(&self, _world: &World, i: usize) -> usize {
         let d = self.num_deposits;
         let own = if i < self.num_collectors { d } else { 0 };
-        4 + own + (self.n_agents() - 1) * (4 + 2 * d) + self.num_treasures * (2 + d)
+        let (agents, treasures) = self.groups(i);
+        4 + own + agents.slot_count() * (4 + 2 * d) + treasures.slot_count() * (2 + d)
     }
 
     fn observe(&self, world: &World, i: usize, out: &mut [f64]) {
@@ -275,29 +288,34 @@ impl Scenario for CollectTreasure {
         if i < self.num_collectors {
             self.one_hot(&mut w, self.holding[i]);
         }
-        let others = (0..self.n_agents()).filter(|&j| j != i);
-        Self::nearest_first(world, i, others, |j| {
-            w.push2(world.rel(i, j));
-            w.push2(world.vel[j]);
-            if j < self.num_collectors {
-                self.one_hot(&mut w, None);
-                self.one_hot(&mut w, self.holding[j]);
-            } else {
-                self.one_hot(&mut w, Some(j - self.num_collectors));
-                self.one_hot(&mut w, None);
+        let (agents, treasures) = self.groups(i);
+        agents.for_each_slot(
+            world,
+            i,
+            |_| true,
+            |s| match s.seen {
+                Some(j) => {
+                    w.push2(world.rel(i, j));
+                    w.push2(world.vel[j]);
+                    if j < self.num_collectors {
+                        self.one_hot(&mut w, None);
+                        self.one_hot(&mut w, self.holding[j]);
+                    } else {
+                        self.one_hot(&mut w, Some(j - self.num_collectors));
+                        self.one_hot(&mut w, None);
+                    }
+                }
+                None => w.zeros(4 + 2 * self.num_deposits),
+            },
+        );
+        let alive = |t: usize| self.alive[t - self.treasure(0)];
+        treasures.for_each_slot(world, i, alive, |s| match s.seen {
+            Some(t) => {
+                w.push2(world.rel(i, t));
+                self.one_hot(&mut w, Some(self.types[t - self.treasure(0)]));
             }
+            None => w.zeros(2 + self.num_deposits),
         });
-        let alive = (0..self.num_treasures)
-            .filter(|&l| self.alive[l])
-            .map(|l| self.treasure(l));
-        Self::nearest_first(world, i, alive, |t| {
-            w.push2(world.rel(i, t));
-            self.one_hot(&mut w, Some(self.types[t - self.n_agents()]));
-        });
-        for _ in self.alive.iter().filter(|&&a| !a) {
-            w.push2([0.0, 0.0]);
-            self.one_hot(&mut w, None);
-        }
     }
 
     fn post_step(&mut self, world: &mut World) {

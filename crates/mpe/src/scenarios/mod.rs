@@ -9,11 +9,14 @@ mod line;
 mod matching;
 mod push;
 mod reference;
+mod sensing;
 mod simple;
 mod speaker_listener;
 mod spread;
 mod tag;
 mod world_comm;
+
+pub use sensing::{Layout, Sensing};
 
 use crate::rng::Rng;
 use crate::world::{Entity, World};
@@ -119,6 +122,21 @@ impl ScenarioKind {
         )
     }
 
+    /// Whether it takes mpe2 1.2's partial-observability arguments (`num_agent_neighbors`,
+    /// `num_landmark_neighbors`, `radius`, `knn_mode`; mpe2 1.1 had the first two on
+    /// simple_adversary, simple_spread and simple_tag).
+    pub fn has_sensing(self) -> bool {
+        matches!(
+            self,
+            ScenarioKind::CollectTreasure
+                | ScenarioKind::SimpleAdversary
+                | ScenarioKind::SimplePush
+                | ScenarioKind::SimpleSpread
+                | ScenarioKind::SimpleTag
+                | ScenarioKind::SimpleWorldComm
+        )
+    }
+
     /// The constructor arguments (besides `max_cycles`, `continuous_actions`) it takes, with defaults.
     pub fn count_args(self) -> &'static [(&'static str, usize)] {
         match self {
@@ -207,6 +225,9 @@ pub struct Params {
     /// 50 % and 75 % of their speed at stages 0 and 1), staged by
     /// [`Env::set_curriculum_stage`](crate::Env::set_curriculum_stage).
     pub curriculum: bool,
+    /// mpe2 1.2's partial observability (collect_treasure, simple_adversary, simple_push,
+    /// simple_spread, simple_tag, simple_world_comm).
+    pub sensing: Sensing,
 }
 
 /// One value in what mpe2's `benchmark_data` returns, as mpe2 computes it: `Float` a numpy
@@ -415,15 +436,18 @@ pub(crate) fn build(kind: ScenarioKind, flavour: Flavour, p: &Params) -> Box<dyn
             p.num_collectors,
             p.num_deposits,
             p.num_treasures,
+            p.sensing,
         )),
         ScenarioKind::SimpleFormation => {
             Box::new(formation::Formation::new(p.n, p.terminate_on_success))
         }
         ScenarioKind::SimpleLine => Box::new(line::Line::new(p.n, p.terminate_on_success)),
         ScenarioKind::Simple => Box::new(simple::Simple { flavour }),
-        ScenarioKind::SimpleAdversary => Box::new(adversary::Adversary::new(flavour, p.n)),
+        ScenarioKind::SimpleAdversary => {
+            Box::new(adversary::Adversary::new(flavour, p.n, p.sensing))
+        }
         ScenarioKind::SimpleCrypto => Box::new(crypto::Crypto::new(flavour)),
-        ScenarioKind::SimplePush => Box::new(push::Push::new(flavour)),
+        ScenarioKind::SimplePush => Box::new(push::Push::new(flavour, p.sensing)),
         ScenarioKind::SimpleReference => {
             Box::new(reference::Reference::new(flavour, p.local_ratio))
         }
@@ -436,6 +460,7 @@ pub(crate) fn build(kind: ScenarioKind, flavour: Flavour, p: &Params) -> Box<dyn
             p.local_ratio,
             p.terminate_on_success,
             p.curriculum,
+            p.sensing,
         )),
         ScenarioKind::SimpleTag => Box::new(tag::Tag::new(flavour, p)),
         ScenarioKind::SimpleWorldComm => Box::new(world_comm::WorldComm::new(flavour, p)),
@@ -529,6 +554,11 @@ impl<'a> ObsWriter<'a> {
     pub(crate) fn push2(&mut self, v: [f64; 2]) {
         self.push(v[0]);
         self.push(v[1]);
+    }
+    #[inline(always)]
+    pub(crate) fn zeros(&mut self, n: usize) {
+        self.out[self.k..self.k + n].fill(0.0);
+        self.k += n;
     }
     #[inline(always)]
     pub(crate) fn extend(&mut self, v: &[f64]) {

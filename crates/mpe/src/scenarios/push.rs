@@ -18,13 +18,20 @@
 //! - good agent (19): `[self_vel (2), goal_rel_position (2), self_colour (3),
 //!   landmark_rel_positions (4), landmark_colours (6), adversary_rel_position (2)]`.
 //!
+//! With partial observability the landmark slots (positions and the good agent's colour slots,
+//! aligned) and the other agent's slot are those seen; the good agent always sees its goal.
+//!
 //! Constructor arguments:
 //! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
 //! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
 //!   the openai flavour always takes action vectors.
+//! - `num_agent_neighbors=None`, `num_landmark_neighbors=None`, `radius=None`,
+//!   `knn_mode=compact` (mpe2 only): partial observability
+//!   ([docs/environment.md §4.1](../../../docs/environment.md#41-partial-observability)).
 
 use super::{
     agent_collisions, landmarks, scatter, set_color, Goals, Indicators, ObsWriter, Scenario,
+    Sensing,
 };
 use crate::rng::Rng;
 use crate::world::{Entity, World};
@@ -36,11 +43,19 @@ const LANDMARKS: usize = 2;
 pub(crate) struct Push {
     flavour: Flavour,
     goal: usize,
+    sensing: Sensing,
 }
 
+/// Entries of a colour.
+const DIM_COLOR: usize = 3;
+
 impl Push {
-    pub(crate) fn new(flavour: Flavour) -> Self {
-        Push { flavour, goal: 0 }
+    pub(crate) fn new(flavour: Flavour, sensing: Sensing) -> Self {
+        Push {
+            flavour,
+            goal: 0,
+            sensing,
+        }
     }
 
     fn color(&self, world: &mut World) {
@@ -81,10 +96,12 @@ impl Scenario for Push {
     }
 
     fn obs_dim(&self, _world: &World, i: usize) -> usize {
+        let landmarks = self.sensing.landmarks(2..2 + LANDMARKS).slot_count();
+        let others = self.sensing.agents(1 - i..2 - i).slot_count();
         if i == 0 {
-            8
+            2 + 2 * landmarks + 2 * others
         } else {
-            19
+            2 + 2 + DIM_COLOR + (2 + DIM_COLOR) * landmarks + 2 * others
         }
     }
 
@@ -95,15 +112,17 @@ impl Scenario for Push {
             w.push2(world.rel(i, 2 + self.goal));
             w.extend(&world.entities[i].color);
         }
-        for l in 2..2 + LANDMARKS {
-            w.push2(world.rel(i, l));
-        }
+        let all = |_| true;
+        let landmarks = self.sensing.landmarks(2..2 + LANDMARKS);
+        landmarks.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
         if i == 1 {
-            for l in 2..2 + LANDMARKS {
-                w.extend(&world.entities[l].color);
-            }
+            landmarks.for_each_slot(world, i, all, |s| match s.seen {
+                Some(l) => w.extend(&world.entities[l].color),
+                None => w.zeros(DIM_COLOR),
+            });
         }
-        w.push2(world.rel(i, 1 - i));
+        let other = self.sensing.agents(1 - i..2 - i);
+        other.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
     }
 
     fn rewards(&self, world: &World, out: &mut [f64]) {

@@ -16,7 +16,8 @@
 //! `[self_vel (2), self_pos (2), landmark_rel_positions (2N), other_agent_rel_positions (2(N−1)),
 //! communication (2(N−1))]`. Relative positions are `p_other − p_self`, other agents in world
 //! order; `communication` holds the other agents' communication states, always zeros because
-//! every agent is silent.
+//! every agent is silent. With partial observability the landmark slots, and the other agents'
+//! position and communication slots (aligned), are those of the landmarks and agents seen.
 //!
 //! Constructor arguments:
 //! - `N=3`: number of agents and of landmarks.
@@ -31,6 +32,10 @@
 //!   one above. The stage is set by [`Env::set_curriculum_stage`](crate::Env::set_curriculum_stage)
 //!   (mpe2's `advance_curriculum` / `set_curriculum_stage`) and kept across resets; without
 //!   `curriculum` it changes nothing.
+//! - `num_agent_neighbors=None`, `num_landmark_neighbors=None`, `radius=None`,
+//!   `knn_mode=compact` (mpe2 only): partial observability
+//!   ([docs/environment.md §4.1](../../../docs/environment.md#41-partial-observability)): `4 + 2L' + 4A'`
+//!   values for `L'` landmark and `A'` agent slots.
 //!
 //! Benchmark data (mpe2's `benchmark_data`), the same tuple for every agent but the collisions:
 //! `(g − collisions_i, collisions_i, −g, occupied)`, where `collisions_i` counts the other agents
@@ -38,7 +43,7 @@
 
 use super::{
     agent_collisions, landmarks, occupied, scatter, set_color, Benchmark, BenchmarkValue,
-    Indicators, ObsWriter, Scenario,
+    Indicators, ObsWriter, Scenario, Sensing,
 };
 use crate::rng::Rng;
 use crate::world::{Entity, World};
@@ -53,6 +58,7 @@ pub(crate) struct Spread {
     curriculum: bool,
     /// The curriculum stage (mpe2's `curriculum_stage`): 0 or 1.
     stage: usize,
+    sensing: Sensing,
 }
 
 /// mpe2's `CAPTURE_RADIUS`: a landmark is covered by an agent whose centre is nearer than this.
@@ -65,6 +71,7 @@ impl Spread {
         local_ratio: f64,
         terminate_on_success: bool,
         curriculum: bool,
+        sensing: Sensing,
     ) -> Self {
         Spread {
             flavour,
@@ -73,12 +80,18 @@ impl Spread {
             terminate_on_success,
             curriculum,
             stage: 0,
+            sensing,
         }
     }
 
     /// Whether the collision penalty counts: always, except at stage 0 of a curriculum.
     fn collision_penalty(&self) -> bool {
         !self.curriculum || self.stage >= 1
+    }
+
+    /// The agents other than `i`, in world order.
+    fn others(&self, i: usize) -> impl Iterator<Item = usize> + Clone {
+        (0..self.n).filter(move |&j| j != i)
     }
 
     /// Other agents overlapping agent `i` (mpe2's local collision count).
@@ -128,24 +141,25 @@ impl Scenario for Spread {
         scatter(world, rng);
     }
 
-    fn obs_dim(&self, _world: &World, _i: usize) -> usize {
-        6 * self.n
+    fn obs_dim(&self, _world: &World, i: usize) -> usize {
+        let landmarks = self.sensing.landmarks(self.n..2 * self.n).slot_count();
+        let others = self.sensing.agents(self.others(i)).slot_count();
+        4 + 2 * landmarks + 4 * others
     }
 
     fn observe(&self, world: &World, i: usize, out: &mut [f64]) {
-        let n = self.n;
         let mut w = ObsWriter::new(out);
         w.push2(world.vel[i]);
         w.push2(world.pos[i]);
-        for l in n..2 * n {
-            w.push2(world.rel(i, l));
-        }
-        for j in (0..n).filter(|&j| j != i) {
-            w.push2(world.rel(i, j));
-        }
-        for j in (0..n).filter(|&j| j != i) {
-            w.extend(world.comm_of(j));
-        }
+        let all = |_| true;
+        let landmarks = self.sensing.landmarks(self.n..2 * self.n);
+        landmarks.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
+        let others = self.sensing.agents(self.others(i));
+        others.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
+        others.for_each_slot(world, i, all, |s| match s.seen {
+            Some(j) => w.extend(world.comm_of(j)),
+            None => w.zeros(world.dim_c),
+        });
     }
 
     fn rewards(&self, world: &World, out: &mut [f64]) {

@@ -22,6 +22,10 @@
 //! - good agent: 4 + 2L + 2(A+G−1) + 2(G−1) values (14 by default: a single prey sees no
 //!   velocities).
 //!
+//! With partial observability the obstacle and other-agent slots are those seen; velocity slots
+//! follow the agent slots in the compact layout of a cap or radius (zeros for adversaries and
+//! empty slots), and are one per other good agent otherwise (zeros where not seen).
+//!
 //! Constructor arguments:
 //! - `num_good=1`: good agents G.
 //! - `num_adversaries=3`: adversaries A.
@@ -34,13 +38,16 @@
 //! - `curriculum=false` (mpe2 only): mpe2's three-stage curriculum. At each reset the prey get
 //!   `1.3·f` maximum speed and `4·f` acceleration, `f` = 0.5, 0.75, 1 at stages 0, 1, 2 (set by
 //!   [`Env::set_curriculum_stage`](crate::Env::set_curriculum_stage), kept across resets).
+//! - `num_agent_neighbors=None`, `num_landmark_neighbors=None`, `radius=None`,
+//!   `knn_mode=compact` (mpe2 only): partial observability
+//!   ([docs/environment.md §4.1](../../../docs/environment.md#41-partial-observability)).
 //!
 //! Benchmark data (mpe2's `benchmark_data`): an adversary's count of the prey it touches; 0 for
 //! the prey.
 
 use super::{
     bound, clear_dynamics, landmarks, place, set_color, Benchmark, Indicators, ObsWriter, Params,
-    Scenario,
+    Scenario, Sensing,
 };
 use crate::rng::Rng;
 use crate::world::{Entity, World};
@@ -56,6 +63,7 @@ pub(crate) struct Tag {
     curriculum: bool,
     /// The curriculum stage (mpe2's `curriculum_stage`), an index into [`PREY_SPEED_FACTORS`].
     stage: usize,
+    sensing: Sensing,
 }
 
 /// The prey's speed factor at each curriculum stage (mpe2's `CURRICULUM_STAGES`).
@@ -74,11 +82,22 @@ impl Tag {
             terminate_on_success: p.terminate_on_success,
             curriculum: p.curriculum,
             stage: 0,
+            sensing: p.sensing,
         }
     }
 
     fn n_agents(&self) -> usize {
         self.num_adv + self.num_good
+    }
+
+    /// The agents other than `i`, in world order.
+    fn others(&self, i: usize) -> impl Iterator<Item = usize> + Clone {
+        (0..self.n_agents()).filter(move |&j| j != i)
+    }
+
+    /// The obstacles.
+    fn obstacles(&self) -> std::ops::Range<usize> {
+        self.n_agents()..self.n_agents() + self.num_obstacles
     }
 }
 
@@ -131,28 +150,27 @@ impl Scenario for Tag {
     }
 
     fn obs_dim(&self, _world: &World, i: usize) -> usize {
-        let good_others = if i < self.num_adv {
-            self.num_good
-        } else {
-            self.num_good - 1
-        };
-        4 + 2 * self.num_obstacles + 2 * (self.n_agents() - 1) + 2 * good_others
+        let good = |j| j >= self.num_adv;
+        let others = self.sensing.agents(self.others(i));
+        4 + 2 * self.sensing.landmarks(self.obstacles()).slot_count()
+            + 2 * others.slot_count()
+            + 2 * others.kept_slot_count(good)
     }
 
     fn observe(&self, world: &World, i: usize, out: &mut [f64]) {
-        let n = self.n_agents();
         let mut w = ObsWriter::new(out);
         w.push2(world.vel[i]);
         w.push2(world.pos[i]);
-        for l in n..n + self.num_obstacles {
-            w.push2(world.rel(i, l));
-        }
-        for j in (0..n).filter(|&j| j != i) {
-            w.push2(world.rel(i, j));
-        }
-        for j in (self.num_adv..n).filter(|&j| j != i) {
-            w.push2(world.vel[j]);
-        }
+        let all = |_| true;
+        let obstacles = self.sensing.landmarks(self.obstacles());
+        obstacles.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
+        let others = self.sensing.agents(self.others(i));
+        others.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
+        // The velocities of the good agents seen.
+        let good = |j| j >= self.num_adv;
+        others.for_each_kept_slot(world, i, all, good, |j| {
+            w.push2(j.map_or([0.0; 2], |j| world.vel[j]))
+        });
     }
 
     fn rewards(&self, world: &World, out: &mut [f64]) {

@@ -34,6 +34,14 @@
 //!   other_agent_rel_positions (2(A+G−1)), in_forest (R), other_good_agent_vels (2(G−1))]`; no
 //!   communication, and `in_forest` comes before the velocities.
 //!
+//! With partial observability (mpe2 1.2) the landmark slots are those seen, and in the compact
+//! layout of a landmark cap or radius each landmark slot is followed, after all positions, by a
+//! block of the landmarks' colours (3 per slot). Other agents: in the compact layout of an agent cap
+//! or radius, the agents seen (not hidden by a forest) nearest-first, with a block of roles after
+//! the positions (`[good, adversary, leader]` one-hot, 3 per slot) and one velocity slot per agent
+//! slot (zeros for adversaries); otherwise one slot per other agent as above, empty where not
+//! seen.
+//!
 //! Constructor arguments:
 //! - `num_good=2`: good agents G.
 //! - `num_adversaries=4`: adversaries A, the leader included.
@@ -43,10 +51,13 @@
 //! - `max_cycles=25`: episode length (truncation); openai flavour: none unless given.
 //! - `continuous_actions=false` (mpe2 only): action vectors if true, discrete indices if false;
 //!   the openai flavour always takes action vectors.
+//! - `num_agent_neighbors=None`, `num_landmark_neighbors=None`, `radius=None`,
+//!   `knn_mode=compact` (mpe2 only): partial observability
+//!   ([docs/environment.md §4.1](../../../docs/environment.md#41-partial-observability)).
 
 use super::{
-    bound, clear_dynamics, landmarks, place, set_color, Benchmark, Indicators, ObsWriter, Params,
-    Scenario,
+    bound, clear_dynamics, landmarks, place, set_color, Benchmark, Indicators, Layout, ObsWriter,
+    Params, Scenario, Sensing,
 };
 use crate::rng::Rng;
 use crate::world::{Entity, World};
@@ -60,7 +71,12 @@ pub(crate) struct WorldComm {
     num_obstacles: usize,
     num_food: usize,
     num_forests: usize,
+    sensing: Sensing,
 }
+
+/// Entries of a colour and of a role one-hot vector.
+const DIM_COLOR: usize = 3;
+const DIM_ROLE: usize = 3;
 
 impl WorldComm {
     pub(crate) fn new(flavour: Flavour, p: &Params) -> Self {
@@ -71,7 +87,42 @@ impl WorldComm {
             num_obstacles: p.num_obstacles,
             num_food: p.num_food,
             num_forests: p.num_forests,
+            sensing: p.sensing,
         }
+    }
+
+    /// The agents other than `i`, in world order.
+    fn others(&self, i: usize) -> impl Iterator<Item = usize> + Clone {
+        (0..self.n_agents()).filter(move |&j| j != i)
+    }
+
+    /// Whether agent `j` is the leader.
+    fn is_leader(&self, j: usize) -> bool {
+        j == 0 && self.num_adv > 0
+    }
+
+    /// Whether landmark slots carry the landmarks' colours: mpe2 1.2's compact partial
+    /// observation of landmarks (a cap or a radius), where slots no longer say which is which.
+    fn landmark_colors(&self) -> bool {
+        let s = &self.sensing;
+        s.layout == Layout::Compact && (s.landmark_neighbors.is_some() || s.radius.is_some())
+    }
+
+    /// Whether agents are seen in compact slots, each with its role: mpe2 1.2's compact partial
+    /// observation of agents. Otherwise every other agent has its own slot.
+    fn compact_agents(&self) -> bool {
+        let s = &self.sensing;
+        s.layout == Layout::Compact && (s.agent_neighbors.is_some() || s.radius.is_some())
+    }
+
+    /// The other agents as agent `i` observes them: compact or in their own slots.
+    fn agent_group(&self, i: usize) -> super::sensing::Group<impl Iterator<Item = usize> + Clone> {
+        let layout = if self.compact_agents() {
+            Layout::Compact
+        } else {
+            Layout::Masked
+        };
+        self.sensing.agents(self.others(i)).with_layout(layout)
     }
 
     fn n_agents(&self) -> usize {
@@ -158,39 +209,76 @@ impl Scenario for WorldComm {
     }
 
     fn obs_dim(&self, world: &World, i: usize) -> usize {
-        let landmarks = world.n_landmarks();
-        let base = 4 + 2 * landmarks + 2 * (self.n_agents() - 1) + self.num_forests;
-        if i < self.num_adv {
-            base + 2 * self.num_good + 4
+        let landmarks = self
+            .sensing
+            .landmarks(self.n_agents()..world.entities.len());
+        let per_landmark = if self.landmark_colors() {
+            2 + DIM_COLOR
         } else {
-            base + 2 * (self.num_good - 1)
-        }
+            2
+        };
+        let agents = self.agent_group(i);
+        let (roles, vels) = if self.compact_agents() {
+            (DIM_ROLE * agents.slot_count(), 2 * agents.slot_count())
+        } else {
+            let good = |j| j >= self.num_adv;
+            (0, 2 * agents.kept_slot_count(good))
+        };
+        let comm = if i < self.num_adv { 4 } else { 0 };
+        4 + per_landmark * landmarks.slot_count()
+            + 2 * agents.slot_count()
+            + roles
+            + vels
+            + self.num_forests
+            + comm
     }
 
     fn observe(&self, world: &World, i: usize, out: &mut [f64]) {
         let n = self.n_agents();
         let is_adv = i < self.num_adv;
-        let is_leader = i == 0 && is_adv;
         let mine = self.forest_mask(world, i);
         let mut w = ObsWriter::new(out);
         w.push2(world.vel[i]);
         w.push2(world.pos[i]);
-        for l in n..world.entities.len() {
-            w.push2(world.rel(i, l));
+        let landmarks = self.sensing.landmarks(n..world.entities.len());
+        landmarks.for_each_slot(world, i, |_| true, |s| w.push2(s.rel(world, i)));
+        if self.landmark_colors() {
+            landmarks.for_each_slot(
+                world,
+                i,
+                |_| true,
+                |s| match s.seen {
+                    Some(l) => w.extend(&world.entities[l].color),
+                    None => w.zeros(DIM_COLOR),
+                },
+            );
         }
-        // Every other agent's position, or zeros when a forest hides it.
-        for j in (0..n).filter(|&j| j != i) {
+        // Agent j can be seen when some forest holds both, or neither is in a forest, or i leads.
+        let unhidden = |j: usize| {
             let theirs = self.forest_mask(world, j);
-            let visible = mine & theirs != 0 || (mine == 0 && theirs == 0) || is_leader;
-            w.push2(if visible { world.rel(i, j) } else { [0.0, 0.0] });
-        }
-        let other_vel = |w: &mut ObsWriter| {
-            for j in (self.num_adv..n).filter(|&j| j != i) {
-                let theirs = self.forest_mask(world, j);
-                let visible = mine & theirs != 0 || (mine == 0 && theirs == 0) || is_leader;
-                w.push2(if visible { world.vel[j] } else { [0.0, 0.0] });
-            }
+            mine & theirs != 0 || (mine == 0 && theirs == 0) || self.is_leader(i)
         };
+        let agents = self.agent_group(i);
+        agents.for_each_slot(world, i, unhidden, |s| w.push2(s.rel(world, i)));
+        let good = |j: usize| j >= self.num_adv;
+        let other_vel = |w: &mut ObsWriter| {
+            agents.for_each_kept_slot(world, i, unhidden, good, |j| {
+                w.push2(j.map_or([0.0; 2], |j| world.vel[j]))
+            })
+        };
+        if self.compact_agents() {
+            agents.for_each_slot(world, i, unhidden, |s| {
+                let role = s.seen.map_or([0.0; DIM_ROLE], |j| {
+                    let (leader, adv) = (self.is_leader(j), j < self.num_adv);
+                    [
+                        !adv as u8 as f64,
+                        (adv && !leader) as u8 as f64,
+                        leader as u8 as f64,
+                    ]
+                });
+                w.extend(&role);
+            });
+        }
         let in_forest = |w: &mut ObsWriter| {
             for k in 0..self.num_forests {
                 w.push(if mine >> k & 1 == 1 { 1.0 } else { -1.0 });
