@@ -11,8 +11,8 @@ It produces the ``mpe2`` set vendored in ``crates/mpe/tests/fixtures-mpe2``;
 ``docs/fixtures.md`` explains how to regenerate it for a new mpe2 version and
 ``docs/environment.md`` describes the behaviour the files record.  The nine
 original scenarios were recorded from mpe2 1.1.1; collect_treasure,
-simple_formation and simple_line (module names of mpe2 1.2) from mpe2 1.2.0
-with ``--only``.
+simple_formation and simple_line (module names of mpe2 1.2), and the partial
+observability cases (``po-``), from mpe2 1.2.0 with ``--only``.
 
 Usage (from the repository root)
 --------------------------------
@@ -20,7 +20,7 @@ Usage (from the repository root)
     /tmp/mpe2-venv/bin/pip install "mpe2==1.1.1"
     /tmp/mpe2-venv/bin/python tools/gen_mpe_fixtures.py \
         --out /tmp/fixtures-mpe2-new --seeds 0,1,2 --steps 50 \
-        --skip collect_treasure --skip simple_formation --skip simple_line
+        --skip collect_treasure --skip simple_formation --skip simple_line --skip po-
 
     (--seeds 0,1,2 --steps 50, without --lean and with --obs-every 1, is the
     plan of the vendored set; its three mpe2-only scenarios come from a second
