@@ -739,6 +739,8 @@ pub struct PyVecEnv {
     max_obs: usize,
     max_act: usize,
     threads: usize,
+    /// The `threads − 1` workers beside the calling thread, started once (`None` for one thread).
+    pool: Option<rayon::ThreadPool>,
     fin: Vec<f32>,
 }
 
@@ -772,6 +774,23 @@ enum BatchActions<'a> {
 }
 
 #[allow(clippy::too_many_arguments)]
+/// The most threads a `VecEnv` takes.
+const MAX_THREADS: usize = 1024;
+
+/// The workers that step a batch beside the calling thread: `threads − 1` of them, started once
+/// and kept (idle workers sleep), or none for one thread.
+fn step_pool(threads: usize) -> PyResult<Option<rayon::ThreadPool>> {
+    if threads <= 1 {
+        return Ok(None);
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads - 1)
+        .thread_name(|i| format!("pcmarl-vecenv-{i}"))
+        .build()
+        .map(Some)
+        .map_err(|e| PyRuntimeError::new_err(format!("cannot start {threads} threads: {e}")))
+}
+
 fn step_chunk(
     envs: &mut [Env],
     actions: BatchActions<'_>,
@@ -1023,8 +1042,10 @@ impl PyVecEnv {
             if num_envs == 0 {
                 return Err(PyValueError::new_err("num_envs must be at least 1"));
             }
-            if threads == 0 {
-                return Err(PyValueError::new_err("threads must be at least 1"));
+            if !(1..=MAX_THREADS).contains(&threads) {
+                return Err(PyValueError::new_err(format!(
+                    "threads must be in 1..={MAX_THREADS}, got {threads}"
+                )));
             }
             let flat = match layout {
                 "padded" => false,
@@ -1058,6 +1079,7 @@ impl PyVecEnv {
                 action_n,
                 flat,
                 threads,
+                pool: step_pool(threads.min(num_envs))?,
                 fin: Vec::new(),
                 envs: vec![e],
             };
@@ -1328,6 +1350,7 @@ impl PyVecEnv {
             d.map_err(err)?,
         );
         let envs = &mut self.envs;
+        let pool = self.pool.as_ref();
         let fin_ref = &mut fin;
         let result: Result<(), Error> = py.detach(|| {
             let acts = |lo: usize, hi: usize| {
@@ -1337,34 +1360,45 @@ impl PyVecEnv {
                     BatchActions::Vectors(&vectors[lo * act_row..hi * act_row])
                 }
             };
-            if threads == 1 {
-                return step_chunk(envs, acts(0, b), act_row, layout, o, r, te, tr, fin_ref, d);
-            }
+            let pool = match pool {
+                Some(pool) if threads > 1 => pool,
+                _ => {
+                    return step_chunk(envs, acts(0, b), act_row, layout, o, r, te, tr, fin_ref, d)
+                }
+            };
             let per = b.div_ceil(threads);
-            std::thread::scope(|s| {
-                let mut chunks = envs
-                    .chunks_mut(per)
-                    .zip(o.chunks_mut(per * layout.row))
-                    .zip(r.chunks_mut(per * n))
-                    .zip(te.chunks_mut(per * n))
-                    .zip(tr.chunks_mut(per * n))
-                    .zip(fin_ref.chunks_mut(per * layout.row))
-                    .zip(d.chunks_mut(per))
-                    .enumerate()
-                    .map(|(c, ((((((e, o), r), te), tr), f), d))| {
-                        let lo = c * per;
-                        let a = acts(lo, lo + e.len());
-                        move || step_chunk(e, a, act_row, layout, o, r, te, tr, f, d)
+            let mut chunks = envs
+                .chunks_mut(per)
+                .zip(o.chunks_mut(per * layout.row))
+                .zip(r.chunks_mut(per * n))
+                .zip(te.chunks_mut(per * n))
+                .zip(tr.chunks_mut(per * n))
+                .zip(fin_ref.chunks_mut(per * layout.row))
+                .zip(d.chunks_mut(per))
+                .enumerate()
+                .map(|(c, ((((((e, o), r), te), tr), f), d))| {
+                    let lo = c * per;
+                    let a = acts(lo, lo + e.len());
+                    move || step_chunk(e, a, act_row, layout, o, r, te, tr, f, d)
+                });
+            // The calling thread steps the first chunk itself, the pool's workers the others; a
+            // worker's panic reaches the caller when the scope ends.
+            let first = chunks.next();
+            let results = std::sync::Mutex::new(Ok(()));
+            pool.in_place_scope(|s| {
+                for job in chunks {
+                    let results = &results;
+                    s.spawn(move |_| {
+                        let r = job();
+                        let mut all = results.lock().unwrap_or_else(|p| p.into_inner());
+                        *all = std::mem::replace(&mut *all, Ok(())).and(r);
                     });
-                // The calling thread steps the first chunk itself.
-                let first = chunks.next();
-                let handles: Vec<_> = chunks.map(|job| s.spawn(job)).collect();
+                }
                 let mine = first.map_or(Ok(()), |job| job());
-                handles
-                    .into_iter()
-                    .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
-                    .fold(mine, |acc, r| acc.and(r))
-            })
+                let mut all = results.lock().unwrap_or_else(|p| p.into_inner());
+                *all = mine.and(std::mem::replace(&mut *all, Ok(())));
+            });
+            results.into_inner().unwrap_or_else(|p| p.into_inner())
         });
         result.map_err(py_err)?;
         let any_done = d.iter().any(|&x| x);
@@ -1408,7 +1442,7 @@ fn _panic_detached_for_test(py: Python<'_>, message: &str) -> PyResult<()> {
     })
 }
 
-/// The nine scenario names.
+/// The twelve scenario names.
 #[pyfunction]
 fn scenarios() -> Vec<&'static str> {
     mpe::ScenarioKind::NAMES.to_vec()

@@ -131,7 +131,40 @@ impl<I: Iterator<Item = usize> + Clone> Group<I> {
     /// Calls `f` once per slot, in slot order, with the entities `candidate` admits as the
     /// candidates (mpe2's `observed_entity_slots(agent, entities, cap, radius, knn_mode,
     /// candidates=…)`). Allocates nothing: ranks are found by scanning the group.
+    #[inline(always)]
     pub(crate) fn for_each_slot(
+        &self,
+        world: &World,
+        i: usize,
+        candidate: impl Fn(usize) -> bool,
+        mut f: impl FnMut(Slot),
+    ) {
+        if self.ranked() {
+            return self.for_each_ranked_slot(world, i, candidate, f);
+        }
+        // Every candidate is seen, in group order (full observability: the hot path).
+        let mut empty = 0;
+        for j in self.entities.clone() {
+            let seen = candidate(j).then_some(j);
+            match (self.layout, seen) {
+                (Layout::Masked, _) => f(Slot {
+                    owner: Some(j),
+                    seen,
+                }),
+                (Layout::Compact, Some(_)) => f(Slot { owner: seen, seen }),
+                (Layout::Compact, None) => empty += 1,
+            }
+        }
+        for _ in 0..empty {
+            f(Slot {
+                owner: None,
+                seen: None,
+            });
+        }
+    }
+
+    /// [`Self::for_each_slot`] with a cap or a radius: entities chosen by distance.
+    fn for_each_ranked_slot(
         &self,
         world: &World,
         i: usize,
@@ -143,8 +176,7 @@ impl<I: Iterator<Item = usize> + Clone> Group<I> {
         match self.layout {
             Layout::Masked => {
                 for (k, j) in self.entities.clone().enumerate() {
-                    let seen = in_range(j)
-                        && (!self.ranked() || self.rank(world, i, &in_range, k, j) < cap);
+                    let seen = in_range(j) && self.rank(world, i, &in_range, k, j) < cap;
                     f(Slot {
                         owner: Some(j),
                         seen: seen.then_some(j),
@@ -153,23 +185,13 @@ impl<I: Iterator<Item = usize> + Clone> Group<I> {
             }
             Layout::Compact => {
                 let mut shown = 0;
-                if self.ranked() {
-                    nearest_first(world, i, self.entities.clone(), in_range, cap, |j| {
-                        f(Slot {
-                            owner: Some(j),
-                            seen: Some(j),
-                        });
-                        shown += 1;
+                nearest_first(world, i, self.entities.clone(), in_range, cap, |j| {
+                    f(Slot {
+                        owner: Some(j),
+                        seen: Some(j),
                     });
-                } else {
-                    for j in self.entities.clone().filter(|&j| in_range(j)) {
-                        f(Slot {
-                            owner: Some(j),
-                            seen: Some(j),
-                        });
-                        shown += 1;
-                    }
-                }
+                    shown += 1;
+                });
                 for _ in shown..self.slot_count() {
                     f(Slot {
                         owner: None,
@@ -183,6 +205,7 @@ impl<I: Iterator<Item = usize> + Clone> Group<I> {
     /// Calls `f` with the entity seen in each slot of the entities `keep` admits (mpe2's
     /// `padded_velocities(…, predicate=keep)`): in the compact layout of a cap or radius, every
     /// slot, empty where its entity is not kept; otherwise only the slots of kept entities.
+    #[inline(always)]
     pub(crate) fn for_each_kept_slot(
         &self,
         world: &World,
@@ -191,7 +214,19 @@ impl<I: Iterator<Item = usize> + Clone> Group<I> {
         keep: impl Fn(usize) -> bool,
         mut f: impl FnMut(Option<usize>),
     ) {
-        let per_entity = self.per_entity_keep();
+        if !self.ranked() {
+            // Full observability: the kept candidates (and, masked, the other kept entities' empty
+            // slots), without asking `candidate` about entities not kept.
+            for j in self.entities.clone().filter(|&j| keep(j)) {
+                match (self.layout, candidate(j)) {
+                    (_, true) => f(Some(j)),
+                    (Layout::Masked, false) => f(None),
+                    (Layout::Compact, false) => {}
+                }
+            }
+            return;
+        }
+        let per_entity = self.layout == Layout::Masked;
         self.for_each_slot(world, i, candidate, |s| {
             if !per_entity {
                 f(s.seen.filter(|&j| keep(j)));
