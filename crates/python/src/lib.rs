@@ -773,7 +773,6 @@ enum BatchActions<'a> {
     Indices(&'a [usize]),
 }
 
-#[allow(clippy::too_many_arguments)]
 /// The most threads a `VecEnv` takes.
 const MAX_THREADS: usize = 1024;
 
@@ -791,6 +790,7 @@ fn step_pool(threads: usize) -> PyResult<Option<rayon::ThreadPool>> {
         .map_err(|e| PyRuntimeError::new_err(format!("cannot start {threads} threads: {e}")))
 }
 
+#[allow(clippy::too_many_arguments)]
 fn step_chunk(
     envs: &mut [Env],
     actions: BatchActions<'_>,
