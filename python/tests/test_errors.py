@@ -177,6 +177,10 @@ def test_vec_env_errors():
         VecEnv("simple_spread", 0)
     with pytest.raises(ValueError, match="unknown layout"):
         VecEnv("simple_spread", 2, layout="ragged")
+    with pytest.raises(ValueError, match=r"threads must be in 1..=1024, got 1025"):
+        VecEnv("simple_spread", 2, threads=1025)
+    with pytest.raises(ValueError, match="bad value for `radius`"):
+        VecEnv("simple_spread", 2, radius=-1.0)
     with pytest.raises(TypeError, match="takes no argument `num_food`"):
         VecEnv("simple_spread", 2, num_food=3)
 

@@ -94,8 +94,10 @@ class VecEnv(GymVectorEnv):
     ``MemoryError`` giving the estimate, before it is built. A ``VecEnv`` is used from one thread
     at a time; a call while another thread is inside ``step`` raises ``RuntimeError``.
 
-    ``threads > 1`` steps the batch on that many threads (worth it from a few hundred
-    environments).
+    ``threads > 1`` steps the batch on that many threads: the calling thread and ``threads − 1``
+    workers started with the ``VecEnv`` and kept for its lifetime (idle ones sleep). Each thread
+    steps a contiguous slice of the batch; results do not depend on the thread count. Worth it
+    from a few hundred environments.
 
     Gymnasium's vector conventions, for a multi-agent batch (the class is a
     ``gymnasium.vector.VectorEnv``):
@@ -152,8 +154,8 @@ class VecEnv(GymVectorEnv):
             raise TypeError(f"threads must be an int, got {type(threads).__name__}")
         if num_envs < 1:
             raise ValueError("num_envs must be at least 1")
-        if threads < 1:
-            raise ValueError("threads must be at least 1")
+        if not 1 <= threads <= 1024:
+            raise ValueError(f"threads must be in 1..=1024, got {threads}")
         if scenario_args.get("curriculum"):
             raise ValueError(
                 "VecEnv has no curriculum stages (a batch would stay at stage 0, the easiest); "
