@@ -4,12 +4,13 @@
 use std::cmp::Ordering;
 use std::collections::BTreeMap;
 use std::fmt;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::Serialize;
 
 use crate::error::ReportError;
 use crate::metrics::RunMetrics;
+use crate::runs::Source;
 use crate::stats::{self, Estimate};
 use crate::windows::RunWindows;
 
@@ -165,35 +166,6 @@ pub fn sort_records(records: &mut [RunRecord]) {
             .then(a.seed.cmp(&b.seed))
             .then_with(|| a.dir.cmp(&b.dir))
     });
-}
-
-/// Where the runs of a report come from: what the advice of an error about them says.
-#[derive(Debug, Clone, Copy)]
-pub(crate) enum Source<'a> {
-    /// Run directories under this directory (with a kept `windows.csv`, maybe).
-    Dirs(&'a Path),
-    /// This file of a previous report.
-    Report(&'a Path),
-}
-
-impl Source<'_> {
-    /// What to do: for run directories, `fix` (a phrase ending in "move it" or the like)
-    /// followed by "out of DIR"; for a previous report, rebuild it from its run directories.
-    fn remedy(&self, fix: &str) -> String {
-        match self {
-            Source::Dirs(root) => format!("{fix} out of {}", root.display()),
-            Source::Report(file) => format!(
-                "{} holds the data as it was reported; fix the run directories and rebuild the \
-                 report from them",
-                file.display()
-            ),
-        }
-    }
-
-    /// What to do about one run that cannot be reported.
-    pub(crate) fn remedy_one(&self) -> String {
-        self.remedy("restore the run from a copy, retrain it, or move it")
-    }
 }
 
 /// Refuses records that cannot be reported as they are: a run that logged more episodes than

@@ -41,6 +41,7 @@
 pub mod claims;
 pub mod configs;
 mod error;
+mod files;
 pub mod indicators;
 pub mod metrics;
 mod output;
@@ -190,26 +191,26 @@ pub fn build_with(
     }
 
     let stats_md = out_dir.join("stats.md");
-    output::write_file(
+    files::write_file(
         &stats_md,
         robust::render_markdown(&robust, options.resamples, &options.params).as_bytes(),
     )?;
     let stats_csv = out_dir.join("stats.csv");
     let csv = robust::render_csv(&robust)
         .map_err(|e| ReportError::io(&stats_csv, std::io::Error::other(e.to_string())))?;
-    output::write_file(&stats_csv, csv.as_bytes())?;
+    files::write_file(&stats_csv, csv.as_bytes())?;
     files.extend([stats_md, stats_csv]);
     if let Some(windows) = &windows {
         let rows = indicators::indicator_rows(windows, options.resamples);
         let md = out_dir.join("indicators.md");
-        output::write_file(
+        files::write_file(
             &md,
             indicators::render_markdown(&rows, &options.params).as_bytes(),
         )?;
         let csv_path = out_dir.join("indicators.csv");
         let csv = indicators::render_csv(&rows)
             .map_err(|e| ReportError::io(&csv_path, std::io::Error::other(e.to_string())))?;
-        output::write_file(&csv_path, csv.as_bytes())?;
+        files::write_file(&csv_path, csv.as_bytes())?;
         files.extend([md, csv_path]);
     }
     if let Some(windows) = &windows {
@@ -223,14 +224,14 @@ pub fn build_with(
                 continue;
             }
             let md = out_dir.join(format!("{}.md", table.stem));
-            output::write_file(
+            files::write_file(
                 &md,
                 periodic::render_markdown(table, &rows, &options.params).as_bytes(),
             )?;
             let csv_path = out_dir.join(format!("{}.csv", table.stem));
             let csv = periodic::render_csv(&rows)
                 .map_err(|e| ReportError::io(&csv_path, std::io::Error::other(e.to_string())))?;
-            output::write_file(&csv_path, csv.as_bytes())?;
+            files::write_file(&csv_path, csv.as_bytes())?;
             files.extend([md, csv_path]);
         }
     }
@@ -259,14 +260,14 @@ pub fn build_with(
     for experiment in tables::experiments(&configs) {
         let stem = tables::file_stem(&experiment);
         let md = out_dir.join(format!("{stem}.md"));
-        output::write_file(
+        files::write_file(
             &md,
             tables::render_markdown(&experiment, &input_tables).as_bytes(),
         )?;
         let csv_path = out_dir.join(format!("{stem}.csv"));
         let csv = tables::render_csv(&experiment, &input_tables)
             .map_err(|e| ReportError::io(&csv_path, std::io::Error::other(e.to_string())))?;
-        output::write_file(&csv_path, csv.as_bytes())?;
+        files::write_file(&csv_path, csv.as_bytes())?;
         files.extend([md, csv_path]);
     }
     let count = |v: Verdict| claims.iter().filter(|c| c.verdict == v).count();
@@ -300,7 +301,7 @@ fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError>
         None
     };
     let (input, windows, records, source) = if !dirs.is_empty() {
-        let source = configs::Source::Dirs(dir);
+        let source = runs::Source::Dirs(dir);
         // One run's full log at a time: only its windows are kept.
         let mut windows: Vec<RunWindows> = Vec::with_capacity(dirs.len());
         for d in &dirs {
@@ -331,7 +332,7 @@ fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError>
         (input, Some(windows), records, source)
     } else if let Some(windows) = kept {
         let records = configs::run_records(&windows);
-        let source = configs::Source::Report(&windows_csv);
+        let source = runs::Source::Report(&windows_csv);
         (Input::Windows, Some(windows), records, source)
     } else if runs_csv.is_file() {
         let records = output::read_runs_csv(&runs_csv)?;
@@ -347,7 +348,7 @@ fn load_input(dir: &Path, params: &MetricsParams) -> Result<Loaded, ReportError>
                 ),
             });
         }
-        let source = configs::Source::Report(&runs_csv);
+        let source = runs::Source::Report(&runs_csv);
         (Input::RunMetrics, None, records, source)
     } else {
         return Err(ReportError::NoRuns {
@@ -392,7 +393,7 @@ fn read_kept_windows(
             params.start_episode
         )));
     }
-    let source = configs::Source::Report(windows_csv);
+    let source = runs::Source::Report(windows_csv);
     for w in &windows {
         w.check_finite(&source)?;
     }

@@ -1,7 +1,6 @@
 //! The machine-readable outputs: `metrics_runs.csv` (which a report can also be rebuilt from),
 //! `metrics_configs.csv`, `metrics_configs.json` and `claims.csv`.
 
-use std::fs;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
@@ -9,29 +8,8 @@ use serde::Serialize;
 use crate::claims::ClaimCheck;
 use crate::configs::{ConfigMetrics, Metric, RunRecord};
 use crate::error::ReportError;
+use crate::files::{read_whole_csv, write_file};
 use crate::stats::Estimate;
-
-/// Writes `contents` to `path` atomically (through [`durable`]: the old file or the new one,
-/// never part of one), naming the path on failure.
-pub(crate) fn write_file(path: &Path, contents: &[u8]) -> Result<(), ReportError> {
-    Ok(durable::write(path, contents)?)
-}
-
-/// Reads a CSV file a report wrote, refusing one that does not end with a newline: every
-/// line the report writes ends with one, so the file was cut (a full disk, a killed copy).
-pub(crate) fn read_whole_csv(path: &Path) -> Result<String, ReportError> {
-    let text = fs::read_to_string(path).map_err(|e| ReportError::io(path, e))?;
-    if !text.is_empty() && !text.ends_with('\n') {
-        return Err(ReportError::Csv {
-            path: path.to_path_buf(),
-            line: text.lines().count() as u64,
-            message: "the file does not end with a newline: it was cut (a full disk, or a \
-                      killed write or copy); rebuild the report from the run directories"
-                .to_string(),
-        });
-    }
-    Ok(text)
-}
 
 fn csv_bytes(path: &Path, rows: Vec<Vec<String>>) -> Result<Vec<u8>, ReportError> {
     let fail = |e: csv::Error| ReportError::io(path, std::io::Error::other(e.to_string()));

@@ -311,7 +311,7 @@ fn parse_complete(input: &[u8]) -> Result<EpisodeLog, (u64, String)> {
     let team_cols: Vec<(String, usize)> = headers
         .iter()
         .enumerate()
-        .filter(|(_, h)| crate::windows::is_team_column(h))
+        .filter(|(_, h)| is_team_column(h))
         .map(|(i, h)| (h.to_string(), i))
         .collect();
     let mut log = EpisodeLog {
@@ -449,6 +449,40 @@ pub fn agent_means(
             .map(|m| m.into_values().map(|(x, s, n)| (x, s / n as f64)).collect())
             .collect(),
     )
+}
+
+/// Whether a column of `episodes.csv` is a team return (not the all-agent sum, not one agent's).
+pub fn is_team_column(name: &str) -> bool {
+    name.starts_with("return_") && name != "return_all" && !name.starts_with("return_agent_")
+}
+
+/// Where the runs of a report come from: what the advice of an error about them says.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Source<'a> {
+    /// Run directories under this directory (with a kept `windows.csv`, maybe).
+    Dirs(&'a Path),
+    /// This file of a previous report.
+    Report(&'a Path),
+}
+
+impl Source<'_> {
+    /// What to do: for run directories, `fix` (a phrase ending in "move it" or the like)
+    /// followed by "out of DIR"; for a previous report, rebuild it from its run directories.
+    pub(crate) fn remedy(&self, fix: &str) -> String {
+        match self {
+            Source::Dirs(root) => format!("{fix} out of {}", root.display()),
+            Source::Report(file) => format!(
+                "{} holds the data as it was reported; fix the run directories and rebuild the \
+                 report from them",
+                file.display()
+            ),
+        }
+    }
+
+    /// What to do about one run that cannot be reported.
+    pub(crate) fn remedy_one(&self) -> String {
+        self.remedy("restore the run from a copy, retrain it, or move it")
+    }
 }
 
 #[cfg(test)]

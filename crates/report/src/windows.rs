@@ -15,10 +15,9 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use crate::configs::Source;
 use crate::error::ReportError;
 use crate::metrics::{self, MetricsParams, Region, RunMetrics};
-use crate::runs::{EpisodeLog, Indicator, Run, RunConfig};
+use crate::runs::{is_team_column, EpisodeLog, Indicator, Run, RunConfig, Source};
 use crate::stats;
 
 /// The file name of the window means in a report directory.
@@ -62,11 +61,6 @@ pub struct RunWindows {
     pub all: Vec<Window>,
     /// Windows from the first row of the "after" region.
     pub after: Vec<Window>,
-}
-
-/// Whether a column of `episodes.csv` is a team return (not the all-agent sum, not one agent's).
-pub fn is_team_column(name: &str) -> bool {
-    name.starts_with("return_") && name != "return_all" && !name.starts_with("return_agent_")
 }
 
 /// Windows of `len` rows from row `from`: complete windows, or one short window when there is
@@ -361,13 +355,13 @@ pub fn write_windows_csv(path: &Path, runs: &[RunWindows]) -> Result<PathBuf, Re
     let bytes = w
         .into_inner()
         .map_err(|e| ReportError::io(path, e.into_error()))?;
-    crate::output::write_file(path, &bytes)?;
+    crate::files::write_file(path, &bytes)?;
     Ok(path.to_path_buf())
 }
 
 /// Reads a `windows.csv` written by [`write_windows_csv`]; runs in file order.
 pub fn read_windows_csv(path: &Path) -> Result<Vec<RunWindows>, ReportError> {
-    let text = crate::output::read_whole_csv(path)?;
+    let text = crate::files::read_whole_csv(path)?;
     parse_windows(&text).map_err(|(line, message)| ReportError::Csv {
         path: path.to_path_buf(),
         line,
