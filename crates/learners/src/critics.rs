@@ -506,7 +506,9 @@ impl<T: Real> LossPass<'_, T> {
         } = self.weights;
         // SAFETY: the caller takes piece p once, after its targets are written.
         let mut pieces: Pieces<'_, T> = self.nets.iter().map(|n| unsafe { n.piece(p) }).collect();
+        // SAFETY: as above.
         let (_, q_mean) = unsafe { self.q_mean.piece(p) };
+        // SAFETY: as above.
         let (_, y) = unsafe { self.y.piece(p) };
         let n = q_mean.len();
         assert_eq!(x.rows(), n);
@@ -521,6 +523,7 @@ impl<T: Real> LossPass<'_, T> {
                 .iter()
                 .map(|y_j| &*unsafe { y_j.piece(p) }.1)
                 .collect();
+            // SAFETY: as above.
             let slot = unsafe { sums.slot(p) };
             add_sums(slot, &pieces, y, &y_private, single, smoothed);
         }
@@ -639,6 +642,7 @@ impl<T: Real> TargetPass<'_, T> {
         let u = self.nets.len();
         // SAFETY: the caller takes piece p once.
         let mut pieces: Pieces<'_, T> = self.nets.iter().map(|n| unsafe { n.piece(p) }).collect();
+        // SAFETY: as above.
         let (_, y) = unsafe { self.y.piece(p) };
         let n = y.len();
         assert!(x_next.rows() == n && reward.len() == n && discount.len() == n);

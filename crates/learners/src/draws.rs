@@ -263,10 +263,12 @@ unsafe fn draw_part<T: Real>(
             continue;
         }
         let (a, b) = (a - s.start, b - s.start);
-        // SAFETY (each arm): the values a..b of this segment are this part's alone.
+        // The values a..b of this segment are this part's alone: each arm takes them once.
         match &s.into {
+            // SAFETY: the indices a..b are this part's alone.
             Dest::Indices => replay.sample_indices(rng, unsafe { out.indices.range(a..b) }),
             Dest::Uniforms(r) => {
+                // SAFETY: the uniforms r.start + a..r.start + b are this part's alone.
                 gumbel::draw(rng, unsafe { out.uniforms.range(r.start + a..r.start + b) })
             }
             Dest::Normals {
@@ -279,7 +281,9 @@ unsafe fn draw_part<T: Real>(
                 } else {
                     &out.target_noise
                 };
+                // SAFETY: the normals and the scratch values of a..b are this part's alone.
                 let z = unsafe { z.range(range.start + a..range.start + b.min(range.len())) };
+                // SAFETY: as above.
                 let u = unsafe { out.scratch.range(scratch + a..scratch + b) };
                 noise::normals_from(rng, u, z);
             }

@@ -759,6 +759,7 @@ impl<T: Real> Learner<T> {
             // to index p alone (its rows).
             let ((first, reward), (_, discount)) = unsafe { (reward.piece(p), discount.piece(p)) };
             let n = reward.len();
+            // SAFETY: as above.
             let (mut x, mut x_next) =
                 unsafe { (inputs.band(first, n), next_inputs.band(first, n)) };
             let mut smoothed = 0.0;
@@ -811,12 +812,14 @@ impl<T: Real> Learner<T> {
                 let a_next = x_next.rb_mut().columns(act_cols.clone());
                 match kind {
                     ActionKind::Simplex => {
+                        // SAFETY: as above.
                         let (_, u) = unsafe { uniforms.piece(p) };
                         gumbel::transform(u, piece.output(), a_next);
                     }
                     ActionKind::Box => box_head::squash(piece.output(), a_next),
                 }
                 if let Some(s) = &smoothing {
+                    // SAFETY: as above.
                     let (_, z) = unsafe { target_noise.piece(p) };
                     noise::apply_to(kind, x_next.rb_mut().columns(act_cols.clone()), z, s);
                     if diagnosing {
@@ -917,6 +920,7 @@ impl<T: Real> Learner<T> {
             // ∇_{a_i} of −mean Q over the critics ascended (Q_mean, or Q_1 for MATD3)
             // SAFETY: as above.
             let (_, da) = unsafe { action_grad.piece(p) };
+            // SAFETY: as above.
             let q_sum = unsafe {
                 ascent.piece(
                     p,

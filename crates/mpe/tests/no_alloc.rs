@@ -15,14 +15,17 @@ thread_local! {
     static COUNTED: Cell<bool> = const { Cell::new(false) };
 }
 
+// SAFETY: forwards to the system allocator, only counting calls.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if COUNTED.with(Cell::get) {
             ALLOCS.fetch_add(1, Ordering::SeqCst);
         }
+        // SAFETY: the caller's layout (and pointer) as `GlobalAlloc` receives them.
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: the caller's layout (and pointer) as `GlobalAlloc` receives them.
         unsafe { System.dealloc(ptr, layout) }
     }
 }

@@ -17,7 +17,7 @@ fn fixtures(name: &str) -> String {
 fn verify_passes_every_vendored_fixture_and_ends_with_the_count() {
     let (code, out, _) = pcmarl(&["mpe", "verify", &fixtures("fixtures-mpe2")]);
     assert_eq!(code, 0, "{out}");
-    assert_eq!(out.lines().last().unwrap(), "68 passed, 0 failed");
+    assert_eq!(out.lines().last().unwrap(), "88 passed, 0 failed");
     let (code, out, _) = pcmarl(&["mpe", "verify", &fixtures("fixtures-openai")]);
     assert_eq!(code, 0, "{out}");
     assert_eq!(out.lines().last().unwrap(), "21 passed, 0 failed");
@@ -64,7 +64,7 @@ fn verify_fails_a_case_of_an_unknown_format() {
         ),
         "{out}"
     );
-    assert_eq!(out.lines().last().unwrap(), "67 passed, 1 failed");
+    assert_eq!(out.lines().last().unwrap(), "87 passed, 1 failed");
 }
 
 #[test]

@@ -333,7 +333,7 @@ mod x86 {
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn run(op: &Operands, m: usize, n: usize, then: Then<'_, f32>) {
         let (e, aux) = epilogue(then, op.c_cs != 1);
-        // SAFETY (whole body): forwarded from the caller.
+        // SAFETY: for the whole body, forwarded from the caller.
         unsafe {
             if dot_path(op, n) {
                 macro_rules! by_width {
@@ -366,7 +366,7 @@ mod x86 {
     #[target_feature(enable = "avx512f")]
     #[inline]
     unsafe fn panels(op: &Operands, m: usize, n: usize, e: u8, aux: *const f32) {
-        // SAFETY (whole body): forwarded from the caller.
+        // SAFETY: for the whole body, forwarded from the caller.
         unsafe {
             let mut n0 = 0;
             while n0 < n {
@@ -410,7 +410,7 @@ mod x86 {
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn gradient(op: &Operands, m: usize, n: usize, sums: *mut f32) {
         let blocks = op.k.div_ceil(GRADIENT_BLOCK).max(1);
-        // SAFETY (whole body): forwarded from the caller; each block's operands are the
+        // SAFETY: for the whole body, forwarded from the caller; each block's operands are the
         // caller's shifted by whole rows of `k` that it covers.
         unsafe {
             for kb in 0..blocks {
@@ -496,7 +496,7 @@ mod x86 {
     ) {
         let mask = |v: usize| if v + 1 == V { tail } else { 0xFFFF };
         let mut acc = [[_mm512_setzero_ps(); V]; R];
-        // SAFETY (whole body): the caller's bounds checks cover rows r0..r0+R, columns
+        // SAFETY: for the whole body, the caller's bounds checks cover rows r0..r0+R, columns
         // n0..n0+16·V under the masks, and k = 0..op.k.
         unsafe {
             if E == RESUME {
@@ -587,7 +587,7 @@ mod x86 {
             w => (1u16 << w) - 1,
         };
         let mut copy = std::mem::MaybeUninit::<[f32; DOT_COLS * DOT_INNER]>::uninit();
-        // SAFETY (whole body): the caller's bounds checks cover rows 0..m, columns 0..n
+        // SAFETY: for the whole body, the caller's bounds checks cover rows 0..m, columns 0..n
         // and k = 0..op.k; the last chunk of every column is read under `tail`, so neither
         // an in-place column nor the copy is read past its k elements.
         unsafe {

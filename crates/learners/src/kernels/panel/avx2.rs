@@ -35,7 +35,7 @@ fn lanes(width: usize) -> __m256i {
 #[target_feature(enable = "avx2,fma")]
 pub(super) unsafe fn run(op: &Operands, m: usize, n: usize, then: Then<'_, f32>) {
     let (e, aux) = epilogue(then, op.c_cs != 1);
-    // SAFETY (whole body): forwarded from the caller.
+    // SAFETY: for the whole body, forwarded from the caller.
     unsafe {
         if dot_path(op, n) {
             macro_rules! by_width {
@@ -68,7 +68,7 @@ pub(super) unsafe fn run(op: &Operands, m: usize, n: usize, then: Then<'_, f32>)
 #[target_feature(enable = "avx2,fma")]
 #[inline]
 unsafe fn panels(op: &Operands, m: usize, n: usize, e: u8, aux: *const f32) {
-    // SAFETY (whole body): forwarded from the caller.
+    // SAFETY: for the whole body, forwarded from the caller.
     unsafe {
         let mut n0 = 0;
         if m == 1 {
@@ -120,7 +120,7 @@ unsafe fn panels(op: &Operands, m: usize, n: usize, e: u8, aux: *const f32) {
 #[target_feature(enable = "avx2,fma")]
 pub(super) unsafe fn gradient(op: &Operands, m: usize, n: usize, sums: *mut f32) {
     let blocks = op.k.div_ceil(GRADIENT_BLOCK).max(1);
-    // SAFETY (whole body): forwarded from the caller; each block's operands are the
+    // SAFETY: for the whole body, forwarded from the caller; each block's operands are the
     // caller's shifted by whole rows of `k` that it covers.
     unsafe {
         for kb in 0..blocks {
@@ -210,7 +210,7 @@ unsafe fn block<const R: usize, const V: usize, const E: u8, const FULL: bool>(
     aux: *const f32,
 ) {
     let mut acc = [[_mm256_setzero_ps(); V]; R];
-    // SAFETY (whole body): the caller's bounds checks cover rows r0..r0+R, columns
+    // SAFETY: for the whole body, the caller's bounds checks cover rows r0..r0+R, columns
     // n0..n0+8·V under the masks, and k = 0..op.k.
     unsafe {
         if E == RESUME {
@@ -305,7 +305,7 @@ unsafe fn dots<const E: u8, const N: usize, const R: usize>(
     let k = op.k;
     let chunks = k.div_ceil(16);
     let mut copy = std::mem::MaybeUninit::<[f32; DOT_COLS * DOT_INNER]>::uninit();
-    // SAFETY (whole body): the caller's bounds checks cover rows 0..m, columns 0..n and
+    // SAFETY: for the whole body, the caller's bounds checks cover rows 0..m, columns 0..n and
     // k = 0..op.k; the loads of the last chunk keep to its k elements ([`dot_sums`]).
     unsafe {
         let (cols, col_stride) = if op.b_rs == 1 {
