@@ -61,7 +61,9 @@ def test_fixture_replays(path):
     assert case["format"] == "mpe-fixture/1"
     assert case["episodes"] and all(e["steps"] for e in case["episodes"])
     flavour = case.get("flavour", "mpe2")
-    module = MODULES.get(case["scenario"], case["scenario"] + "_v3")
+    # The mpe2 module the case was recorded with (1.2's names for its partial observability).
+    module = case["env_module"] if flavour == "mpe2" else None
+    module = module or MODULES.get(case["scenario"], case["scenario"] + "_v3")
     kwargs = dict(case.get("kwargs", {}))
     if flavour == "openai":
         kwargs.setdefault("max_cycles", None)
