@@ -16,12 +16,12 @@ use smallvec::SmallVec;
 use crate::kernels::denormal::FlushGuard;
 use crate::kernels::par;
 use crate::linalg::{MatMut, MatRef};
-use crate::mlp::{Mlp, MlpWork};
+use crate::mlp::{Mlp, MlpWork, NetPieces};
 use crate::noise;
 use crate::real::Real;
-use crate::replay::Replay;
+use crate::replay::{copy_into, CriticView, MinibatchRows, Replay};
 use crate::rng::Rng;
-use crate::settings::{AgentSettings, CriticInput, Settings, TargetInit};
+use crate::settings::{AgentSettings, CriticInput, Settings, Smoothing, TargetInit};
 
 /// One agent's networks, optimisers and workspaces.
 #[derive(Clone, Debug)]
@@ -711,9 +711,18 @@ impl<T: Real> Learner<T> {
             ..
         } = self;
         let (obs_width, act_width) = (*obs_width, *act_width);
-        let local = agents[i].cfg.critic_input == CriticInput::Local;
-        let (obs_start, act_start) = (obs_off[i], act_off[i]);
-        let (obs_dim, act_dim) = (obs_dims[i], act_dims[i]);
+        let view = match agents[i].cfg.critic_input {
+            CriticInput::Local => CriticView {
+                agent: i,
+                obs: obs_off[i]..obs_off[i] + obs_dims[i],
+                act: act_off[i]..act_off[i] + act_dims[i],
+            },
+            CriticInput::Centralized => CriticView {
+                agent: i,
+                obs: 0..obs_width,
+                act: 0..act_width,
+            },
+        };
         let kinds = &self.kinds;
         let mut actors: SmallVec<[_; 8]> = SmallVec::new();
         let mut passes = None;
@@ -727,15 +736,27 @@ impl<T: Real> Learner<T> {
             if let Some(&(_, obs_col, act_col)) = seen.iter().find(|s| s.0 == k) {
                 let (o, a) = (obs_dims[k], act_dims[k]);
                 let region = batch_size * act_off[k]..batch_size * (act_off[k] + a);
-                actors.push((
-                    kinds[k],
-                    actor_target.pieces(target_work, batch_size, false, None),
-                    obs_col..obs_col + o,
-                    act_col..act_col + a,
-                    par::RowPieces::new(&mut batch.target_uniforms[region.clone()], batch_size, a),
-                    par::RowPieces::new(&mut batch.target_noise[region.clone()], batch_size, a),
-                    par::RowPieces::new(&mut batch.replay_noise[region], batch_size, a),
-                ));
+                actors.push(SeenActor {
+                    kind: kinds[k],
+                    net: actor_target.pieces(target_work, batch_size, false, None),
+                    obs_cols: obs_col..obs_col + o,
+                    act_cols: act_col..act_col + a,
+                    uniforms: par::RowPieces::new(
+                        &mut batch.target_uniforms[region.clone()],
+                        batch_size,
+                        a,
+                    ),
+                    target_noise: par::RowPieces::new(
+                        &mut batch.target_noise[region.clone()],
+                        batch_size,
+                        a,
+                    ),
+                    replay_noise: par::RowPieces::new(
+                        &mut batch.replay_noise[region],
+                        batch_size,
+                        a,
+                    ),
+                });
             }
             if k == i {
                 passes = Some(critics.target_pass(batch_size, loss));
@@ -754,6 +775,10 @@ impl<T: Real> Learner<T> {
         let discount = par::RowPieces::new(&mut batch.discount, batch_size, 1);
         let indices = &batch.indices;
         let diagnosing = loss.as_ref().is_some_and(|l| l.diagnosing());
+        let smoothings = Smoothings {
+            target: smoothing.as_ref(),
+            replay: replay_smoothing.as_ref(),
+        };
         par::for_each_piece(reward.count(), &|p| {
             // SAFETY: for_each_piece runs each index once, and piece p of every buffer belongs
             // to index p alone (its rows).
@@ -762,71 +787,27 @@ impl<T: Real> Learner<T> {
             // SAFETY: as above.
             let (mut x, mut x_next) =
                 unsafe { (inputs.band(first, n), next_inputs.band(first, n)) };
-            let mut smoothed = 0.0;
             // 1. rows of x = (o, a) and of the observation columns of x′ = (o′, a′), agent i's
-            //    reward and γ·(1 − done); each row hints its successors a few ahead (the gather
-            //    waits on memory, not on arithmetic)
-            const AHEAD: usize = 16;
-            let rows = &indices[first..first + n];
-            for &t in rows.iter().take(AHEAD) {
-                replay.prefetch(t);
-            }
-            for (row, &t) in rows.iter().enumerate() {
-                if let Some(&ahead) = rows.get(row + AHEAD) {
-                    replay.prefetch(ahead);
-                }
-                let xr = x.row_mut(row);
-                let (obs, action, next_obs) =
-                    (replay.obs(t), replay.actions(t), replay.next_obs(t));
-                if local {
-                    copy_into(&mut xr[..obs_dim], &obs[obs_start..obs_start + obs_dim]);
-                    copy_into(&mut xr[obs_dim..], &action[act_start..act_start + act_dim]);
-                    let xr_next = x_next.row_mut(row);
-                    copy_into(
-                        &mut xr_next[..obs_dim],
-                        &next_obs[obs_start..obs_start + obs_dim],
-                    );
-                } else {
-                    copy_into(&mut xr[..obs_width], obs);
-                    copy_into(&mut xr[obs_width..obs_width + act_width], action);
-                    copy_into(&mut x_next.row_mut(row)[..obs_width], next_obs);
-                }
-                reward[row] = T::from_f32(replay.rewards(t)[i]);
-                let done = replay.dones(t)[i] != 0.0;
-                discount[row] = T::from_f64(if done { 0.0 } else { gamma });
-            }
-            for (kind, net, obs_cols, act_cols, uniforms, target_noise, replay_noise) in &actors {
-                let kind = *kind;
-                // 1b. the noise on the replay actions a_k the critic is trained on
-                if let Some(s) = &replay_smoothing {
-                    // SAFETY: as above.
-                    let (_, z) = unsafe { replay_noise.piece(p) };
-                    noise::apply_to(kind, x.rb_mut().columns(act_cols.clone()), z, s);
-                }
-                // 2. a′_k = softmax(μ′_k(o′_k) + g) (simplex) or tanh(μ′_k(o′_k)) (Box), then
-                //    a′_k + clip(N(0, ς), −λ, λ) (a Box agent's element-wise, then clipped to
-                //    [−1, 1])
-                // SAFETY: as above.
-                let mut piece = unsafe { net.piece(p) };
-                piece.forward_band(x_next.as_ref().columns(obs_cols.clone()));
-                let a_next = x_next.rb_mut().columns(act_cols.clone());
-                match kind {
-                    ActionKind::Simplex => {
-                        // SAFETY: as above.
-                        let (_, u) = unsafe { uniforms.piece(p) };
-                        gumbel::transform(u, piece.output(), a_next);
-                    }
-                    ActionKind::Box => box_head::squash(piece.output(), a_next),
-                }
-                if let Some(s) = &smoothing {
-                    // SAFETY: as above.
-                    let (_, z) = unsafe { target_noise.piece(p) };
-                    noise::apply_to(kind, x_next.rb_mut().columns(act_cols.clone()), z, s);
-                    if diagnosing {
-                        smoothed += noise::applied_abs_sum_for(kind, z, act_cols.len(), s);
-                    }
-                }
-            }
+            //    reward and γ·(1 − done)
+            let mut rows = MinibatchRows {
+                x: x.rb_mut(),
+                x_next: x_next.rb_mut(),
+                reward: &mut *reward,
+                discount: &mut *discount,
+            };
+            replay.gather_rows(&indices[first..first + n], &view, gamma, &mut rows);
+            // 1b. the noise on the replay actions, 2. the target actions a′ (+ smoothing)
+            // SAFETY: as above.
+            let smoothed = unsafe {
+                target_actions(
+                    p,
+                    &actors,
+                    x.rb_mut(),
+                    x_next.rb_mut(),
+                    smoothings,
+                    diagnosing,
+                )
+            };
             // 3. y = r + γ(1 − done)·Q′_comb(x′) and y_j = r + γ(1 − done)·Q′_j(x′)
             // SAFETY: as above.
             unsafe { targets.piece(p, x_next.as_ref(), reward, discount) };
@@ -1107,10 +1088,73 @@ fn draw_beside<T: Real>(
     draws.make(plan, chunks, rng, replay, batch.draw_outputs(), beside);
 }
 
-fn copy_into<T: Real>(dst: &mut [T], src: &[f32]) {
-    for (d, &s) in dst.iter_mut().zip(src) {
-        *d = T::from_f32(s);
+/// One agent whose action agent `i`'s critic sees, as the target pass of agent `i` takes it: its
+/// target actor's pieces of rows, its columns in `x` and `x′`, and its pieces of the draws.
+struct SeenActor<'w, T: Real> {
+    kind: ActionKind,
+    net: NetPieces<'w, T>,
+    obs_cols: std::ops::Range<usize>,
+    act_cols: std::ops::Range<usize>,
+    uniforms: par::RowPieces<T>,
+    target_noise: par::RowPieces<f32>,
+    replay_noise: par::RowPieces<f32>,
+}
+
+/// Target policy smoothing of an update: on the target actions, and on the replay actions.
+#[derive(Clone, Copy)]
+struct Smoothings<'a> {
+    target: Option<&'a Smoothing>,
+    replay: Option<&'a Smoothing>,
+}
+
+/// Steps 1b and 2 for piece `p` of the minibatch (rows `x`, `x_next`), for every agent the
+/// critic sees: the noise on its replay actions in `x` (with replay smoothing), then its target
+/// action `a′_k = softmax(μ′_k(o′_k) + g)` (simplex) or `tanh(μ′_k(o′_k))` (Box) in `x_next`,
+/// then `a′_k + clip(N(0, ς), −λ, λ)` (with smoothing; a Box agent's element-wise, then
+/// clipped to [−1, 1]). Returns the absolute sum of the smoothing applied when `diagnosing`.
+///
+/// # Safety
+///
+/// Piece `p` of the actors' pieces and draws must be this call's alone: called at most once
+/// per piece of one [`par::for_each_piece`] call.
+unsafe fn target_actions<T: Real>(
+    p: usize,
+    actors: &[SeenActor<'_, T>],
+    mut x: MatMut<'_, T>,
+    mut x_next: MatMut<'_, T>,
+    smoothing: Smoothings<'_>,
+    diagnosing: bool,
+) -> f64 {
+    let mut smoothed = 0.0;
+    for actor in actors {
+        let kind = actor.kind;
+        if let Some(s) = smoothing.replay {
+            // SAFETY: piece p is this call's alone (the function's contract).
+            let (_, z) = unsafe { actor.replay_noise.piece(p) };
+            noise::apply_to(kind, x.rb_mut().columns(actor.act_cols.clone()), z, s);
+        }
+        // SAFETY: as above.
+        let mut piece = unsafe { actor.net.piece(p) };
+        piece.forward_band(x_next.as_ref().columns(actor.obs_cols.clone()));
+        let a_next = x_next.rb_mut().columns(actor.act_cols.clone());
+        match kind {
+            ActionKind::Simplex => {
+                // SAFETY: as above.
+                let (_, u) = unsafe { actor.uniforms.piece(p) };
+                gumbel::transform(u, piece.output(), a_next);
+            }
+            ActionKind::Box => box_head::squash(piece.output(), a_next),
+        }
+        if let Some(s) = smoothing.target {
+            // SAFETY: as above.
+            let (_, z) = unsafe { actor.target_noise.piece(p) };
+            noise::apply_to(kind, x_next.rb_mut().columns(actor.act_cols.clone()), z, s);
+            if diagnosing {
+                smoothed += noise::applied_abs_sum_for(kind, z, actor.act_cols.len(), s);
+            }
+        }
     }
+    smoothed
 }
 
 #[cfg(test)]

@@ -1,8 +1,32 @@
 //! Replay buffer of joint transitions in flat f32 arrays.
 
+use std::ops::Range;
+
 use crate::error::{invalid, Error};
 use crate::kernels::prefetch::{advise_huge_pages, prefetch};
+use crate::linalg::MatMut;
+use crate::real::Real;
 use crate::rng::Rng;
+
+/// The rows of one piece of agent `i`'s minibatch, as [`Replay::gather_rows`] fills them: the
+/// critic inputs `x = (o, a)`, the observation columns of `x′ = (o′, a′)`, `r_i` and
+/// `γ·(1 − done_i)`.
+pub(crate) struct MinibatchRows<'a, T> {
+    pub(crate) x: MatMut<'a, T>,
+    pub(crate) x_next: MatMut<'a, T>,
+    pub(crate) reward: &'a mut [T],
+    pub(crate) discount: &'a mut [T],
+}
+
+/// Which columns of a transition a critic sees: ranges of the joint observation and action
+/// vectors (all of both for a centralised critic, agent `i`'s own for a local one), and whose
+/// reward and done flag.
+#[derive(Clone, Debug)]
+pub(crate) struct CriticView {
+    pub(crate) agent: usize,
+    pub(crate) obs: Range<usize>,
+    pub(crate) act: Range<usize>,
+}
 
 /// A FIFO buffer of joint transitions `(o, a, r, o', done)` for all agents at once.
 ///
@@ -177,6 +201,43 @@ impl Replay {
     #[inline]
     pub fn prefetch(&self, i: usize) {
         prefetch(self.record(i));
+    }
+
+    /// Step 1 of an update, for the transitions `rows` of a minibatch: row `r` of `out.x`
+    /// becomes `(o, a)` of transition `rows[r]` in the columns of `view`, the first columns of
+    /// row `r` of `out.x_next` its `o′`, and `out.reward[r]`, `out.discount[r]` the view's agent's
+    /// reward and `γ·(1 − done)`. Each row hints its successors a few ahead: the gather waits
+    /// on memory, not on arithmetic.
+    pub(crate) fn gather_rows<T: Real>(
+        &self,
+        rows: &[usize],
+        view: &CriticView,
+        gamma: f64,
+        out: &mut MinibatchRows<'_, T>,
+    ) {
+        const AHEAD: usize = 16;
+        let (o, i) = (view.obs.len(), view.agent);
+        for &t in rows.iter().take(AHEAD) {
+            self.prefetch(t);
+        }
+        for (row, &t) in rows.iter().enumerate() {
+            if let Some(&ahead) = rows.get(row + AHEAD) {
+                self.prefetch(ahead);
+            }
+            let x = out.x.row_mut(row);
+            copy_into(&mut x[..o], &self.obs(t)[view.obs.clone()]);
+            copy_into(
+                &mut x[o..o + view.act.len()],
+                &self.actions(t)[view.act.clone()],
+            );
+            copy_into(
+                &mut out.x_next.row_mut(row)[..o],
+                &self.next_obs(t)[view.obs.clone()],
+            );
+            out.reward[row] = T::from_f32(self.rewards(t)[i]);
+            let done = self.dones(t)[i] != 0.0;
+            out.discount[row] = T::from_f64(if done { 0.0 } else { gamma });
+        }
     }
 
     /// Number of stored transitions.
@@ -381,6 +442,13 @@ impl Replay {
         self.pos = a.pos;
         self.pushes = self.pushes.saturating_add(self.capacity as u64);
         Ok(())
+    }
+}
+
+/// `dst[k] = src[k]` for the shorter of the two, converted to `T`.
+pub(crate) fn copy_into<T: Real>(dst: &mut [T], src: &[f32]) {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d = T::from_f32(s);
     }
 }
 

@@ -460,6 +460,7 @@ impl Scenario for CollectTreasure {
         Ok(())
     }
 
+    #[cfg(feature = "render")]
     fn is_visible(&self, entity: usize) -> bool {
         entity < self.n_agents() || self.alive[entity - self.n_agents()]
     }

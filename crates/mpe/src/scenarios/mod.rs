@@ -382,6 +382,7 @@ pub(crate) trait Scenario: CloneScenario + Send + Sync + std::fmt::Debug {
         false
     }
     /// Whether entity `i` is drawn (collect_treasure hides the treasures picked up).
+    #[cfg(feature = "render")]
     fn is_visible(&self, _i: usize) -> bool {
         true
     }
