@@ -910,25 +910,20 @@ impl<T: Real> Learner<T> {
                     MatMut::dense(&mut *da, n, act_dim),
                 )
             };
-            // back through the soft sample, dz = a ⊙ (da − ⟨a, da⟩), or the tanh,
-            // dz = da ⊙ (1 − a²), to the actor's output z, plus the regulariser reg·mean(z²)
+            // back through the sample (or the tanh) to the actor's output, plus the regulariser
             // SAFETY: as above.
             let (_, dz) = unsafe { logits_grad.piece(p) };
-            let (a, da) = (
-                x.as_ref().columns(own_action.clone()),
-                MatRef::dense(da, n, act_dim),
-            );
-            let dz_mat = MatMut::dense(&mut *dz, n, act_dim);
-            match kind {
-                ActionKind::Simplex => gumbel::softmax_backward(a, da, dz_mat),
-                ActionKind::Box => box_head::squash_backward(a, da, dz_mat),
-            }
+            let a = x.as_ref().columns(own_action.clone());
             let (logits, out_grad) = piece.output_and_out_grad();
-            let mut sum_sq = 0.0;
-            for ((g, &d), &z) in out_grad.iter_mut().zip(&*dz).zip(logits) {
-                *g = d + scale * z;
-                sum_sq += z.to_f64() * z.to_f64();
-            }
+            let sum_sq = logits_gradient(
+                kind,
+                a,
+                MatRef::dense(da, n, act_dim),
+                dz,
+                scale,
+                logits,
+                out_grad,
+            );
             // back through the actor to its share of the parameter gradient
             piece.backward_band(x.as_ref().columns(own_obs.clone()), None);
             // SAFETY: as above.
@@ -1155,6 +1150,32 @@ unsafe fn target_actions<T: Real>(
         }
     }
     smoothed
+}
+
+/// Step 6, back from `da = ∇_{a_i}` to the actor's output `z` (`logits`): through the soft
+/// sample, `dz = a ⊙ (da − ⟨a, da⟩)` (simplex), or the tanh, `dz = da ⊙ (1 − a²)` (Box), into
+/// `dz`, then `out_grad = dz + scale·z`, the gradient of the regulariser `reg·mean(z²)` added
+/// (`scale = 2·reg / (B·A_i)`). Returns `Σ z²`.
+fn logits_gradient<T: Real>(
+    kind: ActionKind,
+    a: MatRef<'_, T>,
+    da: MatRef<'_, T>,
+    dz: &mut [T],
+    scale: T,
+    logits: &[T],
+    out_grad: &mut [T],
+) -> f64 {
+    let dz_mat = MatMut::dense(&mut *dz, a.rows(), a.cols());
+    match kind {
+        ActionKind::Simplex => gumbel::softmax_backward(a, da, dz_mat),
+        ActionKind::Box => box_head::squash_backward(a, da, dz_mat),
+    }
+    let mut sum_sq = 0.0;
+    for ((g, &d), &z) in out_grad.iter_mut().zip(&*dz).zip(logits) {
+        *g = d + scale * z;
+        sum_sq += z.to_f64() * z.to_f64();
+    }
+    sum_sq
 }
 
 #[cfg(test)]
