@@ -114,6 +114,9 @@ def test_partial_observability_is_checked_as_mpe2_checks_it():
         ({"knn_mode": "knn"}, ValueError, "bad value for `knn_mode`: 'knn'"),
         ({"num_agent_neighbors": 1.5}, TypeError, "num_agent_neighbors must be an int"),
         ({"num_landmark_neighbors": -2}, ValueError, "valid: a positive integer or None"),
+        # a cap sizes the observation: bounded as the entity counts are
+        ({"num_agent_neighbors": 10**6}, ValueError, r"1000000 is out of range; valid: 1..=1000"),
+        ({"num_agent_neighbors": 10**30}, ValueError, "not a positive integer or None"),
     ]:
         with pytest.raises(error, match=match):
             ours.simple_spread_v4.parallel_env(**kwargs)

@@ -273,6 +273,18 @@ impl EnvConfig {
                 ),
             );
         }
+        // A compact layout has as many slots as its cap: the cap sizes every observation.
+        for (key, cap) in [
+            ("num_agent_neighbors", p.sensing.agent_neighbors),
+            ("num_landmark_neighbors", p.sensing.landmark_neighbors),
+        ] {
+            if let Some(k) = cap.filter(|&k| k == 0 || k > MAX) {
+                return bad(
+                    key,
+                    format!("{k} is out of range; valid: 1..={MAX} or None"),
+                );
+            }
+        }
         if !(0.0..=1.0).contains(&p.local_ratio) {
             return bad(
                 "local_ratio",

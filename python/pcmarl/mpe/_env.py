@@ -9,8 +9,8 @@ them with mpe2's constructor arguments.
 from __future__ import annotations
 
 import functools
-import numbers
 import inspect
+import numbers
 from typing import Any, Callable
 
 import gymnasium
@@ -167,6 +167,13 @@ def native_args(
             # Every argument a module passes is handled above: one that is not would be lost.
             raise TypeError(f"{scenario}: argument `{key}` is not understood by pcmarl.mpe")
     return out
+
+
+def _is_full_observability(key: str, value: Any) -> bool:
+    """Whether a partial-observability argument is at mpe2's default (no cap, no radius, compact)."""
+    if key == "knn_mode":
+        return isinstance(value, str) and value == "compact"
+    return value is None
 
 
 def _sensing_text(key: str, value: Any) -> str:
@@ -567,8 +574,8 @@ def build(module: str, args: dict[str, Any], parallel: bool, wrap: bool = True):
         if key in ("terminate_on_success", "curriculum") and key in native and flag:
             if value:  # False is every scenario's default, in both flavours
                 kwargs[key] = True
-        elif key in _SENSING and key in native and value == _MPE2_OPTIONS[key]:
-            continue  # full observability, every scenario's default
+        elif key in _SENSING and key in native and _is_full_observability(key, value):
+            continue  # every scenario's default
         elif key in _SENSING and key in native:
             if flavour != "mpe2":
                 raise ValueError(
