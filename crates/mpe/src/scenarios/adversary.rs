@@ -32,6 +32,7 @@
 //!   `knn_mode=compact` (mpe2 only): partial observability
 //!   ([docs/environment.md §4.1](../../../docs/environment.md#41-partial-observability)).
 
+use super::sensing;
 use super::{
     landmarks, scatter, set_color, sq_dist, Benchmark, BenchmarkValue, Goals, Indicators,
     ObsWriter, Scenario, Sensing,
@@ -61,11 +62,6 @@ impl Adversary {
     /// The landmarks.
     fn landmarks(&self) -> std::ops::Range<usize> {
         self.n + 1..2 * self.n + 1
-    }
-
-    /// The agents other than `i`, in world order.
-    fn others(&self, i: usize) -> impl Iterator<Item = usize> + Clone {
-        (0..self.n + 1).filter(move |&j| j != i)
     }
 
     /// Entity index of the goal landmark.
@@ -120,7 +116,10 @@ impl Scenario for Adversary {
 
     fn obs_dim(&self, _world: &World, i: usize) -> usize {
         let landmarks = self.sensing.landmarks(self.landmarks()).slot_count();
-        let others = self.sensing.agents(self.others(i)).slot_count();
+        let others = self
+            .sensing
+            .agents(sensing::others(self.n + 1, i))
+            .slot_count();
         let goal = if i == 0 { 0 } else { 2 };
         goal + 2 * landmarks + 2 * others
     }
@@ -134,7 +133,7 @@ impl Scenario for Adversary {
         let all = |_| true;
         let landmarks = self.sensing.landmarks(self.landmarks());
         landmarks.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
-        let others = self.sensing.agents(self.others(i));
+        let others = self.sensing.agents(sensing::others(self.n + 1, i));
         others.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
     }
 

@@ -191,7 +191,7 @@ impl CollectTreasure {
         Group<impl Iterator<Item = usize> + Clone>,
         Group<std::ops::Range<usize>>,
     ) {
-        let others = (0..self.n_agents()).filter(move |&j| j != i);
+        let others = super::sensing::others(self.n_agents(), i);
         let treasures = self.treasure(0)..self.treasure(self.num_treasures);
         let mut agents = self.sensing.agents(others);
         let mut treasure = self.sensing.landmarks(treasures);

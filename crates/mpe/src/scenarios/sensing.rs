@@ -75,11 +75,6 @@ pub(crate) struct Group<I> {
 }
 
 impl Sensing {
-    /// Whether every entity is seen (no cap, no radius).
-    pub fn is_full(&self) -> bool {
-        self.agent_neighbors.is_none() && self.landmark_neighbors.is_none() && self.radius.is_none()
-    }
-
     /// Other agents as a group: capped by `num_agent_neighbors`.
     pub(crate) fn agents<I>(&self, entities: I) -> Group<I> {
         Group {
@@ -226,7 +221,7 @@ impl<I: Iterator<Item = usize> + Clone> Group<I> {
             }
             return;
         }
-        let per_entity = self.layout == Layout::Masked;
+        let per_entity = self.per_entity_keep();
         self.for_each_slot(world, i, candidate, |s| {
             if !per_entity {
                 f(s.seen.filter(|&j| keep(j)));
@@ -272,6 +267,11 @@ impl<I: Iterator<Item = usize> + Clone> Group<I> {
             })
             .count()
     }
+}
+
+/// The agents `0..n` other than `i`, in world order: the group of "other agents".
+pub(crate) fn others(n: usize, i: usize) -> impl Iterator<Item = usize> + Clone {
+    (0..n).filter(move |&j| j != i)
 }
 
 /// Calls `f` with the first `limit` admitted entities of `entities` in order of distance from

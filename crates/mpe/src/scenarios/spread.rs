@@ -41,6 +41,7 @@
 //! `(g − collisions_i, collisions_i, −g, occupied)`, where `collisions_i` counts the other agents
 //! overlapping agent i and `occupied` the landmarks with an agent within 0.1.
 
+use super::sensing;
 use super::{
     agent_collisions, landmarks, occupied, scatter, set_color, Benchmark, BenchmarkValue,
     Indicators, ObsWriter, Scenario, Sensing,
@@ -87,11 +88,6 @@ impl Spread {
     /// Whether the collision penalty counts: always, except at stage 0 of a curriculum.
     fn collision_penalty(&self) -> bool {
         !self.curriculum || self.stage >= 1
-    }
-
-    /// The agents other than `i`, in world order.
-    fn others(&self, i: usize) -> impl Iterator<Item = usize> + Clone {
-        (0..self.n).filter(move |&j| j != i)
     }
 
     /// Other agents overlapping agent `i` (mpe2's local collision count).
@@ -143,7 +139,7 @@ impl Scenario for Spread {
 
     fn obs_dim(&self, _world: &World, i: usize) -> usize {
         let landmarks = self.sensing.landmarks(self.n..2 * self.n).slot_count();
-        let others = self.sensing.agents(self.others(i)).slot_count();
+        let others = self.sensing.agents(sensing::others(self.n, i)).slot_count();
         4 + 2 * landmarks + 4 * others
     }
 
@@ -154,7 +150,7 @@ impl Scenario for Spread {
         let all = |_| true;
         let landmarks = self.sensing.landmarks(self.n..2 * self.n);
         landmarks.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
-        let others = self.sensing.agents(self.others(i));
+        let others = self.sensing.agents(sensing::others(self.n, i));
         others.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
         others.for_each_slot(world, i, all, |s| match s.seen {
             Some(j) => w.extend(world.comm_of(j)),

@@ -45,6 +45,7 @@
 //! Benchmark data (mpe2's `benchmark_data`): an adversary's count of the prey it touches; 0 for
 //! the prey.
 
+use super::sensing;
 use super::{
     bound, clear_dynamics, landmarks, place, set_color, Benchmark, Indicators, ObsWriter, Params,
     Scenario, Sensing,
@@ -88,11 +89,6 @@ impl Tag {
 
     fn n_agents(&self) -> usize {
         self.num_adv + self.num_good
-    }
-
-    /// The agents other than `i`, in world order.
-    fn others(&self, i: usize) -> impl Iterator<Item = usize> + Clone {
-        (0..self.n_agents()).filter(move |&j| j != i)
     }
 
     /// The obstacles.
@@ -151,7 +147,7 @@ impl Scenario for Tag {
 
     fn obs_dim(&self, _world: &World, i: usize) -> usize {
         let good = |j| j >= self.num_adv;
-        let others = self.sensing.agents(self.others(i));
+        let others = self.sensing.agents(sensing::others(self.n_agents(), i));
         4 + 2 * self.sensing.landmarks(self.obstacles()).slot_count()
             + 2 * others.slot_count()
             + 2 * others.kept_slot_count(good)
@@ -164,7 +160,7 @@ impl Scenario for Tag {
         let all = |_| true;
         let obstacles = self.sensing.landmarks(self.obstacles());
         obstacles.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
-        let others = self.sensing.agents(self.others(i));
+        let others = self.sensing.agents(sensing::others(self.n_agents(), i));
         others.for_each_slot(world, i, all, |s| w.push2(s.rel(world, i)));
         // The velocities of the good agents seen.
         let good = |j| j >= self.num_adv;

@@ -55,6 +55,7 @@
 //!   `knn_mode=compact` (mpe2 only): partial observability
 //!   ([docs/environment.md §4.1](../../../docs/environment.md#41-partial-observability)).
 
+use super::sensing;
 use super::{
     bound, clear_dynamics, landmarks, place, set_color, Benchmark, Indicators, Layout, ObsWriter,
     Params, Scenario, Sensing,
@@ -91,11 +92,6 @@ impl WorldComm {
         }
     }
 
-    /// The agents other than `i`, in world order.
-    fn others(&self, i: usize) -> impl Iterator<Item = usize> + Clone {
-        (0..self.n_agents()).filter(move |&j| j != i)
-    }
-
     /// Whether agent `j` is the leader.
     fn is_leader(&self, j: usize) -> bool {
         j == 0 && self.num_adv > 0
@@ -122,7 +118,9 @@ impl WorldComm {
         } else {
             Layout::Masked
         };
-        self.sensing.agents(self.others(i)).with_layout(layout)
+        self.sensing
+            .agents(sensing::others(self.n_agents(), i))
+            .with_layout(layout)
     }
 
     fn n_agents(&self) -> usize {
