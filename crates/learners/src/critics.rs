@@ -52,8 +52,8 @@ struct DiagnosticsWork {
 
 /// Critics kept inline (without allocating) in a parallel pass over the critics of a set.
 const INLINE: usize = 8;
-type Nets<'w, T> = SmallVec<[NetPieces<'w, T>; INLINE]>;
-type Pieces<'a, T> = SmallVec<[NetPiece<'a, T>; INLINE]>;
+/// A piece of rows of each of several networks ([`par::Each`]).
+type Pieces<'a, T> = par::EachPart<NetPiece<'a, T>>;
 
 /// Adam hyper-parameters shared by all networks.
 #[derive(Clone, Copy, Debug)]
@@ -146,7 +146,7 @@ impl<T: Real> CriticSet<T> {
     }
 
     /// After the critic step of update number `update` on `rows` rows: the diagnostics from
-    /// the pieces' sums of its [`LossPass`] (added in piece order), the targets and the
+    /// the pieces' sums of its [`CriticPass`] (added in piece order), the targets and the
     /// gradient norms; `smoothed` entries of target actions took smoothing noise. Nothing when
     /// the diagnostics are off.
     pub(crate) fn record_diagnostics(&mut self, rows: usize, update: u64, smoothed: Option<usize>) {
@@ -222,14 +222,10 @@ impl<T: Real> CriticSet<T> {
     /// Targets on the next inputs `x′ = (o′, a′)`: the shared `y = r + disc·Q′_comb(x′)` and
     /// the private `y_j = r + disc·Q′_j(x′)`, with `disc = γ·(1 − done)` per row and `Q′_comb`
     /// the mean (MADDPG-PC) or the minimum (MATD3) of the U target critics; with `loss`, also
-    /// the critic objective and its gradient on the inputs `x = (o, a)` of the same rows
-    /// ([`LossPass`]). Cut into the pieces of a parallel pass over `rows` rows
-    /// ([`TargetPass::piece`], then [`LossPass::piece`] with the same piece).
-    pub(crate) fn target_pass(
-        &mut self,
-        rows: usize,
-        loss: bool,
-    ) -> (TargetPass<'_, T>, Option<LossPass<'_, T>>) {
+    /// the critic objective and its gradient on the inputs `x = (o, a)` of the same rows.
+    /// Cut into the pieces of a parallel pass over `rows` rows ([`CriticPiece::targets`],
+    /// then [`CriticPiece::loss`] on the same piece); [`CriticSet::finish_loss`] after it.
+    pub(crate) fn target_pass(&mut self, rows: usize, loss: bool) -> CriticPass<'_, T> {
         let u = self.len();
         if loss {
             crate::mlp::transpose_all(self.online.iter().zip(self.works.iter_mut()));
@@ -239,7 +235,6 @@ impl<T: Real> CriticSet<T> {
             target,
             works,
             target_works,
-            grads,
             y,
             y_private,
             q_mean,
@@ -250,56 +245,70 @@ impl<T: Real> CriticSet<T> {
             diagnostics,
             ..
         } = self;
-        let y = par::RowPieces::new(y, rows, 1);
-        let y_private: SmallVec<[par::RowPieces<T>; INLINE]> = y_private
-            .iter_mut()
-            .map(|v| par::RowPieces::new(v, rows, 1))
-            .collect();
-        let loss = loss.then(|| LossPass {
-            nets: online
-                .iter()
-                .zip(works.iter_mut())
-                .zip(grads.iter_mut())
-                .map(|((q, w), g)| q.pieces(w, rows, true, Some(g)))
-                .collect(),
-            y: y.clone(),
-            y_private: y_private.clone(),
-            q_mean: par::RowPieces::new(q_mean, rows, 1),
-            losses: par::Slots::new(&mut loss_shares[..], 1, rows.div_ceil(par::ROW_CHUNK)),
-            weights: LossWeights::new(rows, u, *phi, *shared_scale, *combine),
-            sums: diagnostics
-                .as_mut()
-                .map(|d| par::Slots::new(&mut d.sums, Sums::len(u), rows.div_ceil(par::ROW_CHUNK))),
+        let pieces = rows.div_ceil(par::ROW_CHUNK);
+        let diagnosing = loss && diagnostics.is_some();
+        let loss = loss.then(|| {
+            (
+                online
+                    .iter()
+                    .zip(works.iter_mut())
+                    .map(|(q, w)| q.pieces(w, rows, true, true))
+                    .collect(),
+                par::RowPieces::new(q_mean, rows, 1),
+                par::Slots::new(&mut loss_shares[..], 1, pieces),
+                diagnostics
+                    .as_mut()
+                    .map(|d| par::Slots::new(&mut d.sums, Sums::len(u), pieces)),
+            )
         });
-        let targets = TargetPass {
-            nets: target
-                .iter()
-                .zip(target_works.iter_mut())
-                .map(|(q, w)| q.pieces(w, rows, false, None))
-                .collect(),
-            y,
-            y_private,
+        CriticPass {
+            fields: (
+                target
+                    .iter()
+                    .zip(target_works.iter_mut())
+                    .map(|(q, w)| q.pieces(w, rows, false, false))
+                    .collect(),
+                par::RowPieces::new(y, rows, 1),
+                y_private
+                    .iter_mut()
+                    .map(|v| par::RowPieces::new(v, rows, 1))
+                    .collect(),
+                loss,
+            ),
             combine: *combine,
             inv_u: T::from_f64(1.0 / u as f64),
-        };
-        (targets, loss)
+            weights: LossWeights::new(rows, u, *phi, *shared_scale, *combine),
+            diagnosing,
+        }
+    }
+
+    /// After the parallel pass of a [`CriticSet::target_pass`] with `loss` on `rows` rows:
+    /// each critic's gradient from the pieces' shares, and the objective (the pieces' losses
+    /// added in piece order).
+    pub(crate) fn finish_loss(&mut self, rows: usize) -> f64 {
+        crate::mlp::finish_all(
+            rows,
+            self.works
+                .iter()
+                .zip(self.grads.iter_mut())
+                .map(|(w, g)| (w, &mut g[..])),
+        );
+        self.loss_shares[..rows.div_ceil(par::ROW_CHUNK)]
+            .iter()
+            .sum()
     }
 
     /// The critic objective on `inputs` (`x = (o, a)`) and its gradient (into the per-critic
     /// gradient buffers), with the targets of the last [`CriticSet::target_pass`]: one
-    /// parallel call of [`LossPass::piece`]s.
+    /// parallel pass of [`CriticPiece::loss`].
     #[cfg(test)]
     pub(crate) fn loss_and_grad(&mut self, inputs: MatRef<'_, T>) -> f64 {
         let rows = inputs.rows();
-        let (_, loss) = self.target_pass(rows, true);
-        let loss = loss.expect("asked for");
-        par::for_each_piece(rows.div_ceil(par::ROW_CHUNK), &|p| {
+        par::for_each(self.target_pass(rows, true), |p, mut piece| {
             let first = p * par::ROW_CHUNK;
-            let n = par::ROW_CHUNK.min(rows - first);
-            // SAFETY: for_each_piece runs each index once; the targets are not written.
-            unsafe { loss.piece(p, inputs.row_band(first, n), 0.0) };
+            piece.loss(inputs.row_band(first, piece.rows()), 0.0);
         });
-        loss.finish()
+        self.finish_loss(rows)
     }
 }
 
@@ -320,7 +329,7 @@ impl<T: Real> CriticSet<T> {
     }
 
     /// For the actor loss: the critics the actor ascends (all U for Mean, `Q_1` for Min), cut
-    /// into the pieces of a parallel pass over `rows` rows ([`Ascent::piece`]).
+    /// into the pieces of a parallel pass over `rows` rows ([`AscentPiece`]).
     pub(crate) fn ascent(&mut self, rows: usize) -> Ascent<'_, T> {
         let ascended = self.ascended();
         let nets = self
@@ -328,13 +337,18 @@ impl<T: Real> CriticSet<T> {
             .iter()
             .zip(self.works.iter_mut())
             .take(ascended)
-            .map(|(q, w)| q.pieces(w, rows, true, None))
+            .map(|(q, w)| q.pieces(w, rows, true, false))
             .collect();
         Ascent {
             nets,
             dq: T::from_f64(-1.0 / (rows as f64 * ascended as f64)),
-            scale: 1.0 / (rows as f64 * ascended as f64),
         }
+    }
+
+    /// `mean_b Q` of the critics ascended on `rows` rows, from the pieces' sums of Q
+    /// ([`AscentPiece::q_and_action_grad`]), added in piece order.
+    pub(crate) fn ascent_mean(&self, rows: usize, sums: impl Iterator<Item = f64>) -> f64 {
+        sums.sum::<f64>() * (1.0 / (rows as f64 * self.ascended() as f64))
     }
 
     /// Clips each gradient tensor to L2 norm `clip` and takes one Adam step per critic, and
@@ -377,31 +391,45 @@ impl<T: Real> CriticSet<T> {
 
 /// The critics an actor ascends, in pieces of rows ([`CriticSet::ascent`]).
 pub(crate) struct Ascent<'w, T> {
-    nets: Nets<'w, T>,
+    nets: par::Each<NetPieces<'w, T>>,
     /// d(−mean Q)/dQ for each row and critic.
     dq: T,
-    /// `1 / (rows · critics ascended)`.
-    scale: f64,
 }
 
-impl<T: Real> Ascent<'_, T> {
-    /// Piece `p`: evaluates the critics on its rows `x` and writes `∇ₐ(−mean_b Q)` for the
-    /// input columns `action` into `da` (its rows × `action.len()`); returns the sum of Q over
-    /// these rows and the critics.
-    ///
-    /// # Safety
-    /// Each `p` at most once while `self` lives.
-    pub(crate) unsafe fn piece(
-        &self,
-        p: usize,
+/// One piece of rows of an [`Ascent`].
+pub(crate) struct AscentPiece<'p, T> {
+    nets: Pieces<'p, T>,
+    dq: T,
+}
+
+impl<'p, T: Real> par::Part<'p> for Ascent<'_, T> {
+    type Out = AscentPiece<'p, T>;
+}
+
+impl<'w, T: Real> par::Compose for Ascent<'w, T> {
+    type Fields = par::Each<NetPieces<'w, T>>;
+
+    fn fields(&self) -> &Self::Fields {
+        &self.nets
+    }
+
+    fn compose<'p>(&'p self, nets: par::PartOf<'p, Self::Fields>) -> AscentPiece<'p, T> {
+        AscentPiece { nets, dq: self.dq }
+    }
+}
+
+impl<T: Real> AscentPiece<'_, T> {
+    /// Evaluates the critics on the piece's rows `x` and writes `∇ₐ(−mean_b Q)` for the input
+    /// columns `action` into `da` (its rows × `action.len()`); returns the sum of Q over these
+    /// rows and the critics.
+    pub(crate) fn q_and_action_grad(
+        &mut self,
         x: MatRef<'_, T>,
         action: Range<usize>,
         mut da: MatMut<'_, T>,
     ) -> f64 {
         let mut q_sum = 0.0;
-        for (j, net) in self.nets.iter().enumerate() {
-            // SAFETY: the caller takes piece p once.
-            let mut piece = unsafe { net.piece(p) };
+        for (j, piece) in self.nets.iter_mut().enumerate() {
             piece.forward_band(x);
             let (q, out_grad) = piece.output_and_out_grad();
             q_sum += q.iter().map(|v| v.to_f64()).sum::<f64>();
@@ -417,16 +445,11 @@ impl<T: Real> Ascent<'_, T> {
         }
         q_sum
     }
-
-    /// `mean_b Q` of the combination from the pieces' sums, added in piece order.
-    pub(crate) fn mean(&self, sums: impl Iterator<Item = f64>) -> f64 {
-        sums.sum::<f64>() * self.scale
-    }
 }
 
 /// The weights of the critic objective's terms for a batch of `rows` rows and U critics.
 #[derive(Clone, Copy)]
-struct LossWeights<T> {
+pub(crate) struct LossWeights<T> {
     inv_b: f64,
     two_over_b: T,
     inv_u: T,
@@ -458,123 +481,202 @@ impl<T: Real> LossWeights<T> {
     }
 }
 
-/// The critics of a set, their objective and its gradient, in pieces of rows
-/// ([`CriticSet::target_pass`] with `loss`). Mean: `φ·L_PC + (1−φ)·Σ_j L_j` with
-/// `L_PC = mean (Q_mean − y)²` and `L_j = mean (Q_j − y_j)²`; Min: `Σ_j mean (Q_j − y)²`;
-/// with U = 1 both are `mean (Q − y)²`. Each piece of rows goes forward through every critic,
-/// takes its rows' errors and goes back to its share of each gradient; the loss is summed
-/// piece by piece, then over the pieces ([`LossPass::finish`]).
-pub(crate) struct LossPass<'w, T> {
-    nets: Nets<'w, T>,
-    y: par::RowPieces<T>,
-    y_private: SmallVec<[par::RowPieces<T>; INLINE]>,
-    q_mean: par::RowPieces<T>,
-    losses: par::Slots<f64>,
+/// A critic set's targets and, with the loss, its objective and gradient, in pieces of rows
+/// ([`CriticSet::target_pass`]).
+pub(crate) struct CriticPass<'w, T> {
+    fields: CriticFields<'w, T>,
+    combine: Combine,
+    inv_u: T,
     weights: LossWeights<T>,
-    /// A slot of [`Sums`] per piece, when the diagnostics are on.
-    sums: Option<par::Slots<f64>>,
+    diagnosing: bool,
 }
 
-// SAFETY: the raw row pieces and slots are handed out one piece per index
-// ([`LossPass::piece`]'s contract); everything else is shared read-only.
-unsafe impl<T: Send + Sync> Sync for LossPass<'_, T> {}
+/// The parts of a [`CriticPass`]: the target critics' pieces, the rows of `y` and of each
+/// `y_j`, and, with the loss, the critics' pieces, the rows of `Q_mean`, the slot of the
+/// piece's loss and that of its diagnostics' sums.
+type CriticFields<'w, T> = (
+    par::Each<NetPieces<'w, T>>,
+    par::RowPieces<'w, T>,
+    par::Each<par::RowPieces<'w, T>>,
+    Option<LossFields<'w, T>>,
+);
 
-impl<T: Real> LossPass<'_, T> {
-    /// Whether the pieces add up diagnostics ([`LossPass::piece`]'s `smoothed`).
+type LossFields<'w, T> = (
+    par::Each<NetPieces<'w, T>>,
+    par::RowPieces<'w, T>,
+    par::Slots<'w, f64>,
+    Option<par::Slots<'w, f64>>,
+);
+
+impl<T> CriticPass<'_, T> {
+    /// Whether the pieces add up diagnostics ([`CriticPiece::loss`]'s `smoothed`).
     pub(crate) fn diagnosing(&self) -> bool {
-        self.sums.is_some()
+        self.diagnosing
+    }
+}
+
+impl<'p, T: Real> par::Part<'p> for CriticPass<'_, T> {
+    type Out = CriticPiece<'p, T>;
+}
+
+impl<'w, T: Real> par::Compose for CriticPass<'w, T> {
+    type Fields = CriticFields<'w, T>;
+
+    fn fields(&self) -> &Self::Fields {
+        &self.fields
     }
 
-    /// Piece `p`: its rows `x` of the inputs through every critic, their errors against its
-    /// rows of the targets, and back to the piece's share of each critic's gradient; with
-    /// the diagnostics on, also the piece's sums of them, `smoothed` (the sum of `|e|` over the
-    /// smoothing noise of its rows' target actions) among them.
-    ///
-    /// # Safety
-    /// Each `p` at most once while `self` lives, and, with the [`TargetPass`] made beside it,
-    /// after that pass's piece `p` has returned.
-    pub(crate) unsafe fn piece(&self, p: usize, x: MatRef<'_, T>, smoothed: f64) {
-        let LossWeights {
-            inv_b,
-            two_over_b,
-            inv_u,
-            phi,
-            shared,
-            pc_weight,
-            own_weight,
-            single,
-        } = self.weights;
-        // SAFETY: the caller takes piece p once, after its targets are written.
-        let mut pieces: Pieces<'_, T> = self.nets.iter().map(|n| unsafe { n.piece(p) }).collect();
-        // SAFETY: as above.
-        let (_, q_mean) = unsafe { self.q_mean.piece(p) };
-        // SAFETY: as above.
-        let (_, y) = unsafe { self.y.piece(p) };
-        let n = q_mean.len();
-        assert_eq!(x.rows(), n);
-        for piece in &mut pieces {
-            piece.forward_band(x);
+    fn compose<'p>(
+        &'p self,
+        (targets, (_, y), y_private, loss): par::PartOf<'p, Self::Fields>,
+    ) -> CriticPiece<'p, T> {
+        CriticPiece {
+            targets,
+            y,
+            y_private: y_private.into_iter().map(|(_, y_j)| y_j).collect(),
+            combine: self.combine,
+            inv_u: self.inv_u,
+            loss: loss.map(|(nets, (_, q_mean), loss, sums)| LossPiece {
+                nets,
+                q_mean,
+                loss: &mut loss[0],
+                sums,
+                weights: &self.weights,
+            }),
         }
-        if let Some(sums) = &self.sums {
-            // SAFETY: as above; the private targets are read here and released before the
-            // loss below takes them.
-            let y_private: SmallVec<[&[T]; INLINE]> = self
-                .y_private
-                .iter()
-                .map(|y_j| &*unsafe { y_j.piece(p) }.1)
-                .collect();
-            // SAFETY: as above.
-            let slot = unsafe { sums.slot(p) };
-            add_sums(slot, &pieces, y, &y_private, single, smoothed);
+    }
+}
+
+/// One piece of rows of a [`CriticPass`].
+pub(crate) struct CriticPiece<'p, T> {
+    targets: Pieces<'p, T>,
+    y: &'p mut [T],
+    y_private: par::EachPart<&'p mut [T]>,
+    combine: Combine,
+    inv_u: T,
+    loss: Option<LossPiece<'p, T>>,
+}
+
+/// The loss's part of a [`CriticPiece`].
+struct LossPiece<'p, T> {
+    nets: Pieces<'p, T>,
+    q_mean: &'p mut [T],
+    loss: &'p mut f64,
+    sums: Option<&'p mut [f64]>,
+    weights: &'p LossWeights<T>,
+}
+
+impl<T: Real> CriticPiece<'_, T> {
+    /// The piece's number of rows.
+    #[cfg(test)]
+    pub(crate) fn rows(&self) -> usize {
+        self.y.len()
+    }
+
+    /// Step 3 on the piece's rows: `x_next` through every target critic, then `y` and `y_j`
+    /// from the rewards and discounts of these rows.
+    pub(crate) fn targets(&mut self, x_next: MatRef<'_, T>, reward: &[T], discount: &[T]) {
+        let u = self.targets.len();
+        let n = self.y.len();
+        assert!(x_next.rows() == n && reward.len() == n && discount.len() == n);
+        for piece in &mut self.targets {
+            piece.forward_band(x_next);
         }
-        let mut loss = 0.0;
-        if single {
-            for piece in &mut pieces {
-                let (q, dq) = piece.output_and_out_grad();
-                for b in 0..n {
-                    let error = q[b] - y[b];
-                    loss += error.to_f64() * error.to_f64() * inv_b;
-                    dq[b] = two_over_b * error;
-                }
-            }
-        } else {
-            // Q_mean = (Q_1 + … + Q_U) · (1/U), summed in critic order.
-            for (b, m) in q_mean.iter_mut().enumerate() {
-                *m = pieces
-                    .iter()
-                    .fold(T::ZERO, |s, piece| s + piece.output()[b])
-                    * inv_u;
-            }
+        let pieces = &self.targets;
+        let q = |j: usize, b: usize| pieces[j].output()[b];
+        for b in 0..n {
+            let q_next_combined = match self.combine {
+                Combine::Mean if u == 1 => q(0, b),
+                Combine::Mean => (0..u).fold(T::ZERO, |s, j| s + q(j, b)) * self.inv_u,
+                Combine::Min => (1..u).fold(q(0, b), |m, j| m.min(q(j, b))),
+            };
+            self.y[b] = reward[b] + discount[b] * q_next_combined;
+        }
+        for (j, y_j) in self.y_private.iter_mut().enumerate() {
             for b in 0..n {
-                let error = (q_mean[b] - y[b]).to_f64();
-                loss += shared * error * error * inv_b;
-            }
-            for (piece, y_j) in pieces.iter_mut().zip(&self.y_private) {
-                // SAFETY: as above.
-                let (_, y_j) = unsafe { y_j.piece(p) };
-                let (q, dq) = piece.output_and_out_grad();
-                for b in 0..n {
-                    let error = q[b] - y_j[b];
-                    loss += (1.0 - phi) * error.to_f64() * error.to_f64() * inv_b;
-                    dq[b] = pc_weight * (q_mean[b] - y[b]) + own_weight * error;
-                }
+                y_j[b] = reward[b] + discount[b] * q(j, b);
             }
         }
-        for piece in &mut pieces {
-            piece.backward_band(x, None);
-        }
-        // SAFETY: as above.
-        let slot = unsafe { self.losses.slot(p) };
-        slot[0] = loss;
     }
 
-    /// After every piece: each critic's gradient from the pieces' shares, and the objective
-    /// (the pieces' losses added in piece order).
-    pub(crate) fn finish(mut self) -> f64 {
-        crate::mlp::finish_all(&self.nets);
-        // SAFETY: the loss shares stay borrowed while `self` lives.
-        unsafe { self.losses.values() }.iter().sum()
+    /// Step 4 on the piece's rows `x` of the inputs (after [`CriticPiece::targets`]): through
+    /// every critic, their errors against the targets, and back to the piece's share of each
+    /// critic's gradient; with the diagnostics on, also the piece's sums of them, `smoothed`
+    /// (the sum of `|e|` over the smoothing noise of its rows' target actions) among them.
+    pub(crate) fn loss(&mut self, x: MatRef<'_, T>, smoothed: f64) {
+        let CriticPiece {
+            y, y_private, loss, ..
+        } = self;
+        let (y, y_private) = (&**y, &y_private[..]);
+        let piece = loss.as_mut().expect("a pass with the loss");
+        let single = piece.weights.single;
+        assert_eq!(x.rows(), y.len());
+        for net in piece.nets.iter_mut() {
+            net.forward_band(x);
+        }
+        if let Some(slot) = piece.sums.as_deref_mut() {
+            let y_private: par::EachPart<&[T]> = y_private.iter().map(|y_j| &**y_j).collect();
+            add_sums(slot, &piece.nets, y, &y_private, single, smoothed);
+        }
+        *piece.loss = match single {
+            true => errors_against(&mut piece.nets, y, piece.weights),
+            false => pc_errors(&mut piece.nets, piece.q_mean, y, y_private, piece.weights),
+        };
+        for net in piece.nets.iter_mut() {
+            net.backward_band(x, None);
+        }
     }
+}
+
+/// With one target for every critic: each critic's `mean (Q_j − y)²` over the piece's rows
+/// (the rows' share of the objective, returned) and its gradient `2/B·(Q_j − y)` into each
+/// critic's output gradient.
+pub(crate) fn errors_against<T: Real>(
+    nets: &mut [NetPiece<'_, T>],
+    y: &[T],
+    w: &LossWeights<T>,
+) -> f64 {
+    let mut loss = 0.0;
+    for net in nets {
+        let (q, dq) = net.output_and_out_grad();
+        for b in 0..y.len() {
+            let error = q[b] - y[b];
+            loss += error.to_f64() * error.to_f64() * w.inv_b;
+            dq[b] = w.two_over_b * error;
+        }
+    }
+    loss
+}
+
+/// The parallel critics' objective on the piece's rows, `φ·L_PC + (1 − φ)·Σ_j L_j` (the rows'
+/// share, returned), with `Q_mean` into `q_mean` and the gradient with respect to each `Q_j`,
+/// `2φ/(B·U)·(Q_mean − y) + 2(1 − φ)/B·(Q_j − y_j)`, into each critic's output gradient.
+pub(crate) fn pc_errors<T: Real>(
+    nets: &mut [NetPiece<'_, T>],
+    q_mean: &mut [T],
+    y: &[T],
+    y_private: &[&mut [T]],
+    w: &LossWeights<T>,
+) -> f64 {
+    let n = y.len();
+    // Q_mean = (Q_1 + … + Q_U) · (1/U), summed in critic order.
+    for (b, m) in q_mean.iter_mut().enumerate() {
+        *m = nets.iter().fold(T::ZERO, |s, net| s + net.output()[b]) * w.inv_u;
+    }
+    let mut loss = 0.0;
+    for b in 0..n {
+        let error = (q_mean[b] - y[b]).to_f64();
+        loss += w.shared * error * error * w.inv_b;
+    }
+    for (net, y_j) in nets.iter_mut().zip(y_private) {
+        let (q, dq) = net.output_and_out_grad();
+        for b in 0..n {
+            let error = q[b] - y_j[b];
+            loss += (1.0 - w.phi) * error.to_f64() * error.to_f64() * w.inv_b;
+            dq[b] = w.pc_weight * (q_mean[b] - y[b]) + w.own_weight * error;
+        }
+    }
+    loss
 }
 
 /// The diagnostics' sums ([`Sums`]) over the `n` rows of one piece into its `slot`: the
@@ -609,61 +711,6 @@ fn add_sums<T: Real>(
             let t_j = if single { y_b } else { y_j(j) };
             slot[Sums::own_loss(j)] += (q(j) - t_j).powi(2);
             slot[Sums::q(u, j)] += q(j);
-        }
-    }
-}
-
-/// The target critics of a set and its targets, in pieces of rows ([`CriticSet::target_pass`]).
-pub(crate) struct TargetPass<'w, T> {
-    nets: Nets<'w, T>,
-    y: par::RowPieces<T>,
-    y_private: SmallVec<[par::RowPieces<T>; INLINE]>,
-    combine: Combine,
-    inv_u: T,
-}
-
-// SAFETY: the raw row pieces are handed out one piece per index ([`TargetPass::piece`]'s
-// contract); everything else is shared read-only.
-unsafe impl<T: Send + Sync> Sync for TargetPass<'_, T> {}
-
-impl<T: Real> TargetPass<'_, T> {
-    /// Piece `p`: its rows `x_next` of the next inputs through every target critic, then its
-    /// rows of `y` and `y_j` from its rows of the rewards and discounts.
-    ///
-    /// # Safety
-    /// Each `p` at most once while `self` lives.
-    pub(crate) unsafe fn piece(
-        &self,
-        p: usize,
-        x_next: MatRef<'_, T>,
-        reward: &[T],
-        discount: &[T],
-    ) {
-        let u = self.nets.len();
-        // SAFETY: the caller takes piece p once.
-        let mut pieces: Pieces<'_, T> = self.nets.iter().map(|n| unsafe { n.piece(p) }).collect();
-        // SAFETY: as above.
-        let (_, y) = unsafe { self.y.piece(p) };
-        let n = y.len();
-        assert!(x_next.rows() == n && reward.len() == n && discount.len() == n);
-        for piece in &mut pieces {
-            piece.forward_band(x_next);
-        }
-        let q = |j: usize, b: usize| pieces[j].output()[b];
-        for b in 0..n {
-            let q_next_combined = match self.combine {
-                Combine::Mean if u == 1 => q(0, b),
-                Combine::Mean => (0..u).fold(T::ZERO, |s, j| s + q(j, b)) * self.inv_u,
-                Combine::Min => (1..u).fold(q(0, b), |m, j| m.min(q(j, b))),
-            };
-            y[b] = reward[b] + discount[b] * q_next_combined;
-        }
-        for (j, y_j) in self.y_private.iter().enumerate() {
-            // SAFETY: as above.
-            let (_, y_j) = unsafe { y_j.piece(p) };
-            for b in 0..n {
-                y_j[b] = reward[b] + discount[b] * q(j, b);
-            }
         }
     }
 }

@@ -134,13 +134,57 @@ pub(crate) struct Outputs<'a, T> {
     pub scratch: &'a mut [f32],
 }
 
-/// [`Outputs`] as shared handles that chunks take disjoint ranges of.
-struct Shared<T> {
-    indices: par::Disjoint<usize>,
-    uniforms: par::Disjoint<T>,
-    target_noise: par::Disjoint<f32>,
-    replay_noise: par::Disjoint<f32>,
-    scratch: par::Disjoint<f32>,
+/// The parts of the draws' parallel call, one per chunk: for each buffer of [`Outputs`], the
+/// places of the chunk's values in it, in the order of the segments.
+type Places<'w, T> = (
+    par::Ranges<'w, usize>,
+    par::Ranges<'w, T>,
+    par::Ranges<'w, f32>,
+    par::Ranges<'w, f32>,
+    par::Ranges<'w, f32>,
+);
+
+impl Dest {
+    /// Where values `v` of the segment (counted from its start) go in the target uniforms.
+    fn uniforms(&self, v: Range<usize>) -> Option<Range<usize>> {
+        match self {
+            Dest::Uniforms(r) => Some(r.start + v.start..r.start + v.end),
+            _ => None,
+        }
+    }
+
+    /// Where the normals from the uniforms `v` go in the replay actions' noise (`replay`) or
+    /// the target actions' (an odd last entry takes one of a pair).
+    fn normals(&self, replay: bool, v: Range<usize>) -> Option<Range<usize>> {
+        match self {
+            Dest::Normals {
+                range, replay: r, ..
+            } if *r == replay => Some(range.start + v.start..range.start + v.end.min(range.len())),
+            _ => None,
+        }
+    }
+
+    /// Where the uniforms `v` behind normals go in the scratch buffer.
+    fn scratch(&self, v: Range<usize>) -> Option<Range<usize>> {
+        match self {
+            Dest::Normals { scratch, .. } => Some(scratch + v.start..scratch + v.end),
+            _ => None,
+        }
+    }
+}
+
+/// For each chunk `c` (the values `bounds[c]..bounds[c + 1]` of the stream) and each segment
+/// it meets, in order: `(c, segment, the segment's values in the chunk, from its start)`.
+fn meetings<'a>(
+    segments: &'a [Segment],
+    bounds: &'a [usize],
+) -> impl Iterator<Item = (usize, &'a Segment, Range<usize>)> + 'a {
+    (0..bounds.len() - 1).flat_map(move |c| {
+        segments.iter().filter_map(move |s| {
+            let (a, b) = (bounds[c].max(s.start), bounds[c + 1].min(s.start + s.len));
+            (a < b).then(|| (c, s, a - s.start..b - s.start))
+        })
+    })
 }
 
 /// At most this many chunks (more would gain little, and the bounds stay inline).
@@ -187,17 +231,27 @@ impl Draws {
                 })
             })
             .collect();
-        let shared = Shared {
-            indices: par::Disjoint::new(out.indices),
-            uniforms: par::Disjoint::new(out.uniforms),
-            target_noise: par::Disjoint::new(out.target_noise),
-            replay_noise: par::Disjoint::new(out.replay_noise),
-            scratch: par::Disjoint::new(out.scratch),
+        // Index 0 runs `beside`; index c + 1 makes chunk c.
+        let owners = 1 + count;
+        let places = |dest: fn(&Dest, Range<usize>) -> Option<Range<usize>>| {
+            meetings(&segments, &bounds)
+                .filter_map(move |(c, s, v)| dest(&s.into, v).map(|r| (c + 1, r)))
         };
+        let parts: Places<'_, T> = (
+            par::Ranges::new(
+                out.indices,
+                owners,
+                places(|d, v| matches!(d, Dest::Indices).then_some(v)),
+            ),
+            par::Ranges::new(out.uniforms, owners, places(Dest::uniforms)),
+            par::Ranges::new(out.target_noise, owners, places(|d, v| d.normals(false, v))),
+            par::Ranges::new(out.replay_noise, owners, places(|d, v| d.normals(true, v))),
+            par::Ranges::new(out.scratch, owners, places(Dest::scratch)),
+        );
         let start = &*rng;
         let end = Mutex::new(None);
         let beside = Mutex::new(Some(beside));
-        par::for_each_piece(1 + count, &|i| {
+        par::for_each(parts, |i, places| {
             if i == 0 {
                 if let Some(f) = par::take_once(&beside) {
                     f();
@@ -209,9 +263,7 @@ impl Draws {
                 Some(jump) => start.jumped(jump),
                 None => start.clone(),
             };
-            // SAFETY: the chunks' ranges of the stream are disjoint, and so are the values
-            // they write (each value of the stream has its own place).
-            unsafe { draw_part(&segments, bounds[c]..bounds[c + 1], &mut r, replay, &shared) };
+            draw_part(&segments, &bounds[c..c + 2], &mut r, replay, places);
             if c + 1 == count {
                 *end.lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
             }
@@ -246,46 +298,31 @@ fn cut(segments: &[Segment], total: usize, chunks: usize) -> SmallVec<[usize; 17
     bounds
 }
 
-/// Makes the values `part` of the stream (`rng` at its first) into their places.
-///
-/// # Safety
-/// No other thread writes the places of these values meanwhile.
-unsafe fn draw_part<T: Real>(
+/// Makes the values `bounds[0]..bounds[1]` of the stream (`rng` at its first) into their
+/// `places`, segment after segment.
+fn draw_part<T: Real>(
     segments: &[Segment],
-    part: Range<usize>,
+    bounds: &[usize],
     rng: &mut Rng,
     replay: &Replay,
-    out: &Shared<T>,
+    places: par::PartOf<'_, Places<'_, T>>,
 ) {
-    for s in segments {
-        let (a, b) = (part.start.max(s.start), part.end.min(s.start + s.len));
-        if a >= b {
-            continue;
-        }
-        let (a, b) = (a - s.start, b - s.start);
-        // The values a..b of this segment are this part's alone: each arm takes them once.
+    let (mut indices, mut uniforms, mut target_noise, mut replay_noise, mut scratch) = places;
+    fn next<'a, X: 'a>(places: &mut impl Iterator<Item = &'a mut [X]>) -> &'a mut [X] {
+        places
+            .next()
+            .expect("a place for each segment the chunk meets")
+    }
+    for (_, s, _) in meetings(segments, bounds) {
         match &s.into {
-            // SAFETY: the indices a..b are this part's alone.
-            Dest::Indices => replay.sample_indices(rng, unsafe { out.indices.range(a..b) }),
-            Dest::Uniforms(r) => {
-                // SAFETY: the uniforms r.start + a..r.start + b are this part's alone.
-                gumbel::draw(rng, unsafe { out.uniforms.range(r.start + a..r.start + b) })
-            }
-            Dest::Normals {
-                range,
-                scratch,
-                replay,
-            } => {
-                let z = if *replay {
-                    &out.replay_noise
-                } else {
-                    &out.target_noise
+            Dest::Indices => replay.sample_indices(rng, next(&mut indices)),
+            Dest::Uniforms(_) => gumbel::draw(rng, next(&mut uniforms)),
+            Dest::Normals { replay: r, .. } => {
+                let z = match r {
+                    true => next(&mut replay_noise),
+                    false => next(&mut target_noise),
                 };
-                // SAFETY: the normals and the scratch values of a..b are this part's alone.
-                let z = unsafe { z.range(range.start + a..range.start + b.min(range.len())) };
-                // SAFETY: as above.
-                let u = unsafe { out.scratch.range(scratch + a..scratch + b) };
-                noise::normals_from(rng, u, z);
+                noise::normals_from(rng, next(&mut scratch), z);
             }
         }
     }

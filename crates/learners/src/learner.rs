@@ -2,10 +2,37 @@
 //! of docs/algorithms.md (sections 1, 3 and 4), with settings choosing the algorithm per agent
 //! and each agent's [`ActionKind`] its actor's head (Gumbel-softmax samples on the simplex, or
 //! the deterministic `tanh` actor of continuous MADDPG / MATD3).
+//!
+//! # The update's equations and the functions that compute them
+//!
+//! Agent `i`'s update is [`Learner::update_agent`], eight numbered steps; docs/update-round.md
+//! walks through them. The step functions, each a link (a renamed function breaks the
+//! documentation's build):
+//!
+//! | Step | Equation | Function |
+//! |---|---|---|
+//! | 1 | B indices `t_b ~ Uniform{0 … len−1}`, with replacement, drawn by agent i alone | [`Replay::sample_indices`] (drawn by [`Draws::make`] before the pass), gathered by [`Replay::gather_rows`] in [`TargetPiece::run`] |
+//! | 2 | `a′_k = softmax(μ′_k(o′_k) + g)`, `g = −ln(−ln U)`, for every agent k the critic sees | [`target_actions`]: [`NetPiece::forward_band`] on the target actor, then [`gumbel::transform`] of uniforms from [`gumbel::draw`] |
+//! | 2 | a `Box` agent k instead: `a′_k = tanh(μ′_k(o′_k))` | [`box_head::squash`] |
+//! | 2 | smoothing `e = clip(N(0, ς), −λ, λ)`; `a′_k + e − mean(e)` (simplex) or `a′_k + e` (element-wise); a `Box` agent's `clip(a′_k + e, −1, 1)` | [`noise::apply_to`], on normals from [`noise::normals_from`] |
+//! | 3 | `y = r_i + γ·(1 − done)·Q′_mean(x′)` (MATD3: `min_j Q′_j`) and `y_j = r_i + γ·(1 − done)·Q′_j(x′)` | [`CriticPiece::targets`] |
+//! | 4 | `φ·L_PC + (1 − φ)·Σ_j L_j`, `L_PC = mean_b (Q_mean − y)²`, `L_j = mean_b (Q_j − y_j)²`; its gradient `2φ/(B·U)·(Q_mean − y) + 2(1 − φ)/B·(Q_j − y_j)` | [`CriticPiece::loss`] → [`pc_errors`](crate::critics::pc_errors) |
+//! | 4 | MATD3 (and U = 1): `Σ_j mean_b (Q_j − y)²` | [`CriticPiece::loss`] → [`errors_against`](crate::critics::errors_against) |
+//! | 4 | back to the parameters, each piece's share summed in piece order | [`NetPiece::backward_band`], [`mlp::finish_all`](crate::mlp::finish_all) |
+//! | 5 | per-tensor clip `g ← g·c / max(‖g‖, c)`; Adam | [`Learner::critic_step`] → [`CriticSet::apply_grads`], [`clip_tensor`], [`Adam::step`] |
+//! | 6 | `â_i = softmax(μ_i(o_i) + g)` (a `Box` agent: `tanh(μ_i(o_i))`), the others' actions from the buffer | [`Learner::actor_pass`] → [`actor_rows`] |
+//! | 6 | `∇_{â_i}` of `−mean_b Q_mean(o, â_i, a_−i)` (MATD3: `Q_1`) | [`AscentPiece::q_and_action_grad`] |
+//! | 6 | back through the sample, `∇z = â ⊙ (∇â − ⟨â, ∇â⟩)` (`Box`: `∇â ⊙ (1 − â²)`), plus `2·reg·z/(B·A_i)` | [`logits_gradient`]: [`gumbel::softmax_backward`], [`box_head::squash_backward`] |
+//! | 7 | per-tensor clip and Adam on the actor | [`Agent::actor_step`] |
+//! | 8 | `θ′ ← (1 − τ)·θ′ + τ·θ` for the target actor and each target critic | [`soft_update`], [`CriticSet::soft_update`] |
+//!
+//! The schedule lives apart ([`par`]): steps 1–4 are one parallel call of [`TargetPiece`]s,
+//! step 6 one of [`actor_rows`]; each index of a call gets its own rows of every buffer, and
+//! the next agent's draws run beside steps 7–8 ([`draw_beside`]).
 
 use crate::adam::{clip_tensor, soft_update, Adam};
 use crate::box_head;
-use crate::critics::{AdamConfig, CriticSet};
+use crate::critics::{AdamConfig, AscentPiece, CriticPass, CriticPiece, CriticSet};
 use crate::diagnostics::Diagnostics;
 use crate::draws::{DrawPlan, Draws, Outputs};
 use crate::env::ActionKind;
@@ -16,7 +43,7 @@ use smallvec::SmallVec;
 use crate::kernels::denormal::FlushGuard;
 use crate::kernels::par;
 use crate::linalg::{MatMut, MatRef};
-use crate::mlp::{Mlp, MlpWork, NetPieces};
+use crate::mlp::{Mlp, MlpWork, NetPiece, NetPieces};
 use crate::noise;
 use crate::real::Real;
 use crate::replay::{copy_into, CriticView, MinibatchRows, Replay};
@@ -568,18 +595,47 @@ impl<T: Real> Learner<T> {
         // 1. minibatch, 2. target actions on o′ (+ smoothing), 3. y, y_j, and, row by row in
         // the same pass, 4. critic loss φ·L_PC + (1 − φ)·Σ_j L_j and its gradient
         let critic = self.target_pass(i, replay, true).expect("asked for");
-        let smoothed = self.smoothed_entries(i);
-        let batch_size = self.settings.batch;
+        let agent = &self.agents[i];
+        let actor_turn = (agent.critic_updates + 1).is_multiple_of(agent.cfg.policy_delay as u64);
+        // 5. critic step: clip each tensor's gradient, Adam (beside the actor's noise)
+        self.critic_step(i, actor_turn);
+        // 6. actor loss −mean Q(o, a_i, a_−i) and its gradient, a_i = softmax(μ_i(o_i) + g)
+        //    (simplex) or tanh(μ_i(o_i)) (Box)
+        let actor = actor_turn.then(|| self.actor_pass(i));
+        // 7. actor step, 8. soft updates (beside the next agent's draws)
         let (clip, tau) = (self.settings.grad_clip, self.settings.tau);
+        let Learner {
+            agents,
+            rng,
+            batch,
+            draws,
+            ..
+        } = self;
+        let agent = &mut agents[i];
+        let mut step = || {
+            if actor_turn {
+                agent.actor_step(clip, tau);
+            }
+        };
+        match next {
+            Some(plan) => draw_beside(draws, plan, rng, batch, replay, step),
+            None => step(),
+        }
+        self.losses[i] = AgentLosses { critic, actor };
+    }
+
+    /// Step 5 of agent `i`'s update, with the draws of its actor step beside it when
+    /// `actor_turn`; then the critic update is counted and its diagnostics recorded.
+    fn critic_step(&mut self, i: usize, actor_turn: bool) {
+        let smoothed = self.smoothed_entries(i);
         let actor_noise = self.actor_draws(i);
+        let (batch_size, clip) = (self.settings.batch, self.settings.grad_clip);
         let Learner {
             agents, rng, batch, ..
         } = self;
         let agent = &mut agents[i];
-        let actor_step = (agent.critic_updates + 1).is_multiple_of(agent.cfg.policy_delay as u64);
-        // 5. critic step: clip each tensor's gradient, Adam (beside the actor's noise)
         agent.critics.apply_grads(clip, || {
-            if actor_step {
+            if actor_turn {
                 batch.draw_actor(rng, actor_noise);
             }
         });
@@ -587,33 +643,6 @@ impl<T: Real> Learner<T> {
         agent
             .critics
             .record_diagnostics(batch_size, agent.critic_updates, smoothed);
-        let mut actor = None;
-        if actor_step {
-            // 6. actor loss −mean Q(o, a_i, a_−i) and its gradient, a_i = softmax(μ_i(o_i) + g)
-            //    (simplex) or tanh(μ_i(o_i)) (Box)
-            actor = Some(self.actor_pass(i));
-            // 7. actor step, 8. soft updates (beside the next agent's draws)
-            let Learner {
-                agents,
-                rng,
-                batch,
-                draws,
-                ..
-            } = self;
-            let agent = &mut agents[i];
-            match next {
-                Some(plan) => draw_beside(draws, plan, rng, batch, replay, || {
-                    agent.actor_step(clip, tau)
-                }),
-                None => agent.actor_step(clip, tau),
-            }
-        } else if let Some(plan) = next {
-            let Learner {
-                draws, rng, batch, ..
-            } = self;
-            draw_beside(draws, plan, rng, batch, replay, || {});
-        }
-        self.losses[i] = AgentLosses { critic, actor };
     }
 
     /// For the diagnostics, when agent `i` smooths: how many entries of target actions an
@@ -690,134 +719,99 @@ impl<T: Real> Learner<T> {
     /// (step 4; the targets of a piece's rows are all it needs); returns the critic objective
     /// then.
     fn target_pass(&mut self, i: usize, replay: &Replay, loss: bool) -> Option<f64> {
-        let batch_size = self.settings.batch;
+        par::for_each(self.target_pieces(i, replay, loss), |_, piece| piece.run());
+        loss.then(|| self.agents[i].critics.finish_loss(self.settings.batch))
+    }
+
+    /// Agent `i`'s minibatch, the agents its critic sees and its critics, in the pieces of
+    /// rows of a [`Learner::target_pass`].
+    fn target_pieces<'w>(
+        &'w mut self,
+        i: usize,
+        replay: &'w Replay,
+        loss: bool,
+    ) -> TargetPass<'w, T> {
+        let b = self.settings.batch;
         let (width, _) = self.layout(i, i);
-        // The agents the critic sees: (k, column of o_k, column of a_k).
-        let seen: SmallVec<[(usize, usize, usize); 8]> = (0..self.agents.len())
-            .filter_map(|k| self.layout(i, k).1.map(|(o, a)| (k, o, a)))
-            .collect();
+        let view = self.critic_view(i);
+        let seen = self.seen_columns(i);
         let smoothing = self.agents[i].cfg.smoothing;
-        let replay_smoothing = smoothing.filter(|s| s.on_replay_actions);
+        let smoothings = Smoothings {
+            target: smoothing,
+            replay: smoothing.filter(|s| s.on_replay_actions),
+        };
         let gamma = self.settings.gamma;
         let Learner {
             agents,
             batch,
-            obs_width,
-            act_width,
-            obs_off,
-            act_off,
+            kinds,
             obs_dims,
             act_dims,
             ..
         } = self;
-        let (obs_width, act_width) = (*obs_width, *act_width);
-        let view = match agents[i].cfg.critic_input {
+        let Batch {
+            indices,
+            inputs,
+            next_inputs,
+            reward,
+            discount,
+            target_uniforms,
+            target_noise,
+            replay_noise,
+            ..
+        } = batch;
+        let (actors, critic) = seen_and_critics(
+            agents,
+            i,
+            &seen,
+            (kinds, obs_dims, act_dims),
+            b,
+            loss,
+            (target_uniforms, target_noise, replay_noise),
+        );
+        let bands =
+            |v: &'w mut Vec<T>| par::RowBands::new(MatMut::dense(&mut v[..b * width], b, width));
+        TargetPass {
+            indices,
+            replay,
+            view,
+            gamma,
+            smoothings,
+            loss,
+            diagnosing: critic.diagnosing(),
+            fields: (
+                par::RowPieces::new(reward, b, 1),
+                par::RowPieces::new(discount, b, 1),
+                bands(inputs),
+                bands(next_inputs),
+                actors,
+                critic,
+            ),
+        }
+    }
+
+    /// The columns of agent `i`'s critic input that agent `k`'s observation and action fill,
+    /// for each agent `k` the critic sees: `(k, column of o_k, column of a_k)`.
+    fn seen_columns(&self, i: usize) -> SmallVec<[(usize, usize, usize); 8]> {
+        (0..self.agents.len())
+            .filter_map(|k| self.layout(i, k).1.map(|(o, a)| (k, o, a)))
+            .collect()
+    }
+
+    /// Which columns of a transition agent `i`'s critic sees.
+    fn critic_view(&self, i: usize) -> CriticView {
+        match self.agents[i].cfg.critic_input {
             CriticInput::Local => CriticView {
                 agent: i,
-                obs: obs_off[i]..obs_off[i] + obs_dims[i],
-                act: act_off[i]..act_off[i] + act_dims[i],
+                obs: self.obs_off[i]..self.obs_off[i] + self.obs_dims[i],
+                act: self.act_off[i]..self.act_off[i] + self.act_dims[i],
             },
             CriticInput::Centralized => CriticView {
                 agent: i,
-                obs: 0..obs_width,
-                act: 0..act_width,
+                obs: 0..self.obs_width,
+                act: 0..self.act_width,
             },
-        };
-        let kinds = &self.kinds;
-        let mut actors: SmallVec<[_; 8]> = SmallVec::new();
-        let mut passes = None;
-        for (k, agent) in agents.iter_mut().enumerate() {
-            let Agent {
-                actor_target,
-                target_work,
-                critics,
-                ..
-            } = agent;
-            if let Some(&(_, obs_col, act_col)) = seen.iter().find(|s| s.0 == k) {
-                let (o, a) = (obs_dims[k], act_dims[k]);
-                let region = batch_size * act_off[k]..batch_size * (act_off[k] + a);
-                actors.push(SeenActor {
-                    kind: kinds[k],
-                    net: actor_target.pieces(target_work, batch_size, false, None),
-                    obs_cols: obs_col..obs_col + o,
-                    act_cols: act_col..act_col + a,
-                    uniforms: par::RowPieces::new(
-                        &mut batch.target_uniforms[region.clone()],
-                        batch_size,
-                        a,
-                    ),
-                    target_noise: par::RowPieces::new(
-                        &mut batch.target_noise[region.clone()],
-                        batch_size,
-                        a,
-                    ),
-                    replay_noise: par::RowPieces::new(
-                        &mut batch.replay_noise[region],
-                        batch_size,
-                        a,
-                    ),
-                });
-            }
-            if k == i {
-                passes = Some(critics.target_pass(batch_size, loss));
-            }
         }
-        let (targets, loss) = passes.expect("agent i");
-        let dense = |v: &mut Vec<T>| {
-            par::MatRows::new(MatMut::dense(
-                &mut v[..batch_size * width],
-                batch_size,
-                width,
-            ))
-        };
-        let (inputs, next_inputs) = (dense(&mut batch.inputs), dense(&mut batch.next_inputs));
-        let reward = par::RowPieces::new(&mut batch.reward, batch_size, 1);
-        let discount = par::RowPieces::new(&mut batch.discount, batch_size, 1);
-        let indices = &batch.indices;
-        let diagnosing = loss.as_ref().is_some_and(|l| l.diagnosing());
-        let smoothings = Smoothings {
-            target: smoothing.as_ref(),
-            replay: replay_smoothing.as_ref(),
-        };
-        par::for_each_piece(reward.count(), &|p| {
-            // SAFETY: for_each_piece runs each index once, and piece p of every buffer belongs
-            // to index p alone (its rows).
-            let ((first, reward), (_, discount)) = unsafe { (reward.piece(p), discount.piece(p)) };
-            let n = reward.len();
-            // SAFETY: as above.
-            let (mut x, mut x_next) =
-                unsafe { (inputs.band(first, n), next_inputs.band(first, n)) };
-            // 1. rows of x = (o, a) and of the observation columns of x′ = (o′, a′), agent i's
-            //    reward and γ·(1 − done)
-            let mut rows = MinibatchRows {
-                x: x.rb_mut(),
-                x_next: x_next.rb_mut(),
-                reward: &mut *reward,
-                discount: &mut *discount,
-            };
-            replay.gather_rows(&indices[first..first + n], &view, gamma, &mut rows);
-            // 1b. the noise on the replay actions, 2. the target actions a′ (+ smoothing)
-            // SAFETY: as above.
-            let smoothed = unsafe {
-                target_actions(
-                    p,
-                    &actors,
-                    x.rb_mut(),
-                    x_next.rb_mut(),
-                    smoothings,
-                    diagnosing,
-                )
-            };
-            // 3. y = r + γ(1 − done)·Q′_comb(x′) and y_j = r + γ(1 − done)·Q′_j(x′)
-            // SAFETY: as above.
-            unsafe { targets.piece(p, x_next.as_ref(), reward, discount) };
-            // 4. the critics on x, their errors against y and y_j, back to their gradients
-            if let Some(loss) = &loss {
-                // SAFETY: as above, after the targets of these rows.
-                unsafe { loss.piece(p, x.as_ref(), smoothed) };
-            }
-        });
-        loss.map(|l| l.finish())
     }
 
     /// Step 4: agent `i`'s critic objective and gradient on the prepared minibatch.
@@ -841,100 +835,49 @@ impl<T: Real> Learner<T> {
     }
 
     /// Step 6 once its draws are made ([`Batch::draw_actor`]; `Learner::actor_loss_grad`
-    /// makes them first).
+    /// makes them first). The weights of the actor and the critic(s) are transposed for the
+    /// backward passes, then one parallel call takes each piece of rows through
+    /// [`actor_rows`]; returns the actor loss.
     fn actor_pass(&mut self, i: usize) -> f64 {
+        let b = self.settings.batch;
         let (width, Some((obs_col, act_col))) = self.layout(i, i) else {
             unreachable!()
         };
-        let batch_size = self.settings.batch;
         let (obs_dim, act_dim) = (self.obs_dims[i], self.act_dims[i]);
-        let (own_obs, own_action) = (obs_col..obs_col + obs_dim, act_col..act_col + act_dim);
         let reg = self.settings.logits_reg;
-        let kind = self.kinds[i];
-        let agent = &mut self.agents[i];
-        let batch = &mut self.batch;
-        let uniforms = &mut batch.scratch[..batch_size * act_dim];
-        let scale = T::from_f64(2.0 * reg / (batch_size * act_dim) as f64);
-        // The weights of the actor and the critic(s) transposed for the backward passes,
-        // then one parallel call: each piece of rows forward through the actor, its own action
-        // (sampled, or tanh) over its buffer action, through the critic(s) to that action, back
-        // through the sample (or the tanh) and the actor to the actor's share of the gradient.
+        let step = ActorStep {
+            kind: self.kinds[i],
+            own_obs: obs_col..obs_col + obs_dim,
+            own_action: act_col..act_col + act_dim,
+            scale: T::from_f64(2.0 * reg / (b * act_dim) as f64),
+        };
+        let Learner { agents, batch, .. } = self;
+        let agent = &mut agents[i];
         crate::mlp::transpose_all(
             std::iter::once((&agent.actor, &mut agent.actor_work))
                 .chain(agent.critics.ascended_nets()),
         );
-        let actor = agent.actor.pieces(
-            &mut agent.actor_work,
-            batch_size,
-            true,
-            Some(&mut agent.actor_grad),
+        let pieces = b.div_ceil(par::ROW_CHUNK);
+        let parts = (
+            agent.actor.pieces(&mut agent.actor_work, b, true, true),
+            par::RowBands::new(MatMut::dense(&mut batch.inputs[..b * width], b, width)),
+            par::RowPieces::new(&mut batch.scratch[..b * act_dim], b, act_dim),
+            par::RowPieces::new(&mut batch.action_grad, b, act_dim),
+            par::RowPieces::new(&mut batch.logits_grad, b, act_dim),
+            par::Slots::new(&mut batch.actor_sums[..2 * pieces], 2, pieces),
+            agent.critics.ascent(b),
         );
-        let ascent = agent.critics.ascent(batch_size);
-        let inputs = par::MatRows::new(MatMut::dense(
-            &mut batch.inputs[..batch_size * width],
-            batch_size,
-            width,
-        ));
-        let uniforms = par::RowPieces::new(uniforms, batch_size, act_dim);
-        let action_grad = par::RowPieces::new(&mut batch.action_grad, batch_size, act_dim);
-        let logits_grad = par::RowPieces::new(&mut batch.logits_grad, batch_size, act_dim);
-        let count = actor.count();
-        let sums = par::Slots::new(&mut batch.actor_sums[..2 * count], 2, count);
-        par::for_each_piece(count, &|p| {
-            // SAFETY: for_each_piece runs each index once, and piece p of every buffer belongs
-            // to index p alone.
-            let mut piece = unsafe { actor.piece(p) };
-            let (first, n) = (piece.first(), piece.rows());
-            // SAFETY: as above (the piece's rows).
-            let mut x = unsafe { inputs.band(first, n) };
-            piece.forward_band(x.as_ref().columns(own_obs.clone()));
-            // a_i = softmax(z + g) (simplex) or tanh(z) (Box)
-            let a = x.rb_mut().columns(own_action.clone());
-            match kind {
-                ActionKind::Simplex => {
-                    // SAFETY: as above.
-                    let (_, u) = unsafe { uniforms.piece(p) };
-                    gumbel::transform(u, piece.output(), a);
-                }
-                ActionKind::Box => box_head::squash(piece.output(), a),
-            }
-            // ∇_{a_i} of −mean Q over the critics ascended (Q_mean, or Q_1 for MATD3)
-            // SAFETY: as above.
-            let (_, da) = unsafe { action_grad.piece(p) };
-            // SAFETY: as above.
-            let q_sum = unsafe {
-                ascent.piece(
-                    p,
-                    x.as_ref(),
-                    own_action.clone(),
-                    MatMut::dense(&mut *da, n, act_dim),
-                )
-            };
-            // back through the sample (or the tanh) to the actor's output, plus the regulariser
-            // SAFETY: as above.
-            let (_, dz) = unsafe { logits_grad.piece(p) };
-            let a = x.as_ref().columns(own_action.clone());
-            let (logits, out_grad) = piece.output_and_out_grad();
-            let sum_sq = logits_gradient(
-                kind,
-                a,
-                MatRef::dense(da, n, act_dim),
-                dz,
-                scale,
-                logits,
-                out_grad,
-            );
-            // back through the actor to its share of the parameter gradient
-            piece.backward_band(x.as_ref().columns(own_obs.clone()), None);
-            // SAFETY: as above.
-            let slot = unsafe { sums.slot(p) };
-            slot.copy_from_slice(&[q_sum, sum_sq]);
-        });
-        actor.finish();
-        let sums = &batch.actor_sums[..2 * count];
-        let q_mean = ascent.mean(sums.iter().step_by(2).copied());
+        par::for_each(parts, |_, part| actor_rows(&step, part));
+        crate::mlp::finish_all(
+            b,
+            std::iter::once((&agent.actor_work, &mut agent.actor_grad[..])),
+        );
+        let sums = &batch.actor_sums[..2 * pieces];
+        let q_mean = agent
+            .critics
+            .ascent_mean(b, sums.iter().step_by(2).copied());
         let sum_sq: f64 = sums.iter().skip(1).step_by(2).sum();
-        -q_mean + reg * sum_sq / (batch_size * act_dim) as f64
+        -q_mean + reg * sum_sq / (b * act_dim) as f64
     }
 
     /// Calls `f(name, tensor)` for every parameter and optimiser tensor, in a fixed order.
@@ -1083,73 +1026,329 @@ fn draw_beside<T: Real>(
     draws.make(plan, chunks, rng, replay, batch.draw_outputs(), beside);
 }
 
-/// One agent whose action agent `i`'s critic sees, as the target pass of agent `i` takes it: its
-/// target actor's pieces of rows, its columns in `x` and `x′`, and its pieces of the draws.
+/// Agent `i`'s update before its critic step, in pieces of rows ([`Learner::target_pass`]):
+/// the minibatch's buffers, the agents its critic sees and its critics.
+struct TargetPass<'w, T: Real> {
+    indices: &'w [usize],
+    replay: &'w Replay,
+    view: CriticView,
+    gamma: f64,
+    smoothings: Smoothings,
+    /// Whether step 4 runs in the same pass.
+    loss: bool,
+    diagnosing: bool,
+    fields: TargetFields<'w, T>,
+}
+
+/// The parts of a [`TargetPass`]: its rows of the rewards, the discounts, `x` and `x′`, of the
+/// agents seen and of the critics.
+type TargetFields<'w, T> = (
+    par::RowPieces<'w, T>,
+    par::RowPieces<'w, T>,
+    par::RowBands<'w, T>,
+    par::RowBands<'w, T>,
+    par::Each<SeenActor<'w, T>>,
+    CriticPass<'w, T>,
+);
+
+impl<'p, T: Real> par::Part<'p> for TargetPass<'_, T> {
+    type Out = TargetPiece<'p, T>;
+}
+
+impl<'w, T: Real> par::Compose for TargetPass<'w, T> {
+    type Fields = TargetFields<'w, T>;
+
+    fn fields(&self) -> &Self::Fields {
+        &self.fields
+    }
+
+    fn compose<'p>(
+        &'p self,
+        ((first, reward), (_, discount), x, x_next, actors, critic): par::PartOf<'p, Self::Fields>,
+    ) -> TargetPiece<'p, T> {
+        TargetPiece {
+            replay: self.replay,
+            view: &self.view,
+            gamma: self.gamma,
+            smoothings: self.smoothings,
+            loss: self.loss,
+            diagnosing: self.diagnosing,
+            indices: &self.indices[first..first + reward.len()],
+            rows: MinibatchRows {
+                x,
+                x_next,
+                reward,
+                discount,
+            },
+            actors,
+            critic,
+        }
+    }
+}
+
+/// One piece of rows of a [`TargetPass`].
+struct TargetPiece<'p, T: Real> {
+    replay: &'p Replay,
+    view: &'p CriticView,
+    gamma: f64,
+    smoothings: Smoothings,
+    loss: bool,
+    diagnosing: bool,
+    indices: &'p [usize],
+    rows: MinibatchRows<'p, T>,
+    actors: par::EachPart<SeenPiece<'p, T>>,
+    critic: CriticPiece<'p, T>,
+}
+
+impl<T: Real> TargetPiece<'_, T> {
+    /// Steps 1–4 on the piece's rows.
+    fn run(mut self) {
+        // 1. rows of x = (o, a) and of the observation columns of x′ = (o′, a′), agent i's
+        //    reward and γ·(1 − done)
+        self.replay
+            .gather_rows(self.indices, self.view, self.gamma, &mut self.rows);
+        let MinibatchRows {
+            mut x,
+            mut x_next,
+            reward,
+            discount,
+        } = self.rows;
+        // 1b. the noise on the replay actions, 2. the target actions a′ (+ smoothing)
+        let smoothed = target_actions(
+            &mut self.actors,
+            x.rb_mut(),
+            x_next.rb_mut(),
+            self.smoothings,
+            self.diagnosing,
+        );
+        // 3. y = r + γ(1 − done)·Q′_comb(x′) and y_j = r + γ(1 − done)·Q′_j(x′)
+        self.critic.targets(x_next.as_ref(), reward, discount);
+        // 4. the critics on x, their errors against y and y_j, back to their gradients
+        if self.loss {
+            self.critic.loss(x.as_ref(), smoothed);
+        }
+    }
+}
+
+/// One agent whose action agent `i`'s critic sees, as the target pass of agent `i` takes it:
+/// its target actor's pieces of rows, its columns in `x` and `x′`, and its pieces of the draws.
 struct SeenActor<'w, T: Real> {
     kind: ActionKind,
-    net: NetPieces<'w, T>,
     obs_cols: std::ops::Range<usize>,
     act_cols: std::ops::Range<usize>,
-    uniforms: par::RowPieces<T>,
-    target_noise: par::RowPieces<f32>,
-    replay_noise: par::RowPieces<f32>,
+    /// The target actor's pieces, then the uniforms of its soft sample, its smoothing normals
+    /// and the normals of the noise on its replay action.
+    fields: (
+        NetPieces<'w, T>,
+        par::RowPieces<'w, T>,
+        par::RowPieces<'w, f32>,
+        par::RowPieces<'w, f32>,
+    ),
+}
+
+/// One piece of rows of a [`SeenActor`].
+struct SeenPiece<'p, T: Real> {
+    kind: ActionKind,
+    obs_cols: &'p std::ops::Range<usize>,
+    act_cols: &'p std::ops::Range<usize>,
+    net: NetPiece<'p, T>,
+    uniforms: &'p mut [T],
+    target_noise: &'p mut [f32],
+    replay_noise: &'p mut [f32],
+}
+
+impl<'p, T: Real> par::Part<'p> for SeenActor<'_, T> {
+    type Out = SeenPiece<'p, T>;
+}
+
+impl<'w, T: Real> par::Compose for SeenActor<'w, T> {
+    type Fields = (
+        NetPieces<'w, T>,
+        par::RowPieces<'w, T>,
+        par::RowPieces<'w, f32>,
+        par::RowPieces<'w, f32>,
+    );
+
+    fn fields(&self) -> &Self::Fields {
+        &self.fields
+    }
+
+    fn compose<'p>(
+        &'p self,
+        (net, (_, uniforms), (_, target_noise), (_, replay_noise)): par::PartOf<'p, Self::Fields>,
+    ) -> SeenPiece<'p, T> {
+        SeenPiece {
+            kind: self.kind,
+            obs_cols: &self.obs_cols,
+            act_cols: &self.act_cols,
+            net,
+            uniforms,
+            target_noise,
+            replay_noise,
+        }
+    }
+}
+
+/// For agent `i`'s target pass ([`Learner::target_pieces`]): the agents its critic sees
+/// (`seen`, with their columns), each with its target actor and its regions of the draws, and
+/// agent `i`'s critics.
+#[allow(clippy::type_complexity)]
+fn seen_and_critics<'w, T: Real>(
+    agents: &'w mut [Agent<T>],
+    i: usize,
+    seen: &[(usize, usize, usize)],
+    (kinds, obs_dims, act_dims): (&[ActionKind], &[usize], &[usize]),
+    b: usize,
+    loss: bool,
+    (uniforms, noise, replay_noise): (&'w mut [T], &'w mut [f32], &'w mut [f32]),
+) -> (par::Each<SeenActor<'w, T>>, CriticPass<'w, T>) {
+    let (mut actors, mut critic) = (SmallVec::new(), None);
+    // Each agent's B × A_k region of the draws, one after another.
+    let (mut uniforms, mut noise, mut replay_noise) = (uniforms, noise, replay_noise);
+    for (k, agent) in agents.iter_mut().enumerate() {
+        let a = act_dims[k];
+        let (u, z, z_replay) = (
+            take_rows(&mut uniforms, b * a),
+            take_rows(&mut noise, b * a),
+            take_rows(&mut replay_noise, b * a),
+        );
+        if let Some(&(_, obs_col, act_col)) = seen.iter().find(|s| s.0 == k) {
+            actors.push(SeenActor {
+                kind: kinds[k],
+                obs_cols: obs_col..obs_col + obs_dims[k],
+                act_cols: act_col..act_col + a,
+                fields: (
+                    agent
+                        .actor_target
+                        .pieces(&mut agent.target_work, b, false, false),
+                    par::RowPieces::new(u, b, a),
+                    par::RowPieces::new(z, b, a),
+                    par::RowPieces::new(z_replay, b, a),
+                ),
+            });
+        }
+        if k == i {
+            critic = Some(agent.critics.target_pass(b, loss));
+        }
+    }
+    (par::Each(actors), critic.expect("agent i"))
+}
+
+/// The first `n` values of `rows`, which keeps the rest.
+fn take_rows<'w, X>(rows: &mut &'w mut [X], n: usize) -> &'w mut [X] {
+    let (first, rest) = std::mem::take(rows).split_at_mut(n);
+    *rows = rest;
+    first
 }
 
 /// Target policy smoothing of an update: on the target actions, and on the replay actions.
 #[derive(Clone, Copy)]
-struct Smoothings<'a> {
-    target: Option<&'a Smoothing>,
-    replay: Option<&'a Smoothing>,
+struct Smoothings {
+    target: Option<Smoothing>,
+    replay: Option<Smoothing>,
 }
 
-/// Steps 1b and 2 for piece `p` of the minibatch (rows `x`, `x_next`), for every agent the
-/// critic sees: the noise on its replay actions in `x` (with replay smoothing), then its target
+/// Steps 1b and 2 on a piece of the minibatch (rows `x`, `x_next`), for every agent the critic
+/// sees: the noise on its replay actions in `x` (with replay smoothing), then its target
 /// action `a′_k = softmax(μ′_k(o′_k) + g)` (simplex) or `tanh(μ′_k(o′_k))` (Box) in `x_next`,
 /// then `a′_k + clip(N(0, ς), −λ, λ)` (with smoothing; a Box agent's element-wise, then
 /// clipped to [−1, 1]). Returns the absolute sum of the smoothing applied when `diagnosing`.
-///
-/// # Safety
-///
-/// Piece `p` of the actors' pieces and draws must be this call's alone: called at most once
-/// per piece of one [`par::for_each_piece`] call.
-unsafe fn target_actions<T: Real>(
-    p: usize,
-    actors: &[SeenActor<'_, T>],
+fn target_actions<T: Real>(
+    actors: &mut [SeenPiece<'_, T>],
     mut x: MatMut<'_, T>,
     mut x_next: MatMut<'_, T>,
-    smoothing: Smoothings<'_>,
+    smoothing: Smoothings,
     diagnosing: bool,
 ) -> f64 {
     let mut smoothed = 0.0;
-    for actor in actors {
-        let kind = actor.kind;
-        if let Some(s) = smoothing.replay {
-            // SAFETY: piece p is this call's alone (the function's contract).
-            let (_, z) = unsafe { actor.replay_noise.piece(p) };
-            noise::apply_to(kind, x.rb_mut().columns(actor.act_cols.clone()), z, s);
+    for piece in actors {
+        let (kind, obs_cols, act_cols) = (&piece.kind, piece.obs_cols, piece.act_cols);
+        if let Some(s) = &smoothing.replay {
+            noise::apply_to(
+                *kind,
+                x.rb_mut().columns(act_cols.clone()),
+                piece.replay_noise,
+                s,
+            );
         }
-        // SAFETY: as above.
-        let mut piece = unsafe { actor.net.piece(p) };
-        piece.forward_band(x_next.as_ref().columns(actor.obs_cols.clone()));
-        let a_next = x_next.rb_mut().columns(actor.act_cols.clone());
+        piece
+            .net
+            .forward_band(x_next.as_ref().columns(obs_cols.clone()));
+        let a_next = x_next.rb_mut().columns(act_cols.clone());
         match kind {
-            ActionKind::Simplex => {
-                // SAFETY: as above.
-                let (_, u) = unsafe { actor.uniforms.piece(p) };
-                gumbel::transform(u, piece.output(), a_next);
-            }
-            ActionKind::Box => box_head::squash(piece.output(), a_next),
+            ActionKind::Simplex => gumbel::transform(piece.uniforms, piece.net.output(), a_next),
+            ActionKind::Box => box_head::squash(piece.net.output(), a_next),
         }
-        if let Some(s) = smoothing.target {
-            // SAFETY: as above.
-            let (_, z) = unsafe { actor.target_noise.piece(p) };
-            noise::apply_to(kind, x_next.rb_mut().columns(actor.act_cols.clone()), z, s);
+        if let Some(s) = &smoothing.target {
+            let z = &mut *piece.target_noise;
+            noise::apply_to(*kind, x_next.rb_mut().columns(act_cols.clone()), z, s);
             if diagnosing {
-                smoothed += noise::applied_abs_sum_for(kind, z, actor.act_cols.len(), s);
+                smoothed += noise::applied_abs_sum_for(*kind, z, act_cols.len(), s);
             }
         }
     }
     smoothed
+}
+
+/// What step 6 needs to know of agent `i` ([`actor_rows`]).
+struct ActorStep<T> {
+    kind: ActionKind,
+    /// The columns of the agent's observation and action in its critic input `x`.
+    own_obs: std::ops::Range<usize>,
+    own_action: std::ops::Range<usize>,
+    /// `2·reg / (B·A_i)`: the regulariser's gradient per logit.
+    scale: T,
+}
+
+/// The parts of one piece of rows in step 6: the actor's piece, its rows of `x`, of the
+/// uniforms, of `∇a` and `∇z`, its slot of the sums, and the critics' piece.
+type ActorRows<'p, T> = (
+    NetPiece<'p, T>,
+    MatMut<'p, T>,
+    (usize, &'p mut [T]),
+    (usize, &'p mut [T]),
+    (usize, &'p mut [T]),
+    &'p mut [f64],
+    AscentPiece<'p, T>,
+);
+
+/// Step 6 on one piece of rows: forward through the actor, its own action (sampled, or tanh)
+/// over its buffer action, through the critic(s) to that action, back through the sample (or
+/// the tanh) and the actor to the actor's share of the gradient. Writes the piece's sum of Q
+/// and of the squared logits into its slot.
+fn actor_rows<T: Real>(
+    step: &ActorStep<T>,
+    (mut actor, mut x, (_, u), (_, da), (_, dz), sums, mut critics): ActorRows<'_, T>,
+) {
+    let (n, act_dim) = (actor.rows(), step.own_action.len());
+    actor.forward_band(x.as_ref().columns(step.own_obs.clone()));
+    // a_i = softmax(z + g) (simplex) or tanh(z) (Box)
+    let a = x.rb_mut().columns(step.own_action.clone());
+    match step.kind {
+        ActionKind::Simplex => gumbel::transform(u, actor.output(), a),
+        ActionKind::Box => box_head::squash(actor.output(), a),
+    }
+    // ∇_{a_i} of −mean Q over the critics ascended (Q_mean, or Q_1 for MATD3)
+    let q_sum = critics.q_and_action_grad(
+        x.as_ref(),
+        step.own_action.clone(),
+        MatMut::dense(&mut *da, n, act_dim),
+    );
+    // back through the sample (or the tanh) to the actor's output, plus the regulariser
+    let a = x.as_ref().columns(step.own_action.clone());
+    let (logits, out_grad) = actor.output_and_out_grad();
+    let sum_sq = logits_gradient(
+        step.kind,
+        a,
+        MatRef::dense(da, n, act_dim),
+        dz,
+        step.scale,
+        logits,
+        out_grad,
+    );
+    // back through the actor to its share of the parameter gradient
+    actor.backward_band(x.as_ref().columns(step.own_obs.clone()), None);
+    sums.copy_from_slice(&[q_sum, sum_sq]);
 }
 
 /// Step 6, back from `da = ∇_{a_i}` to the actor's output `z` (`logits`): through the soft

@@ -185,14 +185,9 @@ impl<T: Real> Mlp<T> {
     pub fn forward<'w>(&self, x: MatRef<'_, T>, work: &'w mut MlpWork<T>) -> MatRef<'w, T> {
         let rows = x.rows();
         assert_eq!(x.cols(), self.in_dim(), "input width");
-        {
-            let pieces = self.pieces(work, rows, false, None);
-            par::for_each_piece(pieces.count(), &|p| {
-                // SAFETY: for_each_piece runs each index once.
-                let mut piece = unsafe { pieces.piece(p) };
-                piece.forward(x);
-            });
-        }
+        par::for_each(self.pieces(work, rows, false, false), |_, mut piece| {
+            piece.forward(x);
+        });
         work.output(rows)
     }
 
@@ -309,35 +304,39 @@ impl<T: Real> Mlp<T> {
     ) {
         let rows = x.rows();
         assert_eq!(x.cols(), self.in_dim(), "input width");
-        let pieces = self.pieces(work, rows, true, grad);
-        let dx = dx.map(|d| {
-            assert!(d.out.rows() == rows && d.out.cols() == d.cols.len() && d.cols.end <= x.cols());
-            (par::MatRows::new(d.out), d.cols, d.accumulate)
-        });
-        par::for_each_piece(pieces.count(), &|p| {
-            // SAFETY: for_each_piece runs each index once.
-            let mut piece = unsafe { pieces.piece(p) };
-            let dx = dx.as_ref().map(|(out, cols, accumulate)| InputGrad {
-                // SAFETY: each piece writes its own rows.
-                out: unsafe { out.band(piece.first(), piece.rows()) },
-                cols: cols.clone(),
-                accumulate: *accumulate,
+        let pieces = self.pieces(work, rows, true, grad.is_some());
+        let (dx_bands, dx_cols, accumulate) = match dx {
+            Some(d) => {
+                assert!(
+                    d.out.rows() == rows && d.out.cols() == d.cols.len() && d.cols.end <= x.cols()
+                );
+                (Some(par::RowBands::new(d.out)), d.cols, d.accumulate)
+            }
+            None => (None, 0..0, false),
+        };
+        par::for_each((pieces, dx_bands), |_, (mut piece, dx)| {
+            let dx = dx.map(|out| InputGrad {
+                out,
+                cols: dx_cols.clone(),
+                accumulate,
             });
             piece.backward(x, dx);
         });
-        pieces.finish();
+        if let Some(grad) = grad {
+            finish_all(rows, std::iter::once((&*work, grad)));
+        }
     }
 
     /// `work` cut into the pieces of rows of a parallel pass over the first `rows` rows, for
     /// the forward pass and, with `backward`, the backward pass too (the transposed weights
-    /// are then prepared); with `grad`, each piece takes its share of the parameter gradient
-    /// and [`NetPieces::finish`] sums them into `grad`.
+    /// are then prepared); with `shares`, each piece takes its share of the parameter gradient,
+    /// which [`finish_all`] then sums.
     pub(crate) fn pieces<'w>(
         &'w self,
         work: &'w mut MlpWork<T>,
         rows: usize,
         backward: bool,
-        grad: Option<&'w mut [T]>,
+        shares: bool,
     ) -> NetPieces<'w, T> {
         let layers = self.layers();
         assert!(
@@ -345,10 +344,10 @@ impl<T: Real> Mlp<T> {
             "workspace"
         );
         assert!(layers <= MAX_LAYERS, "at most {MAX_LAYERS} layers");
-        if let Some(g) = grad.as_deref() {
-            assert!(backward);
-            assert_eq!(g.len(), self.params.len());
-        }
+        assert!(
+            backward || !shares,
+            "gradient shares come from the backward pass"
+        );
         let ready = std::mem::take(&mut work.pretransposed);
         if backward && !ready {
             self.transpose_weights(&mut work.transposed);
@@ -358,36 +357,28 @@ impl<T: Real> Mlp<T> {
             deltas,
             tmp,
             transposed,
-            shares,
+            shares: share_buffer,
             ..
         } = work;
-        let mut out_pieces: [Option<par::RowPieces<T>>; MAX_LAYERS] = std::array::from_fn(|_| None);
-        let mut delta_pieces: [Option<par::RowPieces<T>>; MAX_LAYERS] =
-            std::array::from_fn(|_| None);
-        for (l, (o, d)) in outs.iter_mut().zip(deltas.iter_mut()).enumerate() {
-            let width = self.sizes[l + 1];
-            out_pieces[l] = Some(par::RowPieces::new(o, rows, width));
-            delta_pieces[l] = Some(par::RowPieces::new(d, rows, width));
-        }
-        let count = rows.div_ceil(ROW_CHUNK);
-        let np = self.params.len();
-        let shares = grad.map(|g| {
-            (
-                par::Slots::new(&mut shares[..count * np], np, count),
-                par::Chunks::new(g, finish_chunk(np)),
-            )
-        });
+        let widths = || self.sizes[1..].iter();
+        let outs = outs
+            .iter_mut()
+            .zip(widths())
+            .map(|(o, &width)| par::RowPieces::new(o, rows, width))
+            .collect();
+        let deltas = deltas
+            .iter_mut()
+            .zip(widths())
+            .map(|(d, &width)| par::RowPieces::new(d, rows, width))
+            .collect();
+        let (count, np) = (rows.div_ceil(ROW_CHUNK), self.params.len());
+        let shares = shares.then(|| par::Slots::new(&mut share_buffer[..count * np], np, count));
         NetPieces {
             net: self,
             rows,
-            count,
             backward,
-            outs: out_pieces,
-            deltas: delta_pieces,
-            tmp: par::RowPieces::new(tmp, rows, NARROW),
             transposed,
-            shares,
-            grad: std::marker::PhantomData,
+            fields: (outs, deltas, par::RowPieces::new(tmp, rows, NARROW), shares),
         }
     }
 
@@ -409,96 +400,51 @@ impl<T: Real> Mlp<T> {
     }
 }
 
-/// A network's workspace cut into pieces of [`ROW_CHUNK`] rows ([`Mlp::pieces`]): the pieces
-/// of a [`par::for_each_piece`] call each take theirs ([`NetPieces::piece`]) and run the
-/// forward and backward passes on their rows.
+/// A network's workspace cut into pieces of [`ROW_CHUNK`] rows ([`Mlp::pieces`]): each index
+/// of a [`par::for_each`] call takes its piece ([`NetPiece`]) and runs the forward and
+/// backward passes on its rows.
 pub(crate) struct NetPieces<'w, T> {
     net: &'w Mlp<T>,
     rows: usize,
-    count: usize,
     backward: bool,
-    outs: [Option<par::RowPieces<T>>; MAX_LAYERS],
-    deltas: [Option<par::RowPieces<T>>; MAX_LAYERS],
-    tmp: par::RowPieces<T>,
     transposed: &'w [T],
-    /// The pieces' shares and the gradient they are summed into, in chunks ([`finish_all`]).
-    shares: Option<(par::Slots<T>, par::Chunks<T>)>,
-    /// The gradient stays borrowed while the pieces live.
-    grad: std::marker::PhantomData<&'w mut [T]>,
+    fields: NetFields<'w, T>,
 }
 
-// SAFETY: the raw row pieces are handed out one piece per index ([`NetPieces::piece`]'s
-// contract); everything else is shared read-only.
-unsafe impl<T: Send + Sync> Sync for NetPieces<'_, T> {}
+/// The parts of a [`NetPieces`]: its rows of every layer's output and error, of the scratch
+/// buffer, and its slot of the gradient shares.
+type NetFields<'w, T> = (
+    par::Each<par::RowPieces<'w, T>>,
+    par::Each<par::RowPieces<'w, T>>,
+    par::RowPieces<'w, T>,
+    Option<par::Slots<'w, T>>,
+);
 
-impl<'w, T: Real> NetPieces<'w, T> {
-    /// Number of pieces.
-    pub(crate) fn count(&self) -> usize {
-        self.count
+impl<'p, T: Real> par::Part<'p> for NetPieces<'_, T> {
+    type Out = NetPiece<'p, T>;
+}
+
+impl<'w, T: Real> par::Compose for NetPieces<'w, T> {
+    type Fields = NetFields<'w, T>;
+
+    fn fields(&self) -> &Self::Fields {
+        &self.fields
     }
 
-    /// Piece `p`: its rows of every activation, error and scratch buffer, and its share of
-    /// the gradient.
-    ///
-    /// # Safety
-    /// Each `p` at most once while `self` lives.
-    pub(crate) unsafe fn piece(&self, p: usize) -> NetPiece<'_, T> {
-        let layers = self.net.layers();
-        let mut outs: [Option<&mut [T]>; MAX_LAYERS] = std::array::from_fn(|_| None);
-        let mut deltas: [Option<&mut [T]>; MAX_LAYERS] = std::array::from_fn(|_| None);
-        for l in 0..layers {
-            // SAFETY: piece p is taken once (the caller's contract).
-            unsafe {
-                outs[l] = Some(self.outs[l].as_ref().expect("one per layer").piece(p).1);
-                deltas[l] = Some(self.deltas[l].as_ref().expect("one per layer").piece(p).1);
-            }
-        }
-        // SAFETY: as above.
-        let (first, tmp) = unsafe { self.tmp.piece(p) };
+    fn compose<'p>(
+        &'p self,
+        (outs, deltas, (first, tmp), share): par::PartOf<'p, Self::Fields>,
+    ) -> NetPiece<'p, T> {
         NetPiece {
             net: self.net,
             first,
             count: ROW_CHUNK.min(self.rows - first),
             backward: self.backward,
-            outs,
-            deltas,
+            outs: outs.into_iter().map(|(_, o)| o).collect(),
+            deltas: deltas.into_iter().map(|(_, d)| d).collect(),
             tmp,
             transposed: self.transposed,
-            // SAFETY: as above.
-            share: self.shares.as_ref().map(|(s, _)| unsafe { s.slot(p) }),
-        }
-    }
-
-    /// After the parallel call: the pieces' gradient shares summed in piece order into the
-    /// gradient given to [`Mlp::pieces`] (every piece must have run its backward pass).
-    pub(crate) fn finish(self) {
-        finish_all(std::slice::from_ref(&self));
-    }
-
-    /// Chunks of the gradient to sum ([`finish_all`]).
-    fn chunks(&self) -> usize {
-        self.shares.as_ref().map_or(0, |(_, g)| g.count())
-    }
-
-    /// Chunk `c` of the gradient: the shares' values there summed in piece order.
-    ///
-    /// # Safety
-    /// Each `c` at most once, after the parallel call of the pieces.
-    unsafe fn finish_chunk(&self, c: usize) {
-        let (slots, grad) = self.shares.as_ref().expect("a gradient");
-        // SAFETY: the caller takes chunk c once; the call is over, so nothing else refers to
-        // the shares.
-        unsafe {
-            let (start, grad) = grad.chunk(c);
-            let range = start..start + grad.len();
-            if self.count == 0 {
-                grad.fill(T::ZERO);
-                return;
-            }
-            grad.copy_from_slice(&slots.slot(0)[range.clone()]);
-            for p in 1..self.count {
-                simd::add_assign(grad, &slots.slot(p)[range.clone()]);
-            }
+            share,
         }
     }
 }
@@ -531,65 +477,69 @@ fn finish_chunk(n: usize) -> usize {
     n.div_ceil(chunks).next_multiple_of(16).max(16)
 }
 
-/// [`NetPieces::finish`] of several networks as one parallel call: their gradients cut into
-/// chunks of at most [`FINISH_CHUNK`] values, each chunk's shares summed in piece order (every value
-/// sees the same additions in the same order however the chunks are spread).
-pub(crate) fn finish_all<T: Real>(nets: &[NetPieces<'_, T>]) {
-    let total: usize = nets.iter().map(NetPieces::chunks).sum();
-    par::for_each_piece(total, &|q| {
-        let mut q = q;
-        for net in nets {
-            let c = net.chunks();
-            if q < c {
-                // SAFETY: for_each_piece runs each index once, and index q is this net's
-                // chunk q alone.
-                return unsafe { net.finish_chunk(q) };
-            }
-            q -= c;
+/// After a backward pass in pieces of `rows` rows with gradient shares ([`Mlp::pieces`]), for
+/// each network its workspace's shares summed in piece order into its gradient, as one
+/// parallel call: the gradients cut into chunks of at most [`FINISH_CHUNK`] values (every
+/// value sees the same additions in the same order however the chunks are spread).
+pub(crate) fn finish_all<'a, T: Real + 'a>(
+    rows: usize,
+    nets: impl Iterator<Item = (&'a MlpWork<T>, &'a mut [T])>,
+) {
+    let pieces = rows.div_ceil(ROW_CHUNK);
+    // Each network's shares (piece after piece) and its number of parameters.
+    let mut shares: smallvec::SmallVec<[(&[T], usize); 16]> = smallvec::SmallVec::new();
+    let grads: par::Chain<par::Chunks<'_, T>> = nets
+        .map(|(work, grad)| {
+            let np = grad.len();
+            shares.push((&work.shares[..pieces * np], np));
+            par::Chunks::new(grad, finish_chunk(np))
+        })
+        .collect();
+    par::for_each(grads, |_, (net, (start, grad))| {
+        let (shares, np) = shares[net];
+        let range = start..start + grad.len();
+        let mut slots = shares.chunks_exact(np).map(|s| &s[range.clone()]);
+        match slots.next() {
+            Some(first) => grad.copy_from_slice(first),
+            None => grad.fill(T::ZERO),
+        }
+        for share in slots {
+            simd::add_assign(grad, share);
         }
     });
 }
 
-/// One piece of rows of a network's workspace ([`NetPieces::piece`]).
+/// A piece's rows of each layer's buffer.
+type Layers<'a, T> = smallvec::SmallVec<[&'a mut [T]; 16]>;
+
+/// One piece of rows of a network's workspace ([`NetPieces`]).
 pub(crate) struct NetPiece<'a, T> {
     net: &'a Mlp<T>,
     first: usize,
     count: usize,
     backward: bool,
-    outs: [Option<&'a mut [T]>; MAX_LAYERS],
-    deltas: [Option<&'a mut [T]>; MAX_LAYERS],
+    outs: Layers<'a, T>,
+    deltas: Layers<'a, T>,
     tmp: &'a mut [T],
     transposed: &'a [T],
     share: Option<&'a mut [T]>,
 }
 
 impl<T: Real> NetPiece<'_, T> {
-    /// The piece's first row.
-    pub(crate) fn first(&self) -> usize {
-        self.first
-    }
-
     /// The piece's number of rows.
     pub(crate) fn rows(&self) -> usize {
         self.count
     }
 
-    fn band<'b>(v: &'b Option<&mut [T]>) -> &'b [T] {
-        v.as_deref().expect("one per layer")
-    }
-
     /// The piece's rows of the output of its last forward pass, `rows × out_dim`.
     pub(crate) fn output(&self) -> &[T] {
-        Self::band(&self.outs[self.net.layers() - 1])
+        self.outs[self.net.layers() - 1]
     }
 
     /// The output and where the caller writes d(loss)/d(output) for these rows.
     pub(crate) fn output_and_out_grad(&mut self) -> (&[T], &mut [T]) {
         let last = self.net.layers() - 1;
-        (
-            self.outs[last].as_deref().expect("one per layer"),
-            self.deltas[last].as_deref_mut().expect("one per layer"),
-        )
+        (self.outs[last], &mut self.deltas[last])
     }
 
     /// The forward pass of the piece's rows of `x` (all rows; the piece reads its own).
@@ -601,14 +551,7 @@ impl<T: Real> NetPiece<'_, T> {
     pub(crate) fn forward_band(&mut self, x: MatRef<'_, T>) {
         let net = self.net;
         assert!(x.rows() == self.count && x.cols() == net.in_dim());
-        let mut bands = self.outs.iter_mut();
-        let mut outs: [&mut [T]; MAX_LAYERS] = std::array::from_fn(|_| {
-            bands
-                .next()
-                .and_then(|o| o.as_deref_mut())
-                .unwrap_or(&mut [][..])
-        });
-        net.forward_layers(x, &mut outs[..net.layers()], self.tmp);
+        net.forward_layers(x, &mut self.outs, self.tmp);
     }
 
     /// The backward pass of the piece's rows after its forward pass on the same `x`, from the
@@ -631,11 +574,11 @@ impl<T: Real> NetPiece<'_, T> {
             let (fan_in, fan_out) = (net.sizes[l], net.sizes[l + 1]);
             let (w_range, b_range) = net.layer_ranges(l);
             let (below, here) = self.deltas.split_at_mut(l);
-            let delta = here[0].as_deref().expect("one per layer");
+            let delta = &*here[0];
             let delta_view = MatRef::dense(delta, count, fan_out);
             let input = match l {
                 0 => x,
-                _ => MatRef::dense(Self::band(&self.outs[l - 1]), count, fan_in),
+                _ => MatRef::dense(self.outs[l - 1], count, fan_in),
             };
             if let Some(g) = self.share.as_deref_mut() {
                 let (gw, gb) = g[w_range.start..b_range.end].split_at_mut(fan_in * fan_out);
@@ -649,12 +592,12 @@ impl<T: Real> NetPiece<'_, T> {
             if l > 0 {
                 t_off -= fan_in * fan_out;
                 let wt = &self.transposed[t_off..t_off + fan_in * fan_out];
-                let prev = below[l - 1].as_deref_mut().expect("one per layer");
+                let prev = &mut *below[l - 1];
                 matmul_then(
                     MatMut::dense(prev, count, fan_in),
                     delta_view,
                     MatRef::dense(wt, fan_out, fan_in),
-                    Then::Mask(Self::band(&self.outs[l - 1])),
+                    Then::Mask(self.outs[l - 1]),
                     &mut [],
                 );
             } else if let Some(dx) = dx.take() {

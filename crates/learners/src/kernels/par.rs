@@ -23,6 +23,11 @@ use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering}
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
+use std::marker::PhantomData;
+use std::ops::Range;
+
+use smallvec::SmallVec;
+
 use crate::linalg::MatMut;
 
 /// Rows per piece of a row-parallel pass.
@@ -342,218 +347,479 @@ pub(crate) fn take_once<X>(item: &std::sync::Mutex<Option<X>>) -> Option<X> {
     item.lock().unwrap_or_else(|e| e.into_inner()).take()
 }
 
-/// A raw pointer that may cross threads (each piece touches its own rows only).
-struct SendPtr<T>(*mut T);
-impl<T> Clone for SendPtr<T> {
-    fn clone(&self) -> Self {
-        *self
+// ---------------------------------------------------------------------------------------------
+// Parts: what the pieces of a parallel call own, handed out safely.
+//
+// A pass's buffers are cut into parts, one per index of the call ([`for_each`]): the rows of
+// a piece of a buffer, a slot per piece, chunks of a gradient, ranges of a draw. The types
+// below hand each index its own part once per call; everything else in the crate builds on
+// them with safe code: tuples, [`Option`]s and [`Each`] zip parts of the same index, [`Chain`]
+// puts calls one after another, and a type of the mathematics assembles its own parts from
+// its fields' ([`Compose`]).
+
+/// What a [`Parts`] hands to one index of a parallel call that borrows it for `'p` (the
+/// second parameter bounds `'p` by the type's own lifetimes).
+pub(crate) trait Part<'p, Bound = &'p Self> {
+    type Out;
+}
+
+/// The part `P` hands to an index for `'p`.
+pub(crate) type PartOf<'p, P> = <P as Part<'p>>::Out;
+
+/// Something cut into disjoint parts, one per index of a parallel call ([`for_each`]).
+///
+/// # Safety
+/// Parts of different indices never alias mutably: `part(i)` and `part(j)` (`i ≠ j`) may be
+/// used at the same time on two threads.
+pub(crate) unsafe trait Parts: Sync + for<'p> Part<'p> {
+    /// Number of parts; `None`: any (a part without rows, such as an absent buffer).
+    fn count(&self) -> Option<usize>;
+
+    /// Part `i`.
+    ///
+    /// # Safety
+    /// Each `i` at most once while `self` is borrowed.
+    unsafe fn part(&self, i: usize) -> PartOf<'_, Self>;
+}
+
+/// Runs `f(i, part i)` for every part of `parts`: spread over the current team, or one after
+/// another ([`for_each_piece`]). Each index gets its part once, and the parts live no longer
+/// than the call.
+pub(crate) fn for_each<P: Parts>(parts: P, f: impl for<'p> Fn(usize, PartOf<'p, P>) + Sync) {
+    let count = parts.count().expect("one of the parts has a count");
+    let parts = &parts;
+    for_each_piece(count, &|i| {
+        // SAFETY: for_each_piece runs each index once; `f` takes the part for a lifetime of
+        // its own (so it cannot keep it beyond this call).
+        f(i, unsafe { parts.part(i) })
+    });
+}
+
+/// The common count of two parts zipped (`None` takes any).
+fn zip_count(a: Option<usize>, b: Option<usize>) -> Option<usize> {
+    match (a, b) {
+        (Some(a), Some(b)) => {
+            assert_eq!(a, b, "parts zipped have as many pieces");
+            Some(a)
+        }
+        (a, None) => a,
+        (None, b) => b,
     }
 }
-impl<T> Copy for SendPtr<T> {}
-// SAFETY: used only to hand each piece a disjoint sub-slice of a `&mut [T]` with `T: Send`.
+
+macro_rules! tuple_parts {
+    ($($name:ident),+) => {
+        impl<'p, $($name: Parts),+> Part<'p> for ($($name,)+) {
+            type Out = ($(PartOf<'p, $name>,)+);
+        }
+        // SAFETY: part `i` of a tuple is part `i` of each member: the members' parts are
+        // disjoint from each other's (distinct values) and, member by member, across indices.
+        unsafe impl<$($name: Parts),+> Parts for ($($name,)+) {
+            fn count(&self) -> Option<usize> {
+                #[allow(non_snake_case)]
+                let ($($name,)+) = self;
+                let count = None;
+                $(let count = zip_count(count, $name.count());)+
+                count
+            }
+            unsafe fn part(&self, i: usize) -> PartOf<'_, Self> {
+                #[allow(non_snake_case)]
+                let ($($name,)+) = self;
+                // SAFETY: index i once (the caller's contract), for every member.
+                unsafe { ($($name.part(i),)+) }
+            }
+        }
+    };
+}
+
+tuple_parts!(A, B);
+tuple_parts!(A, B, C);
+tuple_parts!(A, B, C, D);
+tuple_parts!(A, B, C, D, E);
+tuple_parts!(A, B, C, D, E, F);
+tuple_parts!(A, B, C, D, E, F, G);
+tuple_parts!(A, B, C, D, E, F, G, H);
+
+impl<'p, P: Parts> Part<'p> for Option<P> {
+    type Out = Option<PartOf<'p, P>>;
+}
+
+// SAFETY: the inner value's parts, when there is one.
+unsafe impl<P: Parts> Parts for Option<P> {
+    fn count(&self) -> Option<usize> {
+        self.as_ref().and_then(P::count)
+    }
+
+    unsafe fn part(&self, i: usize) -> PartOf<'_, Self> {
+        // SAFETY: index i once (the caller's contract).
+        self.as_ref().map(|p| unsafe { p.part(i) })
+    }
+}
+
+/// Inline room of [`Each`] and [`Chain`] (a network's layers, a set's critics, the agents a
+/// critic sees).
+const INLINE: usize = 16;
+
+/// The part of an [`Each`]: its values' parts, inline for up to 16 values.
+pub(crate) type EachPart<X> = SmallVec<[X; INLINE]>;
+
+/// Several values cut at the same pieces: part `i` is each one's part `i`, in order.
+pub(crate) struct Each<P>(pub SmallVec<[P; INLINE]>);
+
+impl<P> FromIterator<P> for Each<P> {
+    fn from_iter<I: IntoIterator<Item = P>>(iter: I) -> Self {
+        Each(iter.into_iter().collect())
+    }
+}
+
+impl<'p, P: Parts> Part<'p> for Each<P> {
+    type Out = EachPart<PartOf<'p, P>>;
+}
+
+// SAFETY: as for tuples, member by member.
+unsafe impl<P: Parts> Parts for Each<P> {
+    fn count(&self) -> Option<usize> {
+        self.0.iter().fold(None, |c, p| zip_count(c, p.count()))
+    }
+
+    unsafe fn part(&self, i: usize) -> PartOf<'_, Self> {
+        // SAFETY: index i once (the caller's contract), for every member.
+        self.0.iter().map(|p| unsafe { p.part(i) }).collect()
+    }
+}
+
+/// Several values' parts one after another: the indices of the first value's parts, then
+/// the second's, and so on; a part comes with the number of its value.
+pub(crate) struct Chain<P>(pub SmallVec<[P; INLINE]>);
+
+impl<P> FromIterator<P> for Chain<P> {
+    fn from_iter<I: IntoIterator<Item = P>>(iter: I) -> Self {
+        Chain(iter.into_iter().collect())
+    }
+}
+
+impl<'p, P: Parts> Part<'p> for Chain<P> {
+    type Out = (usize, PartOf<'p, P>);
+}
+
+// SAFETY: distinct indices of the chain are distinct parts of one value, or parts of distinct
+// values.
+unsafe impl<P: Parts> Parts for Chain<P> {
+    fn count(&self) -> Option<usize> {
+        Some(self.0.iter().map(|p| p.count().unwrap_or(0)).sum())
+    }
+
+    unsafe fn part(&self, i: usize) -> PartOf<'_, Self> {
+        let mut i = i;
+        for (v, p) in self.0.iter().enumerate() {
+            let c = p.count().unwrap_or(0);
+            if i < c {
+                // SAFETY: index i of the chain is index i of this value alone, once.
+                return (v, unsafe { p.part(i) });
+            }
+            i -= c;
+        }
+        panic!("part beyond the chain")
+    }
+}
+
+/// A type of the mathematics whose part is assembled from the parts of its fields (safe
+/// code: the fields hand out the parts).
+pub(crate) trait Compose: Sync + for<'p> Part<'p> {
+    /// The fields cut into parts (a tuple of them, say).
+    type Fields: Parts;
+
+    fn fields(&self) -> &Self::Fields;
+
+    /// Part `i` from its fields' parts `i`.
+    fn compose<'p>(&'p self, fields: PartOf<'p, Self::Fields>) -> PartOf<'p, Self>;
+}
+
+// SAFETY: a composed part is made of its fields' parts of the same index alone.
+unsafe impl<C: Compose> Parts for C {
+    fn count(&self) -> Option<usize> {
+        self.fields().count()
+    }
+
+    unsafe fn part(&self, i: usize) -> PartOf<'_, Self> {
+        // SAFETY: index i once (the caller's contract).
+        self.compose(unsafe { self.fields().part(i) })
+    }
+}
+
+/// A borrowed buffer's start, which may cross threads (each part touches its own values).
+struct SendPtr<T>(*mut T);
+
+// SAFETY: used only to hand each part a disjoint sub-slice of a `&mut [T]` with `T: Send`.
 unsafe impl<T: Send> Send for SendPtr<T> {}
 // SAFETY: as above.
 unsafe impl<T: Send> Sync for SendPtr<T> {}
 
-/// A `rows × width` buffer cut into the pieces of [`ROW_CHUNK`] rows that a
-/// [`for_each_piece`] call hands out one per index.
-pub(crate) struct RowPieces<T> {
+/// A borrowed buffer whose disjoint sub-slices parts take.
+struct Buffer<'w, T> {
     ptr: SendPtr<T>,
+    len: usize,
+    borrow: PhantomData<&'w mut ()>,
+}
+
+impl<'w, T: Send> Buffer<'w, T> {
+    fn new(buffer: &'w mut [T]) -> Self {
+        Buffer {
+            ptr: SendPtr(buffer.as_mut_ptr()),
+            len: buffer.len(),
+            borrow: PhantomData,
+        }
+    }
+
+    /// Values `range`.
+    ///
+    /// # Safety
+    /// No two ranges in use at once overlap.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn range(&self, range: Range<usize>) -> &mut [T] {
+        assert!(range.start <= range.end && range.end <= self.len);
+        // SAFETY: the range lies inside the borrowed buffer; the caller keeps ranges apart.
+        unsafe { std::slice::from_raw_parts_mut(self.ptr.0.add(range.start), range.len()) }
+    }
+}
+
+/// The first `rows` rows (of `width` values) of a buffer, in pieces of [`ROW_CHUNK`] rows:
+/// part `i` is piece `i`'s first row and its rows.
+pub(crate) struct RowPieces<'w, T> {
+    buffer: Buffer<'w, T>,
     rows: usize,
     width: usize,
 }
 
-/// Two handles to the same pieces, for two steps that take piece `i` one after the other
-/// (each step's contract: once each).
-impl<T> Clone for RowPieces<T> {
-    fn clone(&self) -> Self {
-        RowPieces { ..*self }
-    }
-}
-
-impl<T: Send> RowPieces<T> {
-    pub(crate) fn new(buffer: &mut [T], rows: usize, width: usize) -> Self {
+impl<'w, T: Send> RowPieces<'w, T> {
+    pub(crate) fn new(buffer: &'w mut [T], rows: usize, width: usize) -> Self {
         assert!(buffer.len() >= rows * width);
         RowPieces {
-            ptr: SendPtr(buffer.as_mut_ptr()),
+            buffer: Buffer::new(buffer),
             rows,
             width,
         }
     }
+}
 
-    /// Number of pieces.
-    pub(crate) fn count(&self) -> usize {
-        self.rows.div_ceil(ROW_CHUNK)
+impl<'p, T: Send> Part<'p> for RowPieces<'_, T> {
+    type Out = (usize, &'p mut [T]);
+}
+
+// SAFETY: pieces of rows do not overlap.
+unsafe impl<T: Send> Parts for RowPieces<'_, T> {
+    fn count(&self) -> Option<usize> {
+        Some(self.rows.div_ceil(ROW_CHUNK))
     }
 
-    /// Piece `i`: its first row and its rows.
-    ///
-    /// # Safety
-    /// Each `i` at most once while the buffer given to [`RowPieces::new`] is borrowed (as
-    /// [`for_each_piece`] runs each index once).
-    // Handing out disjoint `&mut` pieces from a shared handle is the point of this type; the
-    // contract is on the caller (each piece once).
-    #[allow(clippy::mut_from_ref)]
-    pub(crate) unsafe fn piece(&self, i: usize) -> (usize, &mut [T]) {
+    unsafe fn part(&self, i: usize) -> PartOf<'_, Self> {
         let first = i * ROW_CHUNK;
         assert!(first < self.rows);
         let count = ROW_CHUNK.min(self.rows - first);
-        let ptr = self.ptr;
-        // SAFETY: rows first..first + count lie inside the buffer (asserted in `new`), and the
-        // caller takes each piece once.
-        let rows = unsafe {
-            std::slice::from_raw_parts_mut(ptr.0.add(first * self.width), count * self.width)
-        };
-        (first, rows)
-    }
-}
-
-/// A buffer whose disjoint ranges the pieces of a [`for_each_piece`] call write, each range
-/// one piece's.
-pub(crate) struct Disjoint<T> {
-    ptr: SendPtr<T>,
-    len: usize,
-}
-
-impl<T: Send> Disjoint<T> {
-    pub(crate) fn new(buffer: &mut [T]) -> Self {
-        Disjoint {
-            ptr: SendPtr(buffer.as_mut_ptr()),
-            len: buffer.len(),
-        }
-    }
-
-    /// The values `range`.
-    ///
-    /// # Safety
-    /// No two ranges in use at once overlap, while the buffer given to [`Disjoint::new`] is
-    /// borrowed.
-    #[allow(clippy::mut_from_ref)]
-    pub(crate) unsafe fn range(&self, range: std::ops::Range<usize>) -> &mut [T] {
-        assert!(range.start <= range.end && range.end <= self.len);
-        let ptr = self.ptr;
-        // SAFETY: the range lies inside the buffer (asserted); the caller keeps ranges apart.
-        unsafe { std::slice::from_raw_parts_mut(ptr.0.add(range.start), range.len()) }
-    }
-}
-
-/// A buffer cut into `count` slots of `len` values, one per index of a [`for_each_piece`]
-/// call.
-pub(crate) struct Slots<T> {
-    ptr: SendPtr<T>,
-    len: usize,
-    count: usize,
-}
-
-impl<T: Send> Slots<T> {
-    pub(crate) fn new(buffer: &mut [T], len: usize, count: usize) -> Self {
-        assert!(buffer.len() >= len * count);
-        Slots {
-            ptr: SendPtr(buffer.as_mut_ptr()),
-            len,
-            count,
-        }
-    }
-
-    /// Every slot, once the pieces that wrote them are done (`&mut self`: no slot handed
-    /// out is alive).
-    ///
-    /// # Safety
-    /// While the buffer given to [`Slots::new`] is borrowed.
-    pub(crate) unsafe fn values(&mut self) -> &[T] {
-        // SAFETY: the buffer holds `len · count` values (asserted in `new`) and is still
-        // borrowed (the caller's contract).
-        unsafe { std::slice::from_raw_parts(self.ptr.0, self.len * self.count) }
-    }
-
-    /// Slot `i`.
-    ///
-    /// # Safety
-    /// Each `i` at most once while the buffer given to [`Slots::new`] is borrowed.
-    #[allow(clippy::mut_from_ref)]
-    pub(crate) unsafe fn slot(&self, i: usize) -> &mut [T] {
-        assert!(i < self.count);
-        let ptr = self.ptr;
-        // SAFETY: slot i lies inside the buffer (asserted in `new`); the caller takes it once.
-        unsafe { std::slice::from_raw_parts_mut(ptr.0.add(i * self.len), self.len) }
-    }
-}
-
-/// A buffer cut into consecutive chunks of `len` values (the last one shorter), one per index
-/// of a [`for_each_piece`] call.
-pub(crate) struct Chunks<T> {
-    ptr: SendPtr<T>,
-    total: usize,
-    len: usize,
-}
-
-impl<T: Send> Chunks<T> {
-    pub(crate) fn new(buffer: &mut [T], len: usize) -> Self {
-        assert!(len > 0);
-        Chunks {
-            ptr: SendPtr(buffer.as_mut_ptr()),
-            total: buffer.len(),
-            len,
-        }
-    }
-
-    /// Number of chunks.
-    pub(crate) fn count(&self) -> usize {
-        self.total.div_ceil(self.len)
-    }
-
-    /// Chunk `i`: its first index in the buffer and its values.
-    ///
-    /// # Safety
-    /// Each `i` at most once while the buffer given to [`Chunks::new`] is borrowed.
-    #[allow(clippy::mut_from_ref)]
-    pub(crate) unsafe fn chunk(&self, i: usize) -> (usize, &mut [T]) {
-        let start = i * self.len;
-        assert!(start < self.total);
-        let n = self.len.min(self.total - start);
-        let ptr = self.ptr;
-        // SAFETY: the chunk lies inside the buffer; the caller takes it once.
-        (start, unsafe {
-            std::slice::from_raw_parts_mut(ptr.0.add(start), n)
+        let start = first * self.width;
+        // SAFETY: each piece once (the caller's contract); pieces do not overlap.
+        (first, unsafe {
+            self.buffer.range(start..start + count * self.width)
         })
     }
 }
 
-/// A strided matrix whose row bands the pieces of a [`for_each_piece`] call write, one band
-/// per piece.
-pub(crate) struct MatRows<T> {
-    ptr: SendPtr<T>,
-    len: usize,
+/// A row-major matrix in bands of [`ROW_CHUNK`] rows: part `i` is rows
+/// `i·ROW_CHUNK..` as a matrix.
+pub(crate) struct RowBands<'w, T> {
+    buffer: Buffer<'w, T>,
     rows: usize,
     cols: usize,
     row_stride: usize,
 }
 
-impl<T: Send> MatRows<T> {
-    pub(crate) fn new(m: MatMut<'_, T>) -> Self {
+impl<'w, T: Send> RowBands<'w, T> {
+    pub(crate) fn new(m: MatMut<'w, T>) -> Self {
         assert_eq!(m.col_stride, 1, "row bands of a row-major view");
-        MatRows {
-            ptr: SendPtr(m.data.as_mut_ptr()),
-            len: m.data.len(),
+        assert!(
+            m.cols <= m.row_stride || m.rows <= 1,
+            "rows do not interleave"
+        );
+        RowBands {
             rows: m.rows,
             cols: m.cols,
             row_stride: m.row_stride,
+            buffer: Buffer::new(m.data),
         }
     }
+}
 
-    /// Rows `first..first + count`.
-    ///
-    /// # Safety
-    /// Bands taken while the view given to [`MatRows::new`] is borrowed must not overlap.
-    pub(crate) unsafe fn band(&self, first: usize, count: usize) -> MatMut<'_, T> {
-        assert!(first + count <= self.rows && count > 0);
+impl<'p, T: Send> Part<'p> for RowBands<'_, T> {
+    type Out = MatMut<'p, T>;
+}
+
+// SAFETY: bands of distinct rows of a row-major view with cols ≤ row_stride do not overlap.
+unsafe impl<T: Send> Parts for RowBands<'_, T> {
+    fn count(&self) -> Option<usize> {
+        Some(self.rows.div_ceil(ROW_CHUNK))
+    }
+
+    unsafe fn part(&self, i: usize) -> PartOf<'_, Self> {
+        let first = i * ROW_CHUNK;
+        assert!(first < self.rows);
+        let count = ROW_CHUNK.min(self.rows - first);
         let start = first * self.row_stride;
-        let end = (start + (count - 1) * self.row_stride + self.cols).min(self.len);
-        let ptr = self.ptr;
-        // SAFETY: the band lies inside the view's slice; the caller keeps bands disjoint
-        // (rows of a row-major view with cols ≤ row_stride do not interleave).
-        let data = unsafe { std::slice::from_raw_parts_mut(ptr.0.add(start), end - start) };
+        let end = (start + (count - 1) * self.row_stride + self.cols).min(self.buffer.len);
+        // SAFETY: each band once (the caller's contract); bands do not overlap.
+        let data = unsafe { self.buffer.range(start..end) };
         MatMut::new(data, count, self.cols, self.row_stride)
+    }
+}
+
+/// A buffer cut into `count` slots of `len` values: part `i` is slot `i`.
+pub(crate) struct Slots<'w, T> {
+    buffer: Buffer<'w, T>,
+    len: usize,
+    count: usize,
+}
+
+impl<'w, T: Send> Slots<'w, T> {
+    pub(crate) fn new(buffer: &'w mut [T], len: usize, count: usize) -> Self {
+        assert!(buffer.len() >= len * count);
+        Slots {
+            buffer: Buffer::new(buffer),
+            len,
+            count,
+        }
+    }
+}
+
+impl<'p, T: Send> Part<'p> for Slots<'_, T> {
+    type Out = &'p mut [T];
+}
+
+// SAFETY: slots do not overlap.
+unsafe impl<T: Send> Parts for Slots<'_, T> {
+    fn count(&self) -> Option<usize> {
+        Some(self.count)
+    }
+
+    unsafe fn part(&self, i: usize) -> PartOf<'_, Self> {
+        assert!(i < self.count);
+        // SAFETY: each slot once (the caller's contract); slots do not overlap.
+        unsafe { self.buffer.range(i * self.len..(i + 1) * self.len) }
+    }
+}
+
+/// A buffer cut into consecutive chunks of `len` values (the last one shorter): part `i` is
+/// chunk `i`'s first index and its values.
+pub(crate) struct Chunks<'w, T> {
+    buffer: Buffer<'w, T>,
+    len: usize,
+}
+
+impl<'w, T: Send> Chunks<'w, T> {
+    pub(crate) fn new(buffer: &'w mut [T], len: usize) -> Self {
+        assert!(len > 0);
+        Chunks {
+            buffer: Buffer::new(buffer),
+            len,
+        }
+    }
+}
+
+impl<'p, T: Send> Part<'p> for Chunks<'_, T> {
+    type Out = (usize, &'p mut [T]);
+}
+
+// SAFETY: chunks do not overlap.
+unsafe impl<T: Send> Parts for Chunks<'_, T> {
+    fn count(&self) -> Option<usize> {
+        Some(self.buffer.len.div_ceil(self.len))
+    }
+
+    unsafe fn part(&self, i: usize) -> PartOf<'_, Self> {
+        let start = i * self.len;
+        assert!(start < self.buffer.len);
+        let end = self.buffer.len.min(start + self.len);
+        // SAFETY: each chunk once (the caller's contract); chunks do not overlap.
+        (start, unsafe { self.buffer.range(start..end) })
+    }
+}
+
+/// Inline room of [`Ranges`].
+const RANGES_INLINE: usize = 64;
+
+/// A buffer and disjoint ranges of it, each given to an owner: part `i` yields owner `i`'s
+/// ranges, in the order they were given.
+pub(crate) struct Ranges<'w, T> {
+    buffer: Buffer<'w, T>,
+    owners: usize,
+    ranges: SmallVec<[(usize, Range<usize>); RANGES_INLINE]>,
+}
+
+impl<'w, T: Send> Ranges<'w, T> {
+    /// `ranges` as `(owner, range)`, owners below `owners`; panics if two ranges overlap or
+    /// one leaves the buffer.
+    pub(crate) fn new(
+        buffer: &'w mut [T],
+        owners: usize,
+        ranges: impl IntoIterator<Item = (usize, Range<usize>)>,
+    ) -> Self {
+        let ranges: SmallVec<[(usize, Range<usize>); RANGES_INLINE]> = ranges.into_iter().collect();
+        // Empty ranges overlap nothing (an owner may be given one, in its order).
+        let mut sorted: SmallVec<[Range<usize>; RANGES_INLINE]> = ranges
+            .iter()
+            .map(|(_, r)| r.clone())
+            .filter(|r| !r.is_empty())
+            .collect();
+        sorted.sort_unstable_by_key(|r| r.start);
+        assert!(
+            sorted.windows(2).all(|w| w[0].end <= w[1].start)
+                && ranges
+                    .iter()
+                    .all(|(o, r)| *o < owners && r.start <= r.end && r.end <= buffer.len()),
+            "disjoint ranges inside the buffer"
+        );
+        Ranges {
+            buffer: Buffer::new(buffer),
+            owners,
+            ranges,
+        }
+    }
+}
+
+/// One owner's ranges of a [`Ranges`], one after another.
+pub(crate) struct OwnRanges<'p, T> {
+    buffer: &'p Buffer<'p, T>,
+    owner: usize,
+    rest: std::slice::Iter<'p, (usize, Range<usize>)>,
+}
+
+impl<'p, T: Send> Iterator for OwnRanges<'p, T> {
+    type Item = &'p mut [T];
+
+    fn next(&mut self) -> Option<&'p mut [T]> {
+        let owner = self.owner;
+        let (_, r) = self.rest.find(|(o, _)| *o == owner)?;
+        // SAFETY: the ranges are disjoint (checked in `new`), this owner's part is handed out
+        // once, and the iterator yields each of its ranges once.
+        Some(unsafe { self.buffer.range(r.clone()) })
+    }
+}
+
+impl<'p, T: Send> Part<'p> for Ranges<'_, T> {
+    type Out = OwnRanges<'p, T>;
+}
+
+// SAFETY: owners' ranges are disjoint (checked in `new`).
+unsafe impl<T: Send> Parts for Ranges<'_, T> {
+    fn count(&self) -> Option<usize> {
+        Some(self.owners)
+    }
+
+    unsafe fn part(&self, i: usize) -> PartOf<'_, Self> {
+        assert!(i < self.owners);
+        OwnRanges {
+            buffer: &self.buffer,
+            owner: i,
+            rest: self.ranges.iter(),
+        }
     }
 }
 
@@ -574,15 +840,11 @@ pub(crate) fn rows2<T, U, F>(
     U: Send,
     F: Fn(usize, &mut [T], &mut [U]) + Sync,
 {
-    let (a, b) = (
+    let pieces = (
         RowPieces::new(a, rows, a_width),
         RowPieces::new(b, rows, b_width),
     );
-    for_each_piece(a.count(), &|i| {
-        // SAFETY: for_each_piece runs each index once.
-        let ((first, x), (_, y)) = unsafe { (a.piece(i), b.piece(i)) };
-        f(first, x, y);
-    });
+    for_each(pieces, |_, ((first, x), (_, y))| f(first, x, y));
 }
 
 #[cfg(test)]
@@ -636,5 +898,69 @@ mod tests {
                 }
             }
         });
+    }
+
+    /// Ranges: each owner gets its ranges, in the order given, inside and outside a team.
+    #[test]
+    fn ranges_give_each_owner_its_own_ranges_in_order() {
+        let team = Team::new(2).unwrap();
+        let run = || {
+            let mut buf = vec![0usize; 20];
+            let ranges = [(1, 10..14), (0, 0..3), (1, 3..5), (2, 5..5), (2, 16..20)];
+            for_each(Ranges::new(&mut buf, 3, ranges), |owner, places| {
+                for (k, place) in places.enumerate() {
+                    place.fill(10 * owner + k + 1);
+                }
+            });
+            buf
+        };
+        let want = [
+            1, 1, 1, 12, 12, 0, 0, 0, 0, 0, 11, 11, 11, 11, 0, 0, 22, 22, 22, 22,
+        ];
+        assert_eq!(run(), want);
+        assert_eq!(team.run(run), want);
+    }
+
+    #[test]
+    #[should_panic(expected = "disjoint ranges inside the buffer")]
+    fn overlapping_ranges_are_refused() {
+        let mut buf = vec![0u8; 10];
+        Ranges::new(&mut buf, 2, [(0, 0..4), (1, 3..6)]);
+    }
+
+    #[test]
+    #[should_panic(expected = "disjoint ranges inside the buffer")]
+    fn ranges_beyond_the_buffer_are_refused() {
+        let mut buf = vec![0u8; 10];
+        Ranges::new(&mut buf, 1, [(0, 8..11)]);
+    }
+
+    #[test]
+    #[should_panic(expected = "parts zipped have as many pieces")]
+    fn zipped_parts_of_different_counts_are_refused() {
+        let (mut a, mut b) = (vec![0u8; 600], vec![0u8; 300]);
+        for_each(
+            (
+                RowPieces::new(&mut a, 600, 1),
+                RowPieces::new(&mut b, 300, 1),
+            ),
+            |_, _| {},
+        );
+    }
+
+    /// A chain numbers its values' parts one after another; an absent part takes any count.
+    #[test]
+    fn chains_put_parts_one_after_another() {
+        let (mut a, mut b) = (vec![0usize; 5], vec![0usize; 3]);
+        let chain: Chain<Chunks<'_, usize>> = [Chunks::new(&mut a, 2), Chunks::new(&mut b, 2)]
+            .into_iter()
+            .collect();
+        let absent: Option<Slots<'_, u8>> = None;
+        for_each((chain, absent), |i, ((value, (start, chunk)), none)| {
+            assert!(none.is_none());
+            chunk.fill(100 * value + 10 * i + start);
+        });
+        assert_eq!(a, [0, 0, 12, 12, 24]);
+        assert_eq!(b, [130, 130, 142]);
     }
 }
