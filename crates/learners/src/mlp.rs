@@ -510,7 +510,7 @@ pub(crate) fn finish_all<'a, T: Real + 'a>(
 }
 
 /// A piece's rows of each layer's buffer.
-type Layers<'a, T> = smallvec::SmallVec<[&'a mut [T]; 16]>;
+type Layers<'a, T> = smallvec::SmallVec<[&'a mut [T]; 8]>;
 
 /// One piece of rows of a network's workspace ([`NetPieces`]).
 pub(crate) struct NetPiece<'a, T> {

@@ -457,10 +457,12 @@ unsafe impl<P: Parts> Parts for Option<P> {
 }
 
 /// Inline room of [`Each`] and [`Chain`] (a network's layers, a set's critics, the agents a
-/// critic sees).
-const INLINE: usize = 16;
+/// critic sees). A piece's parts are moved by value a few times on their way to it: at 16,
+/// the parts of the critic pass alone were tens of kilobytes, and an update round 2 % slower
+/// (`pcmarl bench update`, alternated); more values than this spill to the heap.
+const INLINE: usize = 8;
 
-/// The part of an [`Each`]: its values' parts, inline for up to 16 values.
+/// The part of an [`Each`]: its values' parts, inline for up to 8 values.
 pub(crate) type EachPart<X> = SmallVec<[X; INLINE]>;
 
 /// Several values cut at the same pieces: part `i` is each one's part `i`, in order.
