@@ -358,8 +358,8 @@ pub fn random_episode_frames(
     Ok(frames)
 }
 
-/// Options of `pcmarl train`; every flag overrides the config file's key of the same name
-/// (`--noise-clip` sets `noise_clip`).
+/// Options of `pcmarl train`: the command's own, and a flag for each config key
+/// ([`ConfigFlags`]).
 #[derive(clap::Args, Debug, Default, PartialEq)]
 pub struct TrainArgs {
     /// TOML config file (keys as below; unknown keys are errors).
@@ -374,27 +374,43 @@ pub struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
-    /// Scenario (simple_spread, simple_tag, simple_adversary, …).
-    #[arg(long)]
-    pub scenario: Option<ScenarioKind>,
-    /// Flavour: openai or mpe2.
-    #[arg(long)]
-    pub flavour: Option<Flavour>,
     /// A scenario argument KEY=VALUE (repeatable), e.g. --arg num_obstacles=3.
     #[arg(long = "arg", value_name = "KEY=VALUE")]
     pub args: Vec<String>,
+    /// The config keys given as flags.
+    #[command(flatten)]
+    pub keys: ConfigFlags,
+}
+
+/// A flag for each config key, which overrides the config file's key of the same name
+/// (`--noise-clip` sets `noise_clip`). The fields are the keys: the flags given serialise to
+/// the TOML table of the keys they set ([`ConfigFlags::table`]), so a flag reaches its key
+/// without a list that names them again.
+#[derive(clap::Args, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ConfigFlags {
+    /// Scenario (simple_spread, simple_tag, simple_adversary, …).
+    #[arg(long)]
+    #[serde(with = "crate::config::opt_text")]
+    pub scenario: Option<ScenarioKind>,
+    /// Flavour: openai or mpe2.
+    #[arg(long)]
+    #[serde(with = "crate::config::opt_text")]
+    pub flavour: Option<Flavour>,
     /// Main team size (simple_spread, simple_formation, simple_line N, simple_tag predators,
     /// simple_adversary good agents, collect_treasure collectors).
     #[arg(long, value_parser = at_least_one())]
     pub agents: Option<usize>,
     /// Algorithm of every agent: maddpg, ddpg, matd3, maddpg-pc (or maddpg-3pc, maddpg-3pc-wo-ps).
     #[arg(long)]
+    #[serde(with = "crate::config::opt_text")]
     pub algorithm: Option<AlgorithmChoice>,
     /// Algorithm of the adversary team.
     #[arg(long)]
+    #[serde(with = "crate::config::opt_text")]
     pub adversaries: Option<AlgorithmChoice>,
     /// Algorithm of the good team.
     #[arg(long)]
+    #[serde(with = "crate::config::opt_text")]
     pub good: Option<AlgorithmChoice>,
     /// U, parallel critics per maddpg-pc agent.
     #[arg(long, value_parser = at_least_one())]
@@ -417,6 +433,7 @@ pub struct TrainArgs {
     /// Smoothing noise geometry: elementwise (eq. 13 read literally) or simplex (sum-preserving);
     /// default: simplex for maddpg-pc, elementwise for matd3.
     #[arg(long)]
+    #[serde(with = "crate::config::opt_text")]
     pub noise_geometry: Option<NoiseGeometry>,
     /// Also smooth the replay actions the critics are trained on (true/false).
     #[arg(long, value_name = "BOOL")]
@@ -426,9 +443,11 @@ pub struct TrainArgs {
     pub exploration_noise: Option<f64>,
     /// Critic loss convention of maddpg-pc: per-critic or sum.
     #[arg(long)]
+    #[serde(with = "crate::config::opt_text")]
     pub critic_loss: Option<CriticLoss>,
     /// Target initialisation: independent or copy.
     #[arg(long)]
+    #[serde(with = "crate::config::opt_text")]
     pub target_init: Option<TargetInit>,
     /// Learning rate.
     #[arg(long, allow_negative_numbers = true)]
@@ -459,6 +478,7 @@ pub struct TrainArgs {
     pub episode_len: Option<usize>,
     /// Seed.
     #[arg(long, value_parser = seed_value, allow_hyphen_values = true)]
+    #[serde(serialize_with = "crate::config::seed_repr::serialize_opt")]
     pub seed: Option<u64>,
     /// Episodes between checkpoints.
     #[arg(long, value_parser = at_least_one())]
@@ -501,11 +521,11 @@ pub struct TrainArgs {
     pub experiment: Option<String>,
 }
 
-macro_rules! overrides {
-    ($self:ident, $cfg:ident, $given:ident; $($field:ident),*; $($opt:ident),*) => {{
-        $( if let Some(v) = &$self.$field { $cfg.$field = v.clone(); $given.insert(stringify!($field).to_string()); } )*
-        $( if let Some(v) = &$self.$opt { $cfg.$opt = Some(v.clone()); $given.insert(stringify!($opt).to_string()); } )*
-    }};
+impl ConfigFlags {
+    /// The keys the given flags set, with their values.
+    pub fn table(&self) -> toml::Table {
+        toml::Table::try_from(self).expect("flags always serialise")
+    }
 }
 
 impl TrainArgs {
@@ -522,13 +542,10 @@ impl TrainArgs {
             }
             None => (TrainConfig::default(), Vec::new()),
         };
-        let mut given = BTreeSet::new();
-        overrides!(self, c, given;
-            scenario, flavour, algorithm, critics, phi, smoothing, sigma, noise_clip,
-            clamp_noisy_actions, smooth_replay_actions, critic_loss, target_init, exploration_noise, lr, gamma, tau, batch, hidden, update_every, buffer,
-            episodes, episode_len, seed, checkpoint_every, threads, tensorboard, diagnostics, diagnostics_every,
-            eval_every, eval_episodes, value_every, value_states, value_horizon, label, experiment;
-            agents, adversaries, good, noise_geometry);
+        let flags = self.keys.table();
+        let mut given: BTreeSet<String> = flags.keys().cloned().collect();
+        c.merge(flags)
+            .map_err(|e| self.explain(&e, &given, &in_file))?;
         for kv in &self.args {
             let (k, v) = kv
                 .split_once('=')
@@ -671,5 +688,48 @@ mod tests {
         assert!(!config(&["train", "--tensorboard", "false"]).tensorboard);
         assert!(!config(&["train"]).tensorboard);
         assert!(parse(&["train", "--eval-episodes", "0"]).is_err());
+    }
+
+    /// Every flag of [`ConfigFlags`] is a config key: setting it is never an unknown key.
+    #[test]
+    fn every_config_flag_is_a_config_key() {
+        use clap::Args;
+        let command = ConfigFlags::augment_args(clap::Command::new("train"));
+        let ids: Vec<String> = command
+            .get_arguments()
+            .map(|a| a.get_id().to_string())
+            .collect();
+        assert!(ids.len() > 30, "{ids:?}");
+        for id in ids {
+            if let Err(e) = TrainConfig::default().set(&id, "0") {
+                assert!(!e.message.contains("unknown field"), "--{id}: {e}");
+            }
+        }
+    }
+
+    /// Flags override the file's keys, and the huge seeds they may give are kept exactly.
+    #[test]
+    fn flags_set_their_keys() {
+        let c = match parse(&[
+            "train",
+            "--seed",
+            "18446744073709551615",
+            "--hidden",
+            "32,16",
+            "--algorithm",
+            "matd3",
+            "--agents",
+            "4",
+        ])
+        .unwrap()
+        .command
+        {
+            Command::Train(t) => t.config().unwrap(),
+            _ => unreachable!(),
+        };
+        assert_eq!(c.seed, u64::MAX);
+        assert_eq!(c.hidden, vec![32, 16]);
+        assert_eq!(c.algorithm.to_string(), "matd3");
+        assert_eq!(c.agents, Some(4));
     }
 }

@@ -119,7 +119,7 @@ mod as_text {
 }
 
 /// The same as [`as_text`] for optional values.
-mod opt_text {
+pub(crate) mod opt_text {
     use std::fmt::Display;
     use std::str::FromStr;
 
@@ -141,6 +141,49 @@ mod opt_text {
         match Option::<String>::deserialize(d)? {
             Some(text) => text.parse().map(Some).map_err(serde::de::Error::custom),
             None => Ok(None),
+        }
+    }
+}
+
+/// Seeds as TOML integers, and those beyond `i64::MAX`, which TOML's integers do not reach, as
+/// text (`seed = "18446744073709551615"`); either reads back.
+pub(crate) mod seed_repr {
+    use serde::de::{self, Visitor};
+    use serde::{Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &u64, s: S) -> Result<S::Ok, S::Error> {
+        match i64::try_from(*v) {
+            Ok(v) => s.serialize_i64(v),
+            Err(_) => s.collect_str(v),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<u64, D::Error> {
+        struct Seed;
+        impl Visitor<'_> for Seed {
+            type Value = u64;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(f, "a whole number from 0 to {}", u64::MAX)
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<u64, E> {
+                Ok(v)
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<u64, E> {
+                u64::try_from(v).map_err(|_| E::invalid_value(de::Unexpected::Signed(v), &self))
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<u64, E> {
+                v.parse()
+                    .map_err(|_| E::invalid_value(de::Unexpected::Str(v), &self))
+            }
+        }
+        d.deserialize_any(Seed)
+    }
+
+    /// [`serialize`] for an optional seed (a flag).
+    pub fn serialize_opt<S: Serializer>(v: &Option<u64>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(v) => serialize(v, s),
+            None => s.serialize_none(),
         }
     }
 }
@@ -231,6 +274,7 @@ pub struct TrainConfig {
     /// Steps per episode.
     pub episode_len: usize,
     /// Seed of everything (environment and learner).
+    #[serde(with = "seed_repr")]
     pub seed: u64,
     /// Episodes between checkpoints (a final one is always written).
     pub checkpoint_every: usize,
@@ -749,6 +793,18 @@ impl TrainConfig {
         })
     }
 
+    /// Sets the keys of `table` to its values (a whole `scenario_args` table replaces the
+    /// config's).
+    pub fn merge(&mut self, table: toml::Table) -> Result<(), ConfigError> {
+        let mut mine = toml::Table::try_from(&*self).expect("a TrainConfig always serialises");
+        let first = table.keys().next().cloned().unwrap_or_default();
+        mine.extend(table);
+        *self = toml::Value::Table(mine)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::new(&first, e.message()))?;
+        Ok(())
+    }
+
     /// Applies a `KEY=VALUE` override with a TOML value (bare words are taken as strings).
     pub fn set(&mut self, key: &str, value: &str) -> Result<(), ConfigError> {
         let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
@@ -759,12 +815,7 @@ impl TrainConfig {
             self.scenario_args.insert(arg.to_string(), parsed);
             return Ok(());
         }
-        let mut table = toml::Table::try_from(&*self).expect("a TrainConfig always serialises");
-        table.insert(key.to_string(), parsed);
-        *self = toml::Value::Table(table)
-            .try_into()
-            .map_err(|e: toml::de::Error| ConfigError::new(key, e.message()))?;
-        Ok(())
+        self.merge(toml::Table::from_iter([(key.to_string(), parsed)]))
     }
 
     /// This config with an unset `noise_geometry` written out, when every team that smooths
@@ -1080,6 +1131,33 @@ mod tests {
             c.set("exploration_noise", bad).unwrap();
             let e = c.validate().unwrap_err();
             assert_eq!(e.key, "exploration_noise", "{bad}: {e}");
+        }
+    }
+
+    /// Seeds reach `u64::MAX`: beyond `i64::MAX` (where TOML's integers stop) a config
+    /// records them as text, and reads both forms back; `set` and `merge` take them.
+    #[test]
+    fn seeds_beyond_toml_integers_round_trip() {
+        let mut c = TrainConfig::default();
+        c.set("seed", "18446744073709551615").unwrap();
+        assert_eq!(c.seed, u64::MAX);
+        assert!(c.to_toml().contains("seed = \"18446744073709551615\""));
+        assert_eq!(TrainConfig::parse(&c.to_toml()).unwrap(), c);
+        assert_eq!(
+            TrainConfig::parse("seed = 18446744073709551615")
+                .unwrap()
+                .seed,
+            u64::MAX
+        );
+        c.set("batch", "64").unwrap();
+        assert_eq!((c.seed, c.batch), (u64::MAX, 64));
+        c.set("seed", "7").unwrap();
+        assert!(c.to_toml().contains("seed = 7\n"));
+        for bad in ["-1", "\"x\"", "1.5"] {
+            assert!(
+                TrainConfig::parse(&format!("seed = {bad}")).is_err(),
+                "{bad}"
+            );
         }
     }
 
