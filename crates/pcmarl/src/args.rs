@@ -374,6 +374,10 @@ pub struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Threads of the update rounds (default: every core; 0: every core). A run option, not a
+    /// config key: results are the same for any count, and a run may resume with another.
+    #[arg(long, value_parser = RangedU64ValueParser::<usize>::new().range(0..=crate::config::MAX_THREADS as u64))]
+    pub threads: Option<usize>,
     /// A scenario argument KEY=VALUE (repeatable), e.g. --arg num_obstacles=3.
     #[arg(long = "arg", value_name = "KEY=VALUE")]
     pub args: Vec<String>,
@@ -483,9 +487,6 @@ pub struct ConfigFlags {
     /// Episodes between checkpoints.
     #[arg(long, value_parser = at_least_one())]
     pub checkpoint_every: Option<usize>,
-    /// Threads of the update rounds (0: every core; results are the same for any count).
-    #[arg(long)]
-    pub threads: Option<usize>,
     /// Write TensorBoard event files into DIR/tb (`--tensorboard` alone: true).
     #[arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true")]
     pub tensorboard: Option<bool>,
@@ -592,11 +593,13 @@ impl TrainArgs {
         }
     }
 
-    /// `--resume` takes the run's recorded config: refuse flags that would silently be ignored.
+    /// `--resume` takes the run's recorded config: refuse flags that would silently be ignored
+    /// (the run options `--quiet` and `--threads` apply).
     pub fn ensure_no_overrides(&self) -> anyhow::Result<()> {
         let probe = TrainArgs {
             resume: self.resume.clone(),
             quiet: self.quiet,
+            threads: self.threads,
             ..Default::default()
         };
         if *self != probe {

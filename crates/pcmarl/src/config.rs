@@ -278,10 +278,12 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Episodes between checkpoints (a final one is always written).
     pub checkpoint_every: usize,
-    /// Threads of the update rounds: 0 (the default) for every core the process may use
-    /// (`pcmarl reproduce --jobs J` gives each run its share). Results are bit-identical for
-    /// any value, so a run may resume with another; not compared between configs.
-    pub threads: usize,
+    /// `threads` as configs wrote it before the thread count became a run option
+    /// ([`crate::run::RunOptions::threads`], `pcmarl train --threads`): read, and used by a run
+    /// that is given no thread count, but never written and not part of the run (results are
+    /// bit-identical for any thread count).
+    #[serde(rename = "threads", skip_serializing)]
+    pub legacy_threads: Option<usize>,
     /// Write TensorBoard event files into the run's `tb/` directory (see
     /// [`crate::run::tensorboard`]). Like the other monitoring keys below, it does not change
     /// results and is not compared between configs. The four are written only away from
@@ -403,7 +405,7 @@ impl Default for TrainConfig {
             episode_len: s.episode_len,
             seed: 1,
             checkpoint_every: 10_000,
-            threads: 0,
+            legacy_threads: None,
             tensorboard: false,
             diagnostics: false,
             diagnostics_every: 100,
@@ -752,13 +754,10 @@ impl TrainConfig {
                 return Err(ConfigError::new(key, "0 is out of range; valid: 1 or more"));
             }
         }
-        if self.threads > MAX_THREADS {
+        if let Some(threads) = self.legacy_threads.filter(|&t| t > MAX_THREADS) {
             return Err(ConfigError::new(
                 "threads",
-                format!(
-                    "{} is out of range; valid: 0 (every core) to {MAX_THREADS}",
-                    self.threads
-                ),
+                format!("{threads} is out of range; valid: 0 (every core) to {MAX_THREADS}"),
             ));
         }
         memory::check(&settings, &shape.obs_dims, &shape.action_dims)
@@ -798,10 +797,15 @@ impl TrainConfig {
     pub fn merge(&mut self, table: toml::Table) -> Result<(), ConfigError> {
         let mut mine = toml::Table::try_from(&*self).expect("a TrainConfig always serialises");
         let first = table.keys().next().cloned().unwrap_or_default();
+        // The legacy `threads` is read but never written: kept unless the table sets it.
+        let legacy_threads = (!table.contains_key("threads")).then_some(self.legacy_threads);
         mine.extend(table);
         *self = toml::Value::Table(mine)
             .try_into()
             .map_err(|e: toml::de::Error| ConfigError::new(&first, e.message()))?;
+        if let Some(threads) = legacy_threads {
+            self.legacy_threads = threads;
+        }
         Ok(())
     }
 
@@ -838,13 +842,13 @@ impl TrainConfig {
     }
 
     /// This config with the keys that do not change a run's results at their defaults:
-    /// `threads` and the monitoring keys (`tensorboard`, `diagnostics`, `diagnostics_every`,
+    /// a legacy `threads` and the monitoring keys (`tensorboard`, `diagnostics`, `diagnostics_every`,
     /// `eval_every`, `eval_episodes`, `value_every`, `value_states`, `value_horizon`). What a checkpoint records, so that its bytes do not
     /// depend on them.
     pub fn results_only(&self) -> TrainConfig {
         let d = TrainConfig::default();
         TrainConfig {
-            threads: d.threads,
+            legacy_threads: d.legacy_threads,
             tensorboard: d.tensorboard,
             diagnostics: d.diagnostics,
             diagnostics_every: d.diagnostics_every,
@@ -1174,7 +1178,6 @@ mod tests {
             ("value_every", "100"),
             ("value_states", "4"),
             ("value_horizon", "60"),
-            ("threads", "2"),
         ] {
             b.set(key, value).unwrap();
         }
@@ -1183,5 +1186,23 @@ mod tests {
         assert!(a.differences(&b, "a", "b").is_empty());
         assert_eq!(b.results_only(), a);
         assert_eq!(TrainConfig::parse(&b.to_toml()).unwrap(), b);
+    }
+
+    /// `threads`, a config key before it became a run option: configs that set it still
+    /// read (the run uses it when given no thread count), keep it through other keys' changes,
+    /// never write it, and do not count it as part of the run.
+    #[test]
+    fn legacy_threads_are_read_but_not_written() {
+        let mut c = TrainConfig::parse("threads = 2\nbatch = 64\n").unwrap();
+        assert_eq!(c.legacy_threads, Some(2));
+        c.set("seed", "5").unwrap();
+        assert_eq!((c.legacy_threads, c.seed), (Some(2), 5));
+        assert!(!c.to_toml().contains("threads"));
+        assert!(c.same_run(&TrainConfig::parse(&c.to_toml()).unwrap()));
+        let e = TrainConfig::parse("threads = 2000")
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert_eq!(e.key, "threads", "{e}");
     }
 }

@@ -256,11 +256,11 @@ pub fn state(out: &Path, run: &PlannedRun) -> anyhow::Result<RunState> {
 }
 
 /// Trains one planned run under `out` (starting or resuming it).
-pub fn run_one(out: &Path, r: &PlannedRun, show_progress: bool) -> anyhow::Result<Outcome> {
+pub fn run_one(out: &Path, r: &PlannedRun, options: run::RunOptions) -> anyhow::Result<Outcome> {
     let dir: PathBuf = out.join(&r.name);
     match state(out, r)? {
-        RunState::NotStarted => run::start(&r.config, &dir, show_progress),
-        _ => run::resume(&dir, show_progress),
+        RunState::NotStarted => run::start(&r.config, &dir, options),
+        _ => run::resume(&dir, options),
     }
 }
 
@@ -303,11 +303,13 @@ pub fn check_memory_of_jobs(
     )
 }
 
-/// Runs every planned run under `out` with `jobs` runs at a time.
+/// Runs every planned run under `out` with `jobs` runs at a time, each on `threads` threads
+/// ([`run::RunOptions::threads`]).
 pub fn run_grid(
     runs: &[PlannedRun],
     out: &Path,
     jobs: usize,
+    threads: Option<usize>,
     show_progress: bool,
 ) -> anyhow::Result<GridOutcome> {
     check_memory_of_jobs(runs, jobs, crate::memory::available())?;
@@ -339,7 +341,11 @@ pub fn run_grid(
                     bar.inc(1);
                     continue;
                 }
-                let result = run_one(out, r, false);
+                let options = run::RunOptions {
+                    show_progress: false,
+                    threads,
+                };
+                let result = run_one(out, r, options);
                 let mut o = outcome.lock().unwrap();
                 match result {
                     Ok(Outcome::Finished(_)) => o.completed += 1,

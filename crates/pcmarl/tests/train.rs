@@ -137,10 +137,17 @@ fn one_and_two_threads_give_byte_identical_checkpoints_and_csv() {
         !status.success(),
         "the run finished before SIGTERM reached it"
     );
-    let config = mixed.join("config.toml");
-    let text = std::fs::read_to_string(&config).unwrap();
-    std::fs::write(&config, text.replace("threads = 2", "threads = 1")).unwrap();
-    let (code, _, err) = pcmarl(&["train", "--quiet", "--resume", mixed.to_str().unwrap()]);
+    // The thread count is a run option: the recorded config does not hold it.
+    let recorded = std::fs::read_to_string(mixed.join("config.toml")).unwrap();
+    assert!(!recorded.contains("threads"), "{recorded}");
+    let (code, _, err) = pcmarl(&[
+        "train",
+        "--quiet",
+        "--resume",
+        mixed.to_str().unwrap(),
+        "--threads",
+        "1",
+    ]);
     assert_eq!(code, 0, "{err}");
     for f in ["episodes.csv", "checkpoint.safetensors"] {
         assert!(

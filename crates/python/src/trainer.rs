@@ -407,6 +407,28 @@ fn config_of(keys: &Bound<'_, PyDict>) -> PyResult<TrainConfig> {
     })
 }
 
+/// The run options of a training call: its progress bar, and `threads` among the keys (a run
+/// option, so that a resumed run takes it too; a run it starts reads it from its config as
+/// well).
+fn run_options(keys: &Bound<'_, PyDict>, progress: bool) -> PyResult<run::RunOptions> {
+    let max = pcmarl::config::MAX_THREADS;
+    let threads = match keys.get_item("threads")? {
+        Some(v) => match v.extract::<usize>() {
+            Ok(t) if t <= max => Some(t),
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "`threads` must be a whole number from 0 (every core) to {max}, got {v}"
+                )))
+            }
+        },
+        None => None,
+    };
+    Ok(run::RunOptions {
+        show_progress: progress,
+        threads,
+    })
+}
+
 fn agent_specs(py: Python<'_>, specs: &Bound<'_, PyList>) -> PyResult<Vec<AgentSpec>> {
     let mut out = Vec::new();
     for s in specs.iter() {
@@ -623,11 +645,12 @@ pub fn train_external<'py>(
         c.environment = Some(environment);
         Some(c)
     };
+    let options = run_options(keys, progress)?;
     let mut hook = hook(callback, names_of_external.clone(), raised.clone());
     pcmarl::signals::clear();
     let result = py.detach(|| match &config {
-        Some(c) => run::start_external(c, external, &out, progress, &mut hook),
-        None => run::resume_external(&out, external, progress, &mut hook),
+        Some(c) => run::start_external(c, external, &out, options, &mut hook),
+        None => run::resume_external(&out, external, options, &mut hook),
     });
     match result {
         Ok(o) => outcome_dict(py, &o),
@@ -648,12 +671,13 @@ pub fn train_particle<'py>(
     callback: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let config = if resume { None } else { Some(config_of(keys)?) };
+    let options = run_options(keys, progress)?;
     let raised: Raised = Arc::default();
     let mut hook = hook(callback, agent_names, raised.clone());
     pcmarl::signals::clear();
     let result = py.detach(|| match &config {
-        Some(c) => run::start_with_hook(c, &out, progress, &mut hook),
-        None => run::resume_with_hook(&out, progress, &mut hook),
+        Some(c) => run::start_with_hook(c, &out, options, &mut hook),
+        None => run::resume_with_hook(&out, options, &mut hook),
     });
     match result {
         Ok(o) => outcome_dict(py, &o),

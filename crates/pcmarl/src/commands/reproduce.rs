@@ -37,10 +37,8 @@ pub fn reproduce(args: &ReproduceArgs, out: &mut dyn Write) -> anyhow::Result<Ex
         say!(out, "{} runs", runs.len());
         return Ok(ExitCode::SUCCESS);
     }
-    // Each of the J runs at a time gets its share of the cores (runs whose config sets
-    // `threads` keep it).
+    // Each of the J runs at a time gets its share of the cores.
     let threads = (crate::run::available_cores() / args.jobs.max(1)).max(1);
-    crate::run::set_default_threads(threads);
     say!(
         out,
         "{}: {} runs ({}), {} at a time with {threads} thread(s) each, into {}",
@@ -52,7 +50,13 @@ pub fn reproduce(args: &ReproduceArgs, out: &mut dyn Write) -> anyhow::Result<Ex
     );
     out.flush().map_err(super::output_error)?;
     let t = std::time::Instant::now();
-    let o = grid::run_grid(&runs, &args.out, args.jobs, std::io::stderr().is_terminal())?;
+    let o = grid::run_grid(
+        &runs,
+        &args.out,
+        args.jobs,
+        Some(threads),
+        std::io::stderr().is_terminal(),
+    )?;
     say!(
         out,
         "{} trained, {} already finished, {} failed, {} busy, in {:.1} s",
@@ -98,7 +102,7 @@ fn only(
     };
     std::fs::create_dir_all(&args.out)
         .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", args.out.display()))?;
-    match grid::run_one(&args.out, r, false)? {
+    match grid::run_one(&args.out, r, crate::run::RunOptions::default())? {
         Outcome::Finished(s) | Outcome::AlreadyFinished(s) => {
             say!(
                 out,

@@ -10,11 +10,14 @@ use crate::signals;
 
 /// Starts (or with `--resume` continues) one run and prints what it reached.
 pub fn train(args: &TrainArgs, out: &mut dyn Write) -> anyhow::Result<ExitCode> {
-    let show = !args.quiet && std::io::stderr().is_terminal();
+    let options = run::RunOptions {
+        show_progress: !args.quiet && std::io::stderr().is_terminal(),
+        threads: args.threads,
+    };
     let (outcome, dir) = match &args.resume {
         Some(dir) => {
             args.ensure_no_overrides()?;
-            (run::resume(dir, show)?, dir.clone())
+            (run::resume(dir, options)?, dir.clone())
         }
         None => {
             let config = args.config()?;
@@ -22,7 +25,7 @@ pub fn train(args: &TrainArgs, out: &mut dyn Write) -> anyhow::Result<ExitCode> 
                 .out
                 .clone()
                 .unwrap_or_else(|| run::default_dir(&config));
-            (run::start(&config, &dir, show)?, dir)
+            (run::start(&config, &dir, options)?, dir)
         }
     };
     let summary = match &outcome {

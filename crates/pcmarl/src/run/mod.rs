@@ -24,7 +24,6 @@ pub mod tensorboard;
 pub mod values;
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
@@ -79,21 +78,23 @@ impl Outcome {
 /// leaves nothing behind (a directory it created is removed). The run records (and
 /// checkpoints) the [resolved](TrainConfig::resolved) config, so that a resumed run carries the
 /// same one.
-pub fn start(config: &TrainConfig, dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
-    start_with_hook(config, dir, show_progress, &mut |_, _| Ok(true))
+pub fn start(config: &TrainConfig, dir: &Path, options: RunOptions) -> anyhow::Result<Outcome> {
+    start_with_hook(config, dir, options, &mut |_, _| Ok(true))
 }
 
 /// [`start`] with `hook` after every episode.
 pub fn start_with_hook(
     config: &TrainConfig,
     dir: &Path,
-    show_progress: bool,
+    options: RunOptions,
     hook: EpisodeHook<'_>,
 ) -> anyhow::Result<Outcome> {
     let config = &config.resolved();
     let (_, settings) = config.validate()?;
-    let (prepared, lock) = open_fresh(config, dir, || Prepared::particle(config, &settings, None))?;
-    execute(config, dir, prepared, lock, show_progress, hook)
+    let (prepared, lock) = open_fresh(config, dir, || {
+        Prepared::particle(config, &settings, None, options)
+    })?;
+    execute(config, dir, prepared, lock, options.show_progress, hook)
 }
 
 /// An environment of the user's own, as the Python bindings hand it to a run: the
@@ -135,20 +136,20 @@ pub fn start_external(
     config: &TrainConfig,
     env: External,
     dir: &Path,
-    show_progress: bool,
+    options: RunOptions,
     hook: EpisodeHook<'_>,
 ) -> anyhow::Result<Outcome> {
     let config = &config.resolved();
     let settings = config.validate_external(&env.shape(config))?;
     let (prepared, lock) = open_fresh(config, dir, || {
-        let mut prepared = Prepared::external(config, &settings, env, None)?;
+        let mut prepared = Prepared::external(config, &settings, env, None, options)?;
         // One reset before anything is written, so that an environment whose observations
         // are missing, of the wrong size or not finite fails the start and leaves nothing
         // behind; training's first reset draws the same world again from the same seed.
         prepared.probe(config.seed)?;
         Ok(prepared)
     })?;
-    execute(config, dir, prepared, lock, show_progress, hook)
+    execute(config, dir, prepared, lock, options.show_progress, hook)
 }
 
 /// [`resume`] for a run on an own environment: `env` must have the agents and sizes the run
@@ -156,7 +157,7 @@ pub fn start_external(
 pub fn resume_external(
     dir: &Path,
     env: External,
-    show_progress: bool,
+    options: RunOptions,
     hook: EpisodeHook<'_>,
 ) -> anyhow::Result<Outcome> {
     let (config, lock, ckpt) = open_for_resume(dir)?;
@@ -175,8 +176,8 @@ pub fn resume_external(
     if done >= config.episodes {
         return finished_already(&config, dir, ckpt.as_ref());
     }
-    let prepared = Prepared::external(&config, &settings, env, ckpt)?;
-    execute(&config, dir, prepared, lock, show_progress, hook)
+    let prepared = Prepared::external(&config, &settings, env, ckpt, options)?;
+    execute(&config, dir, prepared, lock, options.show_progress, hook)
 }
 
 /// Creates and locks the new run directory `dir`, builds the run with `build`, then records the
@@ -254,39 +255,44 @@ fn refuse_unless_fresh(dir: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Threads a run of this process uses when its config says 0 (set by `pcmarl reproduce
-/// --jobs`; 0: every core the process may use).
-static DEFAULT_THREADS: AtomicUsize = AtomicUsize::new(0);
-
-/// Gives runs whose config has `threads = 0` this many threads (0: every core).
-pub fn set_default_threads(threads: usize) {
-    DEFAULT_THREADS.store(threads, Ordering::Relaxed);
-}
-
 /// Cores this process may use (its CPU affinity and cgroup quota, as Slurm sets them).
 pub fn available_cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-/// The thread count of a run with this config.
-pub fn threads_for(config: &TrainConfig) -> usize {
-    match (config.threads, DEFAULT_THREADS.load(Ordering::Relaxed)) {
-        (0, 0) => available_cores(),
-        (0, n) | (n, _) => n,
+/// How a run is carried out, which never changes its results: a progress bar or not, and the
+/// threads of its update rounds (bit-identical results for any count, so a run may resume on
+/// another).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RunOptions {
+    /// A progress bar on standard error.
+    pub show_progress: bool,
+    /// Threads of the update rounds, 0 for every core the process may use; `None`: the
+    /// config's legacy `threads` ([`TrainConfig::legacy_threads`]), or every core.
+    pub threads: Option<usize>,
+}
+
+impl RunOptions {
+    /// The thread count of a run of `config` with these options.
+    pub fn threads_for(&self, config: &TrainConfig) -> usize {
+        match self.threads.or(config.legacy_threads) {
+            None | Some(0) => available_cores(),
+            Some(n) => n,
+        }
     }
 }
 
 /// Continues the run in `dir` from its last checkpoint. A run with no checkpoint yet (killed
 /// before its first one) starts again from episode 0, which is exact: nothing was continued.
 /// A finished run is left as it is.
-pub fn resume(dir: &Path, show_progress: bool) -> anyhow::Result<Outcome> {
-    resume_with_hook(dir, show_progress, &mut |_, _| Ok(true))
+pub fn resume(dir: &Path, options: RunOptions) -> anyhow::Result<Outcome> {
+    resume_with_hook(dir, options, &mut |_, _| Ok(true))
 }
 
 /// [`resume`] with `hook` after every episode.
 pub fn resume_with_hook(
     dir: &Path,
-    show_progress: bool,
+    options: RunOptions,
     hook: EpisodeHook<'_>,
 ) -> anyhow::Result<Outcome> {
     let (config, lock, ckpt) = open_for_resume(dir)?;
@@ -297,8 +303,8 @@ pub fn resume_with_hook(
     if done >= config.episodes {
         return finished_already(&config, dir, ckpt.as_ref());
     }
-    let prepared = Prepared::particle(&config, &settings, ckpt)?;
-    execute(&config, dir, prepared, lock, show_progress, hook)
+    let prepared = Prepared::particle(&config, &settings, ckpt, options)?;
+    execute(&config, dir, prepared, lock, options.show_progress, hook)
 }
 
 /// The run in `dir`, locked, with its config and its checkpoint (checked against the config),
@@ -416,6 +422,7 @@ impl Prepared {
         config: &TrainConfig,
         settings: &Settings,
         ckpt: Option<checkpoint::Checkpoint>,
+        options: RunOptions,
     ) -> anyhow::Result<Prepared> {
         let env = mpe::Env::new(config.env_config()?)?;
         let shape = EnvShape::of(&env);
@@ -426,6 +433,7 @@ impl Prepared {
             shape,
             None,
             ckpt,
+            options,
         )
     }
 
@@ -435,9 +443,18 @@ impl Prepared {
         settings: &Settings,
         env: External,
         ckpt: Option<checkpoint::Checkpoint>,
+        options: RunOptions,
     ) -> anyhow::Result<Prepared> {
         let shape = env.shape(config);
-        Prepared::new(config, settings, env.env, shape, Some(env.spaces), ckpt)
+        Prepared::new(
+            config,
+            settings,
+            env.env,
+            shape,
+            Some(env.spaces),
+            ckpt,
+            options,
+        )
     }
 
     fn new(
@@ -447,6 +464,7 @@ impl Prepared {
         shape: EnvShape,
         spaces: Option<String>,
         ckpt: Option<checkpoint::Checkpoint>,
+        options: RunOptions,
     ) -> anyhow::Result<Prepared> {
         let EnvShape {
             names,
@@ -486,7 +504,7 @@ impl Prepared {
         let mut trainer = Trainer::new(env, settings, env_seed)?;
         trainer
             .learner_mut()
-            .set_threads(threads_for(config))
+            .set_threads(options.threads_for(config))
             .map_err(|e| anyhow::anyhow!("`threads`: {e}"))?;
         if let Some(c) = &ckpt {
             c.restore_learner(trainer.learner_mut())?;
@@ -907,12 +925,15 @@ mod tests {
             batch: 8,
             buffer: 600,
             episodes: 60,
-            threads: 1,
             ..TrainConfig::default()
         }
         .resolved();
         let (_, settings) = config.validate().unwrap();
-        let mut run = Prepared::particle(&config, &settings, None).unwrap();
+        let one_thread = RunOptions {
+            show_progress: false,
+            threads: Some(1),
+        };
+        let mut run = Prepared::particle(&config, &settings, None, one_thread).unwrap();
         for _ in 0..episodes {
             run.trainer.run_episode().unwrap();
         }
@@ -969,7 +990,7 @@ mod tests {
             let mut meta = honest.clone();
             forge(&mut meta);
             let dir = forged_run(&root, what, &config, &run, &meta);
-            let e = resume(&dir, false)
+            let e = resume(&dir, RunOptions::default())
                 .err()
                 .unwrap_or_else(|| panic!("{what}: resumed"));
             let e = format!("{e:#}");
