@@ -330,6 +330,11 @@ mod x86 {
     }
 
     /// All column panels and row blocks of one product.
+    ///
+    /// # Safety
+    /// The processor has AVX-512F, and the pointers address every output element this call
+    /// writes and every element it reads, the epilogue's included ([`Operands`], as
+    /// `matmul_then` builds them).
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn run(op: &Operands, m: usize, n: usize, then: Then<'_, f32>) {
         let (e, aux) = epilogue(then, op.c_cs != 1);
@@ -363,6 +368,11 @@ mod x86 {
     }
 
     /// The column panels of one product with epilogue `e`.
+    ///
+    /// # Safety
+    /// The processor has AVX-512F, and the pointers address every output element this call
+    /// writes and every element it reads, the epilogue's included ([`Operands`], as
+    /// `matmul_then` builds them).
     #[target_feature(enable = "avx512f")]
     #[inline]
     unsafe fn panels(op: &Operands, m: usize, n: usize, e: u8, aux: *const f32) {
@@ -407,6 +417,11 @@ mod x86 {
     /// multiply-adds goes on from the block before (stored and reloaded: the same bits as one
     /// pass over `k`). The sums are added row by row in order, as `simd::column_sums` adds
     /// them. `sums` has `n` elements; row-major `dst` and `rhs`.
+    ///
+    /// # Safety
+    /// The processor has AVX-512F, and the pointers address every output element this call
+    /// writes and every element it reads, the epilogue's included ([`Operands`], as
+    /// `matmul_then` builds them).
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn gradient(op: &Operands, m: usize, n: usize, sums: *mut f32) {
         let blocks = op.k.div_ceil(GRADIENT_BLOCK).max(1);
@@ -449,6 +464,11 @@ mod x86 {
     }
 
     /// The row blocks of one panel of `V` vectors.
+    ///
+    /// # Safety
+    /// The processor has AVX-512F, and the pointers address every output element this call
+    /// writes and every element it reads, the epilogue's included ([`Operands`], as
+    /// `matmul_then` builds them).
     #[target_feature(enable = "avx512f")]
     #[inline]
     unsafe fn rows<const V: usize, const E: u8>(
@@ -485,6 +505,11 @@ mod x86 {
     /// Output rows `r0 .. r0 + R`, columns `n0 .. n0 + 16·V` (the last vector masked by
     /// `tail`): `R·V` accumulators, one fused multiply-add chain per element over `k`, then
     /// epilogue `E` straight from the registers.
+    ///
+    /// # Safety
+    /// The processor has AVX-512F, and the pointers address every output element this call
+    /// writes and every element it reads, the epilogue's included ([`Operands`], as
+    /// `matmul_then` builds them).
     #[target_feature(enable = "avx512f")]
     #[inline]
     unsafe fn block<const R: usize, const V: usize, const E: u8>(
@@ -573,6 +598,11 @@ mod x86 {
     /// lanes summed eight vectors at a time), the rows left over one by one. The right
     /// operand's columns are read in place when it is column-major (a transposed view:
     /// `b_rs == 1`), else first gathered into rows.
+    ///
+    /// # Safety
+    /// The processor has AVX-512F, and the pointers address every output element this call
+    /// writes and every element it reads, the epilogue's included ([`Operands`], as
+    /// `matmul_then` builds them).
     #[target_feature(enable = "avx512f")]
     #[inline]
     unsafe fn dots<const E: u8, const N: usize, const R: usize>(

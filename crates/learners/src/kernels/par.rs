@@ -585,6 +585,13 @@ impl<'w, T: Send> Buffer<'w, T> {
     }
 }
 
+/// Piece `i` of `rows` rows: its first row and its number of rows.
+fn piece_rows(i: usize, rows: usize) -> (usize, usize) {
+    let first = i * ROW_CHUNK;
+    assert!(first < rows, "piece {i} of {rows} rows");
+    (first, ROW_CHUNK.min(rows - first))
+}
+
 /// The first `rows` rows (of `width` values) of a buffer, in pieces of [`ROW_CHUNK`] rows:
 /// part `i` is piece `i`'s first row and its rows.
 pub(crate) struct RowPieces<'w, T> {
@@ -615,9 +622,7 @@ unsafe impl<T: Send> Parts for RowPieces<'_, T> {
     }
 
     unsafe fn part(&self, i: usize) -> PartOf<'_, Self> {
-        let first = i * ROW_CHUNK;
-        assert!(first < self.rows);
-        let count = ROW_CHUNK.min(self.rows - first);
+        let (first, count) = piece_rows(i, self.rows);
         let start = first * self.width;
         // SAFETY: each piece once (the caller's contract); pieces do not overlap.
         (first, unsafe {
@@ -662,9 +667,7 @@ unsafe impl<T: Send> Parts for RowBands<'_, T> {
     }
 
     unsafe fn part(&self, i: usize) -> PartOf<'_, Self> {
-        let first = i * ROW_CHUNK;
-        assert!(first < self.rows);
-        let count = ROW_CHUNK.min(self.rows - first);
+        let (first, count) = piece_rows(i, self.rows);
         let start = first * self.row_stride;
         let end = (start + (count - 1) * self.row_stride + self.cols).min(self.buffer.len);
         // SAFETY: each band once (the caller's contract); bands do not overlap.

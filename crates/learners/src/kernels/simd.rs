@@ -48,10 +48,14 @@ macro_rules! multiversion {
             fn imp<$t: Real>($($arg: $ty),*) $body
             #[cfg(target_arch = "x86_64")]
             {
+                /// # Safety
+                /// The processor has AVX-512F, VL and DQ.
                 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
                 unsafe fn wide<$t: Real>($($arg: $ty),*) {
                     imp($($arg),*)
                 }
+                /// # Safety
+                /// The processor has AVX2.
                 #[target_feature(enable = "avx2")]
                 unsafe fn mid<$t: Real>($($arg: $ty),*) {
                     imp($($arg),*)
@@ -75,10 +79,14 @@ macro_rules! multiversion {
             fn imp($($arg: $ty),*) $body
             #[cfg(target_arch = "x86_64")]
             {
+                /// # Safety
+                /// The processor has AVX-512F, VL and DQ.
                 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
                 unsafe fn wide($($arg: $ty),*) {
                     imp($($arg),*)
                 }
+                /// # Safety
+                /// The processor has AVX2.
                 #[target_feature(enable = "avx2")]
                 unsafe fn mid($($arg: $ty),*) {
                     imp($($arg),*)

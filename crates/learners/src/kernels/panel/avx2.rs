@@ -32,6 +32,11 @@ fn lanes(width: usize) -> __m256i {
 }
 
 /// All column panels and row blocks of one product (see `x86::run`).
+///
+/// # Safety
+/// The processor has AVX2 and FMA, and the pointers address every output element this call
+/// writes and every element it reads, the epilogue's included ([`Operands`](super::Operands),
+/// as `matmul_then` builds them).
 #[target_feature(enable = "avx2,fma")]
 pub(super) unsafe fn run(op: &Operands, m: usize, n: usize, then: Then<'_, f32>) {
     let (e, aux) = epilogue(then, op.c_cs != 1);
@@ -65,6 +70,11 @@ pub(super) unsafe fn run(op: &Operands, m: usize, n: usize, then: Then<'_, f32>)
 }
 
 /// The column panels of one product with epilogue `e`.
+///
+/// # Safety
+/// The processor has AVX2 and FMA, and the pointers address every output element this call
+/// writes and every element it reads, the epilogue's included ([`Operands`](super::Operands),
+/// as `matmul_then` builds them).
 #[target_feature(enable = "avx2,fma")]
 #[inline]
 unsafe fn panels(op: &Operands, m: usize, n: usize, e: u8, aux: *const f32) {
@@ -117,6 +127,11 @@ unsafe fn panels(op: &Operands, m: usize, n: usize, e: u8, aux: *const f32) {
 
 /// A weight gradient and its bias gradient in blocks of [`GRADIENT_BLOCK`] values of `k`
 /// (see `x86::gradient`: the same blocks, sums and chains).
+///
+/// # Safety
+/// The processor has AVX2 and FMA, and the pointers address every output element this call
+/// writes and every element it reads, the epilogue's included ([`Operands`](super::Operands),
+/// as `matmul_then` builds them).
 #[target_feature(enable = "avx2,fma")]
 pub(super) unsafe fn gradient(op: &Operands, m: usize, n: usize, sums: *mut f32) {
     let blocks = op.k.div_ceil(GRADIENT_BLOCK).max(1);
@@ -153,6 +168,11 @@ pub(super) unsafe fn gradient(op: &Operands, m: usize, n: usize, sums: *mut f32)
 }
 
 /// The row blocks of one panel of `V` vectors (`FULL`: the last one too has 8 columns).
+///
+/// # Safety
+/// The processor has AVX2 and FMA, and the pointers address every output element this call
+/// writes and every element it reads, the epilogue's included ([`Operands`](super::Operands),
+/// as `matmul_then` builds them).
 #[target_feature(enable = "avx2,fma")]
 #[inline]
 unsafe fn rows<const V: usize, const E: u8, const FULL: bool>(
@@ -200,6 +220,11 @@ macro_rules! load {
 /// Output rows `r0 .. r0 + R`, columns `n0 .. n0 + 8·V` (the last vector under `tail` unless
 /// `FULL`): `R·V` accumulators, one fused multiply-add chain per element over `k`, then
 /// epilogue `E` straight from the registers.
+///
+/// # Safety
+/// The processor has AVX2 and FMA, and the pointers address every output element this call
+/// writes and every element it reads, the epilogue's included ([`Operands`](super::Operands),
+/// as `matmul_then` builds them).
 #[target_feature(enable = "avx2,fma")]
 #[inline]
 unsafe fn block<const R: usize, const V: usize, const E: u8, const FULL: bool>(
@@ -295,6 +320,11 @@ unsafe fn block<const R: usize, const V: usize, const E: u8, const FULL: bool>(
 /// `_mm512_reduce_add_ps` ([`sum_lanes`]); then the epilogue, element by element. `R` rows go
 /// through together, the rows left over one by one. A right operand that is not column-major
 /// is first copied into columns.
+///
+/// # Safety
+/// The processor has AVX2 and FMA, and the pointers address every output element this call
+/// writes and every element it reads, the epilogue's included ([`Operands`](super::Operands),
+/// as `matmul_then` builds them).
 #[target_feature(enable = "avx2,fma")]
 #[inline]
 unsafe fn dots<const E: u8, const N: usize, const R: usize>(
