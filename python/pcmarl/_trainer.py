@@ -276,9 +276,12 @@ class Trainer:
         *,
         progress: bool = True,
         callback: Callable[[dict], Any] | None = None,
+        threads: int | None = None,
     ) -> TrainResult:
         """Continues the run in ``out`` on ``env`` (an environment like the one it started
-        with) from its last checkpoint; it ends with the same files as a run never stopped."""
+        with) from its last checkpoint; it ends with the same files as a run never stopped.
+        ``threads`` is the update rounds' thread count (default and 0: every core), which
+        changes no result, so a run may resume on another than it started with."""
         out = os.fspath(out)
         trainer = cls.__new__(cls)
         trainer.env = env
@@ -293,7 +296,8 @@ class Trainer:
                     trainer._particle = None
         if trainer._particle is None:
             trainer._specs, trainer._spaces = _agent_specs(env)
-        result = trainer._run({}, out, True, progress, callback)
+        keys = {} if threads is None else {"threads": threads}
+        result = trainer._run(keys, out, True, progress, callback)
         return result
 
     def _run(self, keys: dict, out: str, resume: bool, progress: bool, callback: Any) -> TrainResult:

@@ -102,7 +102,10 @@ def test_resume_after_a_stop_ends_with_the_files_of_a_run_never_stopped(tmp_path
     assert (first.status, first.episodes) == ("interrupted", 50)
     assert seen == list(range(50))
     # A fresh environment object: its random state comes from the checkpoint.
-    done = pcmarl.Trainer.resume(tmp_path / "cut", mpe2_spread.parallel_env(**SPREAD_ARGS), progress=False)
+    # On two threads (it started on one): the thread count changes no result.
+    done = pcmarl.Trainer.resume(
+        tmp_path / "cut", mpe2_spread.parallel_env(**SPREAD_ARGS), progress=False, threads=2
+    )
     assert done.status == "finished" and done.summary["episodes"] == 90
     for name in ("episodes.csv", "checkpoint.safetensors", "config.toml"):
         assert (tmp_path / "cut" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
@@ -232,6 +235,11 @@ def test_keys_are_checked_by_the_config_validator(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="eval_every"):
         pcmarl.Trainer(env, eval_every=10)
     assert not any(tmp_path.iterdir())
+    with pytest.raises(ValueError, match="threads"):
+        pcmarl.Trainer(env, threads=2000).train(out=tmp_path / "run", progress=False)
+    with pytest.raises(ValueError, match=r"`threads` must be a whole number"):
+        pcmarl.Trainer.resume(tmp_path / "run", env, progress=False, threads=-1)
+    assert not (tmp_path / "run").exists()
 
 
 class DictObs(Reach):
