@@ -35,7 +35,7 @@ fn lanes(width: usize) -> __m256i {
 ///
 /// # Safety
 /// The processor has AVX2 and FMA, and the pointers address every output element this call
-/// writes and every element it reads, the epilogue's included ([`Operands`](super::Operands),
+/// writes and every element it reads, the epilogue's included ([`Operands`],
 /// as `matmul_then` builds them).
 #[target_feature(enable = "avx2,fma")]
 pub(super) unsafe fn run(op: &Operands, m: usize, n: usize, then: Then<'_, f32>) {
@@ -73,7 +73,7 @@ pub(super) unsafe fn run(op: &Operands, m: usize, n: usize, then: Then<'_, f32>)
 ///
 /// # Safety
 /// The processor has AVX2 and FMA, and the pointers address every output element this call
-/// writes and every element it reads, the epilogue's included ([`Operands`](super::Operands),
+/// writes and every element it reads, the epilogue's included ([`Operands`],
 /// as `matmul_then` builds them).
 #[target_feature(enable = "avx2,fma")]
 #[inline]
@@ -130,7 +130,7 @@ unsafe fn panels(op: &Operands, m: usize, n: usize, e: u8, aux: *const f32) {
 ///
 /// # Safety
 /// The processor has AVX2 and FMA, and the pointers address every output element this call
-/// writes and every element it reads, the epilogue's included ([`Operands`](super::Operands),
+/// writes and every element it reads, the epilogue's included ([`Operands`],
 /// as `matmul_then` builds them).
 #[target_feature(enable = "avx2,fma")]
 pub(super) unsafe fn gradient(op: &Operands, m: usize, n: usize, sums: *mut f32) {
@@ -171,7 +171,7 @@ pub(super) unsafe fn gradient(op: &Operands, m: usize, n: usize, sums: *mut f32)
 ///
 /// # Safety
 /// The processor has AVX2 and FMA, and the pointers address every output element this call
-/// writes and every element it reads, the epilogue's included ([`Operands`](super::Operands),
+/// writes and every element it reads, the epilogue's included ([`Operands`],
 /// as `matmul_then` builds them).
 #[target_feature(enable = "avx2,fma")]
 #[inline]
@@ -223,7 +223,7 @@ macro_rules! load {
 ///
 /// # Safety
 /// The processor has AVX2 and FMA, and the pointers address every output element this call
-/// writes and every element it reads, the epilogue's included ([`Operands`](super::Operands),
+/// writes and every element it reads, the epilogue's included ([`Operands`],
 /// as `matmul_then` builds them).
 #[target_feature(enable = "avx2,fma")]
 #[inline]
@@ -323,7 +323,7 @@ unsafe fn block<const R: usize, const V: usize, const E: u8, const FULL: bool>(
 ///
 /// # Safety
 /// The processor has AVX2 and FMA, and the pointers address every output element this call
-/// writes and every element it reads, the epilogue's included ([`Operands`](super::Operands),
+/// writes and every element it reads, the epilogue's included ([`Operands`],
 /// as `matmul_then` builds them).
 #[target_feature(enable = "avx2,fma")]
 #[inline]
